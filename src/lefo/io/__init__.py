@@ -1,0 +1,110 @@
+"""Reading and writing traces: our layout (CSV, Parquet, npy) and the recorded archive's.
+
+:func:`read_trace` decides by what the path is:
+
+=========================================  ==============================================
+path                                       read as
+=========================================  ==============================================
+``*Client.csv`` or ``*Server.csv``         an archive recording with its partner file
+``*.csv``                                  our layout (:mod:`lefo.io.tabular`)
+``*.parquet`` / ``*.pq``                   our layout in Parquet
+``*.npy``, a folder of npy, an npy stem    one (T, 9) array per side (:mod:`lefo.io.arrays`)
+a folder holding one Client/Server pair    that archive recording
+=========================================  ==============================================
+
+:func:`write_trace` writes by suffix: ``.csv``, ``.parquet`` (or ``.pq``), or no suffix for an
+npy folder. Every write is atomic (temporary file in the same folder, then ``os.replace``).
+Whole archive trees: :func:`read_archive`, :func:`list_archive`, :func:`iter_archive`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from ..errors import DataError
+from ..trace import Trace
+from .archive import CLIENT_SUFFIX, SERVER_SUFFIX, read_archive_pair, write_archive_recording
+from .archive_tree import (ARCHIVE_TASKS, ArchiveRecording, archive_task_name, dataset_name,
+                           iter_archive, list_archive, read_archive)
+from .arrays import read_npy_trace, write_npy_trace
+from .tabular import read_csv_trace, read_parquet_trace, write_csv_trace, write_parquet_trace
+
+__all__ = [
+    "read_trace", "write_trace", "read_archive", "iter_archive", "list_archive",
+    "read_archive_pair", "write_archive_recording", "ArchiveRecording", "ARCHIVE_TASKS",
+    "dataset_name", "archive_task_name", "SUPPORTED",
+]
+
+#: What :func:`read_trace` and :func:`write_trace` accept, for messages and ``--help``.
+SUPPORTED = (".csv, .parquet (.pq), .npy (a folder with human.npy and robot.npy, or "
+             "STEM_human.npy / STEM_robot.npy), an archive *Client.csv / *Server.csv pair")
+
+_PARQUET = (".parquet", ".pq")
+
+
+def _is_archive_name(path: Path) -> bool:
+    return path.name.endswith(CLIENT_SUFFIX) or path.name.endswith(SERVER_SUFFIX)
+
+
+def read_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
+               client_side: str = "human") -> Trace:
+    """Read a trace from any supported file or folder (see the module docstring).
+
+    Args:
+        path: the file or folder.
+        sample_rate_hz: the archive's resampling grid (Hz); the npy time axis when there is
+            no ``time.npy``; the nominal rate of a plain CSV without lefo metadata.
+        client_side: for archive recordings, the side of the Client file (``"human"``
+            by default; ``"robot"`` swaps Client and Server).
+    """
+    path = Path(path)
+    if path.is_dir():
+        clients = sorted(path.glob(f"*{CLIENT_SUFFIX}"))
+        npy = any(path.glob("*.npy"))
+        if npy:
+            return read_npy_trace(path, sample_rate_hz=sample_rate_hz)
+        if len(clients) == 1:
+            return read_archive_pair(clients[0], client_side=client_side, sample_rate_hz=sample_rate_hz)
+        if clients:
+            raise DataError(f"{path}: holds {len(clients)} archive recordings; name one "
+                            "*Client.csv, or read the whole tree with lefo.io.read_archive")
+        if any(path.rglob(f"*{CLIENT_SUFFIX}")):
+            raise DataError(f"{path}: is an archive tree; read it with lefo.io.read_archive, "
+                            "or name one *Client.csv")
+        raise DataError(f"{path}: a folder without a trace; expected {SUPPORTED}")
+    suffix = path.suffix.lower()
+    if _is_archive_name(path):
+        return read_archive_pair(path, client_side=client_side, sample_rate_hz=sample_rate_hz)
+    if suffix == ".csv":
+        return read_csv_trace(path, sample_rate_hz=sample_rate_hz)
+    if suffix in _PARQUET:
+        return read_parquet_trace(path, sample_rate_hz=sample_rate_hz)
+    if suffix == ".npy" or suffix == "":
+        return read_npy_trace(path, sample_rate_hz=sample_rate_hz)
+    if not path.exists():
+        raise DataError(f"{path}: no such file (check the path)")
+    raise DataError(f"{path}: unknown suffix {path.suffix!r}; expected {SUPPORTED}")
+
+
+def write_trace(trace: Trace, path: str | os.PathLike) -> Path:
+    """Write ``trace`` by the suffix of ``path`` (``.csv``, ``.parquet``/``.pq``, none = npy folder).
+
+    Returns the path written. The write is atomic: an interrupted write leaves the target
+    as it was and no temporary file behind.
+    """
+    if not isinstance(trace, Trace):
+        raise DataError(f"write_trace needs a lefo.trace.Trace; got {type(trace).__name__}")
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        if _is_archive_name(path):
+            raise DataError(f"{path}: *Client.csv / *Server.csv names are the archive layout; "
+                            "write it with lefo.io.write_archive_recording, or choose another name")
+        return write_csv_trace(trace, path)
+    if suffix in _PARQUET:
+        return write_parquet_trace(trace, path)
+    if suffix == "":
+        return write_npy_trace(trace, path)
+    raise DataError(f"{path}: unknown suffix {path.suffix!r}; expected .csv, .parquet, .pq, or a "
+                    "folder path without a suffix (npy)")
