@@ -1,0 +1,135 @@
+"""Algorithm 1: the leader-follower MiniMax game and its value L (Eq. 9).
+
+Per iteration: the follower (robot side) plays its best response, minimising its KL
+utility (Eq. 5) for ``follower_epochs``; then the leader (human side) moves, maximising its
+MI utility (Eq. 7) for ``leader_epochs``. Then, on the validation part,
+
+    L = E[I] − E[KL]                                                          (Eq. 9)
+
+with I = Σ_g I_KSG(S_R^g; Ŝ_R^g) over the groups position / velocity / force (KSG, k = 11,
+``lefo.mi``) of the leader's predictions, and KL = Σ_d KL_d, the follower's Gaussian KL
+summed over the 9 dimensions and averaged over samples, both in nats and in the normalised
+target space of the networks (with ``target="residual"`` that is the increment over the
+last sample: MI of absolute samples at 1 kHz is dominated by the sample both share).
+The game stops when |L_i − L_{i−1}| < tolerance or at max_iterations; the iteration with the
+best L is kept (the number of LeFo steps chosen on the validation part).
+
+The two utilities are separable (each player's loss depends only on its own network), so
+the alternation is a schedule rather than a coupling; the leader's advantage comes from the
+information it sees (its own next sample, windows.py), as in the paper's U_H(S_H(n+1), S_R(n)).
+
+``method="mse"`` trains the same networks with MSE (the ablation); its criterion is the
+negated summed validation MSE, and its KL is that of a Gaussian with the mean prediction and
+the constant variance σ₀² + training MSE per dimension (the best a point predictor can claim).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+import torch
+
+from ..features import GROUPS, N_FEATURES
+from .losses import gaussian_kl, split_gaussian
+from .trainer import SideTrainer
+
+if TYPE_CHECKING:
+    from .train import TrainConfig
+
+__all__ = ["run_game", "ksg_information", "follower_kl"]
+
+log = logging.getLogger(__name__)
+
+
+def ksg_information(s: np.ndarray, s_hat: np.ndarray, k: int = 11) -> dict[str, float]:
+    """KSG I(S^g; Ŝ^g) per group (nats) and ``"total"``; constant columns carry no information
+    and are left out (a group with nothing left on either side has I_g = 0)."""
+    from ..mi import mutual_information
+
+    s = np.asarray(s, dtype=np.float64)
+    s_hat = np.asarray(s_hat, dtype=np.float64)
+    varying_s = s.std(axis=0) > 1e-12 * (1 + np.abs(s).max(axis=0))
+    varying_h = s_hat.std(axis=0) > 1e-12 * (1 + np.abs(s_hat).max(axis=0))
+    out: dict[str, float] = {}
+    for name, sl in GROUPS.items():
+        cs = np.arange(N_FEATURES)[sl][varying_s[sl]]
+        ch = np.arange(N_FEATURES)[sl][varying_h[sl]]
+        out[name] = mutual_information(s[:, cs], s_hat[:, ch], k) if cs.size and ch.size else 0.0
+    out["total"] = float(sum(out.values()))
+    return out
+
+
+def follower_kl(trainer: SideTrainer, out: torch.Tensor, target: torch.Tensor, method: str,
+                measurement_std: float) -> float:
+    """Mean over samples of Σ_d KL(N(s, σ₀²) ‖ N(μ, σ²)) in nats (see the module docstring)."""
+    if method == "lefo":
+        mu, log_var = split_gaussian(out)
+    else:
+        mu = out[:, :N_FEATURES]
+        t_out, t_y = trainer.eval_set("train")
+        mse = torch.mean((t_out[:, :N_FEATURES] - t_y) ** 2, dim=0)
+        log_var = torch.log(measurement_std ** 2 + mse).expand_as(mu)
+    return float(gaussian_kl(target, mu, log_var, measurement_std).sum(dim=1).mean())
+
+
+def _measure(trainers: dict[str, SideTrainer], part: str, config: "TrainConfig", method: str) -> dict[str, float]:
+    rec: dict[str, float] = {}
+    if "human" in trainers:
+        out, y = trainers["human"].eval_set(part)
+        rec["I"] = ksg_information(y.numpy(), out[:, :N_FEATURES].numpy(), config.mi_k)["total"]
+    if "robot" in trainers:
+        out, y = trainers["robot"].eval_set(part)
+        rec["KL"] = follower_kl(trainers["robot"], out, y, method, config.measurement_std)
+    rec["L"] = rec.get("I", 0.0) - rec.get("KL", 0.0)  # Eq. 9
+    return rec
+
+
+def run_game(trainers: dict[str, SideTrainer], config: "TrainConfig", method: str,
+             progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
+    """Play Algorithm 1 with the given players (both, or one for single-side training).
+
+    Returns the history: per iteration ``iteration, lr, loss_human, loss_robot, L, I, KL``
+    (validation) and ``L_train, I_train, KL_train``, ``mse_human, mse_robot`` (validation,
+    normalised units), plus ``best_iteration``, ``best_value``, ``stopped`` and ``criterion``.
+    The players are left in their best state.
+    """
+    keys = ("iteration", "lr", "loss_human", "loss_robot", "L", "I", "KL", "L_train", "I_train",
+            "KL_train", "mse_human", "mse_robot", "criterion")
+    history: dict[str, Any] = {k: [] for k in keys}
+    best_value, best_iter, previous, stopped = -math.inf, 0, None, "max_iterations"
+    for it in range(1, config.max_iterations + 1):
+        lr = config.lr * config.lr_decay ** (it - 1)
+        rec: dict[str, Any] = {"iteration": it, "lr": lr}
+        # Follower's best response first (Algorithm 1, line "U_R ← argmin Utility_Robot").
+        for side, epochs in (("robot", config.follower_epochs), ("human", config.leader_epochs)):
+            if side in trainers:
+                trainers[side].set_lr(lr)
+                rec[f"loss_{side}"] = trainers[side].run_epochs(epochs)
+        rec.update(_measure(trainers, "val", config, method))
+        rec.update({f"{k}_train": v for k, v in _measure(trainers, "train", config, method).items()})
+        for side, t in trainers.items():
+            rec[f"mse_{side}"] = t.val_mse()
+        # The criterion that picks the step: L (Eq. 9) for LeFo, −validation MSE for the ablation.
+        value = rec["L"] if method == "lefo" else -sum(rec[f"mse_{s}"] for s in trainers)
+        rec["criterion"] = value
+        for k in keys:
+            history[k].append(rec.get(k, math.nan))
+        log.debug("game iteration %d: %s", it, rec)
+        if progress is not None:
+            progress(rec)
+        if value > best_value:
+            best_value, best_iter = value, it
+            for t in trainers.values():
+                t.keep_best()
+        if previous is not None and abs(value - previous) < config.tolerance:
+            stopped = "tolerance"
+            break
+        previous = value
+    for t in trainers.values():
+        t.restore_best()
+    history.update(best_iteration=best_iter, best_value=best_value, stopped=stopped,
+                   method=method, has_validation=all(t.has_val for t in trainers.values()))
+    return history
