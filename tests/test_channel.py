@@ -252,3 +252,35 @@ def test_inconsistent_channel_configs():
         Channel(ChannelConfig()).schedule(10, dt_s=0.0)
     with pytest.raises(ConfigError, match="n "):
         Channel(ChannelConfig()).schedule(-3)
+
+
+def test_tick_by_tick_delivery_equals_receive_zoh():
+    from numba import njit
+
+    from lefo.network import zoh_deliver
+
+    @njit
+    def run(starts, packets, sent, values):
+        n = values.shape[0]
+        held = np.empty_like(values)
+        fresh = np.zeros(n, dtype=np.bool_)
+        applied = -1
+        for t in range(n):
+            new = zoh_deliver(t, starts, packets, sent, applied)
+            fresh[t] = new != applied
+            applied = new
+            held[t] = values[max(applied, 0)]
+        return held, fresh
+
+    config = ChannelConfig(delay_ms=3.0, jitter_ms=4.0, jitter="pareto", loss="gilbert_elliott",
+                           loss_rate=0.2, burst_mean=4.0, seed=8)
+    n = 5000
+    arrival = Channel(config).schedule(n)
+    rng = np.random.default_rng(1)
+    values = rng.normal(size=(n, 3))
+    sent = rng.random(n) < 0.5
+    starts, packets = arrival_table(arrival)
+    held, fresh = run(starts, packets, sent, values)
+    ref_held, ref_fresh, _ = receive_zoh(values, sent, arrival)
+    np.testing.assert_array_equal(held, ref_held)
+    np.testing.assert_array_equal(fresh, ref_fresh)

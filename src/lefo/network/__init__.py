@@ -19,6 +19,7 @@ from lefo.network.channel import (
     gilbert_elliott_loss,
     netem_gemodel,
     receive_zoh,
+    zoh_deliver,
 )
 from lefo.network.deadband import (
     DeadbandConfig,
@@ -48,5 +49,6 @@ __all__ = [
     "gilbert_elliott_loss",
     "receive_zoh",
     "arrival_table",
+    "zoh_deliver",
     "burst_lengths",
 ]

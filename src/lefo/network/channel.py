@@ -4,20 +4,16 @@ A packet sent at tick i arrives at tick ``i + round((delay + jitter) / dt)`` (ji
 so never before i + round(delay/dt)) unless the loss process drops it; the receiver keeps
 the newest sample (by send index) that has arrived and holds it (zero-order hold).
 
-Loss models (``ChannelConfig.loss``):
-
-* ``"none"``: nothing is lost.
-* ``"bernoulli"``: each packet independently with probability ``loss_rate``; the loss runs
-  are geometric with mean length 1 / (1 − loss_rate).
-* ``"gilbert_elliott"``: a two-state Markov chain evaluated once per packet, with
-  p = P(good → bad), r = P(bad → good), per-state loss probabilities ``loss_good`` and
-  ``loss_bad``. The bad state's stationary share is p / (p + r) and its mean sojourn 1 / r;
-  with loss_bad = 1 and loss_good = 0 (the defaults) these are exactly the packet loss rate
-  and the mean burst length, so the config is given as (loss_rate, burst_mean) and
-  :func:`ge_parameters` turns them into r = 1 / burst_mean, p = loss_rate·r / (1 − loss_rate).
-  Linux netem's ``loss gemodel p r 1-h 1-k`` is the same model: its 1−h is the loss
-  probability in the bad state (our ``loss_bad``) and 1−k the one in the good state
-  (``loss_good``); see :func:`netem_gemodel`.
+Loss models (``ChannelConfig.loss``): ``"none"``; ``"bernoulli"`` (independent, rate
+``loss_rate``); ``"gilbert_elliott"``, a two-state Markov chain with p = P(good → bad),
+r = P(bad → good) and per-state loss probabilities ``loss_good`` / ``loss_bad``. With
+loss_bad = 1 and loss_good = 0 (the defaults) the loss rate is p / (p + r) and the mean
+burst length 1 / r, so the config gives (loss_rate, burst_mean) and :func:`ge_parameters`
+turns them into r = 1 / burst_mean, p = loss_rate·r / (1 − loss_rate). Linux netem's
+``loss gemodel p r 1-h 1-k`` is the same chain, with 1−h = ``loss_bad`` and
+1−k = ``loss_good`` (:func:`netem_gemodel`). The processes live in
+:mod:`lefo.network.loss` and the receiver in :mod:`lefo.network.receiver`; both are
+re-exported here.
 
 Jitter (``ChannelConfig.jitter``): a non-negative extra delay whose *mean* is
 ``jitter_ms`` for every distribution, so that the three are comparable:
@@ -38,7 +34,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lefo.errors import ConfigError, DataError
+from lefo.errors import ConfigError
+from lefo.network._checks import check_count, check_real
+from lefo.network.loss import (
+    bernoulli_loss,
+    burst_lengths,
+    ge_parameters,
+    gilbert_elliott_loss,
+    netem_gemodel,
+)
+from lefo.network.receiver import arrival_table, receive_zoh, zoh_deliver
 
 __all__ = [
     "JITTER_MODELS",
@@ -51,6 +56,7 @@ __all__ = [
     "gilbert_elliott_loss",
     "receive_zoh",
     "arrival_table",
+    "zoh_deliver",
     "burst_lengths",
 ]
 
@@ -58,49 +64,6 @@ logger = logging.getLogger(__name__)
 
 JITTER_MODELS: tuple[str, ...] = ("uniform", "normal", "pareto")
 LOSS_MODELS: tuple[str, ...] = ("none", "bernoulli", "gilbert_elliott")
-
-
-def _real(cls: str, name: str, value: object, low: float, high: float, *,
-          low_open: bool = False, high_open: bool = False) -> float:
-    """Check ``value`` is a finite real in the interval and return it as float."""
-    lo_b, hi_b = ("(" if low_open else "["), (")" if high_open else "]")
-    interval = f"{lo_b}{low:g}, {high:g}{hi_b}"
-    ok_type = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
-    v = float(value) if ok_type else math.nan
-    ok = (ok_type and math.isfinite(v)
-          and (v > low if low_open else v >= low) and (v < high if high_open else v <= high))
-    if not ok:
-        raise ConfigError(f"{cls}.{name} must be a real number in {interval}; got {value!r}.")
-    return v
-
-
-def ge_parameters(loss_rate: float, burst_mean: float) -> tuple[float, float]:
-    """Gilbert–Elliott transition probabilities (p, r) for a loss rate and mean burst length.
-
-    r = P(bad → good) = 1 / burst_mean (mean bad sojourn 1 / r),
-    p = P(good → bad) = loss_rate · r / (1 − loss_rate) (stationary loss p / (p + r)).
-    Exact packet statistics when the bad state loses everything and the good state nothing.
-    """
-    rate = _real("ge_parameters", "loss_rate", loss_rate, 0.0, 1.0, high_open=True)
-    burst = _real("ge_parameters", "burst_mean", burst_mean, 1.0, math.inf, high_open=True)
-    r = 1.0 / burst
-    p = rate * r / (1.0 - rate)
-    if p > 1.0:
-        raise ConfigError(
-            f"loss_rate={rate:g} with burst_mean={burst:g} needs P(good→bad) = {p:.3g} > 1: "
-            f"with bursts of mean {burst:g} the loss rate can be at most "
-            f"{burst / (burst + 1.0):.4g}. Lower loss_rate or raise burst_mean."
-        )
-    return p, r
-
-
-def netem_gemodel(p: float, r: float, loss_good: float = 0.0, loss_bad: float = 1.0) -> str:
-    """The Linux netem option for the same chain: ``loss gemodel p% r% (1-h)% (1-k)%``.
-
-    netem's 1−h is the loss probability in the bad state, 1−k the one in the good state.
-    """
-    return (f"loss gemodel {100.0 * p:.6g}% {100.0 * r:.6g}% "
-            f"{100.0 * loss_bad:.6g}% {100.0 * loss_good:.6g}%")
 
 
 @dataclass(frozen=True)
@@ -143,7 +106,7 @@ class ChannelConfig:
             ("duplicate", 0.0, 1.0, False, False),
             ("pareto_shape", 1.0, math.inf, True, True),
         ):
-            value = _real(c, name, getattr(self, name), low, high,
+            value = check_real(c, name, getattr(self, name), low, high,
                           low_open=low_open, high_open=high_open)
             object.__setattr__(self, name, value)
         for name, allowed in (("jitter", JITTER_MODELS), ("loss", LOSS_MODELS)):
@@ -165,7 +128,10 @@ class ChannelConfig:
                     f"{c}.loss_rate must be in [0, 1) for loss='gilbert_elliott' (the chain must "
                     f"leave the bad state); got {self.loss_rate!r}."
                 )
-            ge_parameters(self.loss_rate, self.burst_mean)
+            try:
+                ge_parameters(self.loss_rate, self.burst_mean)
+            except ConfigError as err:
+                raise ConfigError(f"{c}.loss_rate / {c}.burst_mean: {err}") from None
 
     @property
     def ge_pr(self) -> tuple[float, float]:
@@ -181,65 +147,6 @@ class ChannelConfig:
             return self.loss_rate
         # stationary: (1 − π_b)·loss_good + π_b·loss_bad, π_b = p / (p + r) = loss_rate
         return (1.0 - self.loss_rate) * self.loss_good + self.loss_rate * self.loss_bad
-
-
-def bernoulli_loss(n: int, rate: float, rng: np.random.Generator) -> np.ndarray:
-    """Independent losses: bool (n,), True = lost, each with probability ``rate``."""
-    rate = _real("bernoulli_loss", "rate", rate, 0.0, 1.0)
-    return rng.random(_count(n)) < rate
-
-
-def _count(n: object) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ConfigError(f"n (number of packets) must be a non-negative integer; got {n!r}.")
-    return int(n)
-
-
-def _ge_bad_states(n: int, p: float, r: float, rng: np.random.Generator) -> np.ndarray:
-    """Bad-state indicator of the Gilbert–Elliott chain for n packets, started stationary.
-
-    Vectorised by drawing whole sojourns: a good run lasts Geometric(p) packets, a bad run
-    Geometric(r) (P(L = l) = (1 − q)^(l−1) q, l ≥ 1), alternating.
-    """
-    if n == 0 or p == 0.0:
-        return np.zeros(n, dtype=np.bool_)  # never leaves (or never enters) the bad state
-    if r == 0.0:
-        return np.ones(n, dtype=np.bool_)  # absorbing bad state: stationary share 1
-    start_bad = bool(rng.random() < p / (p + r))
-    mean_cycle = 1.0 / p + 1.0 / r
-    runs: list[np.ndarray] = []
-    total = 0
-    while total < n:
-        m = int((n - total) / mean_cycle) + 16
-        good = rng.geometric(p, m)
-        bad = rng.geometric(r, m)
-        pair = np.empty(2 * m, dtype=np.int64)
-        pair[0::2], pair[1::2] = (bad, good) if start_bad else (good, bad)
-        runs.append(pair)
-        total += int(pair.sum())
-    lengths = np.concatenate(runs)
-    states = np.zeros(lengths.size, dtype=np.bool_)
-    states[0 if start_bad else 1::2] = True
-    return np.repeat(states, lengths)[:n]
-
-
-def gilbert_elliott_loss(n: int, p: float, r: float, loss_good: float, loss_bad: float,
-                         rng: np.random.Generator) -> np.ndarray:
-    """Gilbert–Elliott losses: bool (n,), True = lost.
-
-    p = P(good → bad), r = P(bad → good) per packet; a packet in the good (bad) state is lost
-    with probability ``loss_good`` (``loss_bad``). The chain starts in its stationary
-    distribution, so the statistics hold from the first packet.
-    """
-    f = "gilbert_elliott_loss"
-    p = _real(f, "p", p, 0.0, 1.0)
-    r = _real(f, "r", r, 0.0, 1.0)
-    loss_good = _real(f, "loss_good", loss_good, 0.0, 1.0)
-    loss_bad = _real(f, "loss_bad", loss_bad, 0.0, 1.0)
-    n = _count(n)
-    bad = _ge_bad_states(n, p, r, rng)
-    u = rng.random(n)
-    return u < np.where(bad, loss_bad, loss_good)
 
 
 class Channel:
@@ -261,7 +168,7 @@ class Channel:
 
     def loss_mask(self, n: int) -> np.ndarray:
         """bool (n,): True where the packet sent at tick i is lost."""
-        n = _count(n)
+        n = check_count(n)
         cfg = self.config
         rng = self._streams()[0]
         if cfg.loss == "bernoulli":
@@ -273,7 +180,7 @@ class Channel:
 
     def jitter_ms_samples(self, n: int) -> np.ndarray:
         """float64 (n,): the extra delay (ms, ≥ 0) of each packet; mean ``jitter_ms``."""
-        n = _count(n)
+        n = check_count(n)
         cfg = self.config
         if cfg.jitter_ms == 0.0:
             return np.zeros(n)
@@ -293,8 +200,8 @@ class Channel:
         arrival[i] = i + round((delay_ms + jitter_i) / dt_ms), rounding half up; it may lie
         beyond n − 1 (a packet still in flight at the end).
         """
-        n = _count(n)
-        dt_ms = 1e3 * _real("Channel.schedule", "dt_s", dt_s, 0.0, math.inf,
+        n = check_count(n)
+        dt_ms = 1e3 * check_real("Channel.schedule", "dt_s", dt_s, 0.0, math.inf,
                             low_open=True, high_open=True)
         lost = self.loss_mask(n)
         total_ms = self.config.delay_ms + self.jitter_ms_samples(n)
@@ -309,108 +216,7 @@ class Channel:
         A duplicate never changes what :func:`receive_zoh` holds (it is stale on arrival);
         it costs bandwidth and exercises a receiver's duplicate handling.
         """
-        n = _count(n)
+        n = check_count(n)
         if self.config.duplicate == 0.0:
             return np.zeros(n, dtype=np.bool_)
         return self._streams()[2].random(n) < self.config.duplicate
-
-
-def _check_schedule(n: int, sent: np.ndarray | None, arrival: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    arr = np.asarray(arrival)
-    if arr.shape != (n,) or not np.issubdtype(arr.dtype, np.integer):
-        raise DataError(
-            f"arrival must be an integer array of shape ({n},) (one tick per sent sample, −1 = "
-            f"lost); got dtype {arr.dtype} and shape {arr.shape}."
-        )
-    arr = arr.astype(np.int64, copy=False)
-    if sent is None:
-        mask = np.ones(n, dtype=np.bool_)
-    else:
-        mask = np.asarray(sent)
-        if mask.shape != (n,) or mask.dtype != np.bool_:
-            raise DataError(
-                f"sent must be a bool array of shape ({n},); got dtype {mask.dtype} and "
-                f"shape {mask.shape}."
-            )
-    index = np.arange(n, dtype=np.int64)
-    bad = (arr != -1) & (arr < index)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise DataError(
-            f"arrival[{i}] = {int(arr[i])} is before its send tick {i}: arrivals must be −1 "
-            "(lost) or ≥ the send index (use Channel.schedule)."
-        )
-    return mask, arr
-
-
-def receive_zoh(values: np.ndarray, sent: np.ndarray | None,
-                arrival: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """What the receiver holds at each tick, with zero-order hold.
-
-    values: (n, d) (or (n,)) the sender's sample at each tick; sent: bool (n,) whether tick
-    i's sample was put on the wire (None = every tick); arrival: int (n,) from
-    :meth:`Channel.schedule`.
-
-    At tick t the receiver holds the sample with the largest send index among those sent
-    and arrived by t (0 ≤ arrival ≤ t). A packet older than one already applied is stale and
-    ignored, which is how reordering by jitter is handled. Before the first arrival the
-    receiver holds ``values[0]`` (as if initialised with the sender's first state).
-
-    Returns ``(held, fresh, age)``: held like ``values``; fresh bool (n,) True where a newer
-    sample was applied at t; age int64 (n,) = t − send index of the held sample (ticks),
-    which is t before the first arrival.
-    """
-    vals = np.asarray(values)
-    if vals.ndim not in (1, 2):
-        raise DataError(f"values must have shape (n, d) or (n,); got {vals.shape}.")
-    n = vals.shape[0]
-    mask, arr = _check_schedule(n, sent, arrival)
-    index = np.arange(n, dtype=np.int64)
-    ok = mask & (arr >= 0) & (arr < n)
-    # newest[t] = largest send index arriving exactly at tick t (−1 if none)
-    newest = np.full(n, -1, dtype=np.int64)
-    np.maximum.at(newest, arr[ok], index[ok])
-    # applied[t] = max over ticks ≤ t: newest sample arrived by t
-    applied = np.maximum.accumulate(newest) if n else newest
-    fresh = np.empty(n, dtype=np.bool_)
-    if n:
-        fresh[0] = applied[0] >= 0
-        fresh[1:] = applied[1:] > applied[:-1]
-    held_index = np.maximum(applied, 0)
-    held = vals[held_index]
-    age = index - held_index
-    return held, fresh, age
-
-
-def arrival_table(arrival: np.ndarray, n_ticks: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Arrivals grouped by tick, for tick-by-tick receivers (a jitted loop, a UDP runtime).
-
-    Returns ``(starts, packets)``: the send indices arriving at tick t are
-    ``packets[starts[t]:starts[t + 1]]`` in increasing order; ``starts`` has n_ticks + 1
-    entries (n_ticks defaults to len(arrival)); lost packets and arrivals at or beyond
-    n_ticks are left out.
-    """
-    arr = np.asarray(arrival)
-    if arr.ndim != 1 or not np.issubdtype(arr.dtype, np.integer):
-        raise DataError(f"arrival must be a 1-D integer array; got dtype {arr.dtype}, shape {arr.shape}.")
-    arr = arr.astype(np.int64, copy=False)
-    ticks = arr.size if n_ticks is None else _count(n_ticks)
-    keep = np.flatnonzero((arr >= 0) & (arr < ticks))
-    # stable sort by arrival tick keeps send order within a tick
-    packets = keep[np.argsort(arr[keep], kind="stable")].astype(np.int64)
-    counts = np.bincount(arr[keep], minlength=ticks)
-    starts = np.zeros(ticks + 1, dtype=np.int64)
-    np.cumsum(counts, out=starts[1:])
-    return starts, packets
-
-
-def burst_lengths(lost: np.ndarray) -> np.ndarray:
-    """Lengths (int64) of the runs of consecutive True values in a bool array, in order."""
-    mask = np.asarray(lost)
-    if mask.ndim != 1 or mask.dtype != np.bool_:
-        raise DataError(f"lost must be a 1-D bool array; got dtype {mask.dtype}, shape {mask.shape}.")
-    padded = np.concatenate(([0], mask.view(np.int8), [0]))
-    edges = np.diff(padded)
-    starts = np.flatnonzero(edges == 1)
-    ends = np.flatnonzero(edges == -1)
-    return (ends - starts).astype(np.int64)
