@@ -1,0 +1,275 @@
+"""The streaming predictor: one side's receiver that conceals missing remote samples.
+
+A :class:`StreamingPredictor` belongs to one side (``spec.side``) and keeps ring buffers of
+both sides' rows: its own (always known locally) and the remote side's (received, or
+concealed). Rows are numbered by the sender's sequence number t. Per row:
+
+1. ``push_own(sample)``: the local side's sample of row t;
+2. ``receive(seq, sample)``: any remote packets that came in (on time: seq = t; late:
+   seq < t; early: seq > t); ``push_remote(sample)`` is ``receive(t, sample)``;
+3. ``commit()``: the remote value the receiver uses for row t — the real sample if it has
+   arrived, else the prediction (concealment) — and advance to row t + 1.
+
+``step(own, remote_or_None)`` does all three for the common case.
+
+The windows mirror :class:`lefo.windows.WindowSpec` exactly: predicting remote row t, the
+human side (leader) sees its own rows t−w+1 … t (its own next move) and the robot's rows
+t−w … t−1; the robot side sees both sides' rows t−w … t−1. Over a burst the predictor keeps
+predicting on its own outputs (they fill the remote window). When a late real sample of
+row s arrives it replaces the prediction in the window and the predictions of rows
+s+1 … t−1 are recomputed from it before the next prediction (resynchronisation; at most
+``max_lag`` extra forward passes, so every tick's work stays bounded).
+
+Warm-up: rows t < w have no full window; a missing one holds the newest remote value
+(zeros before any arrived).
+
+Engines: the lean numba kernel (:class:`~lefo.realtime.lean.LeanModel`, no PyTorch, no
+allocation per tick) via :meth:`from_checkpoint` / :meth:`from_lean`; or any
+:class:`~lefo.predictors.base.Predictor` (hold, extrapolation, Kalman, VAR, the PyTorch
+LeFo network) via :meth:`from_predictor` — the same buffers and the same rules, so every
+concealment comparison runs one code path.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, DataError
+from ..features import N_FEATURES
+from ..windows import WindowSpec
+from .lean import LeanModel, predict_ring
+
+__all__ = ["StreamingPredictor", "ACCEPTED", "LATE", "EARLY", "DUPLICATE", "STALE", "TOO_EARLY", "MISSING"]
+
+log = logging.getLogger(__name__)
+
+#: ``receive`` results: on time; late but inside the window (resynchronises); ahead of the
+#: current row (kept for its row); a second copy of a row already real; too old to matter
+#: (older than ``max_lag`` rows); too far ahead (more than ``max_early`` rows); and
+#: ``push_remote(None)``'s answer: nothing came.
+ACCEPTED, LATE, EARLY, DUPLICATE, STALE, TOO_EARLY, MISSING = range(7)
+
+
+class _LeanEngine:
+    """Predictions from the numba kernel (no PyTorch, no allocation)."""
+
+    def __init__(self, model: LeanModel, ring: int) -> None:
+        self.model = model
+        sp = WindowSpec(model.side, model.window, model.leader_sees_next)
+        self.cfg = np.array([model.window, ring, int(model.side == "human"), int(sp.sees_own_next),
+                             int(model.residual)], dtype=np.int64)
+        self.xbuf, self.work, self.idx = model.scratch()
+
+    def predict(self, own: np.ndarray, rem: np.ndarray, row: int, out: np.ndarray) -> None:
+        m = self.model
+        predict_ring(own, rem, row, self.cfg, m.norm, m.params, m.dims, m.offsets, self.xbuf, self.work, self.idx, out)
+
+
+class _PredictorEngine:
+    """Predictions from any :class:`Predictor` through ``predict_batch`` on (1, w, 9) windows."""
+
+    def __init__(self, predictor: Any, ring: int) -> None:
+        spec = predictor.spec
+        self.predictor = predictor
+        w = spec.window
+        self.ring = ring
+        shift = int(spec.sees_own_next)
+        self.h_off = np.arange(-w + shift, shift)  # human rows relative to the predicted row
+        self.r_off = np.arange(-w, 0)
+        self.own_is_human = spec.side == "human"
+
+    def predict(self, own: np.ndarray, rem: np.ndarray, row: int, out: np.ndarray) -> None:
+        h_src, r_src = (own, rem) if self.own_is_human else (rem, own)
+        hw = h_src[(row + self.h_off) % self.ring][None]  # (1, w, 9)
+        rw = r_src[(row + self.r_off) % self.ring][None]
+        out[:] = self.predictor.predict_batch(hw, rw)[0]
+
+
+class StreamingPredictor:
+    """One side's concealing receiver (see the module docstring for the per-row protocol).
+
+    Args:
+        spec: the side and window (from the model).
+        make_engine: internal, ``make_engine(ring) -> engine``; use the ``from_*`` constructors.
+        name: the method's short name (``lefo``, ``hold`` …).
+        max_lag: rows a late sample may trail the current row and still be used (≥ 1).
+        max_early: rows an early sample may lead the current row and be kept (≥ 0).
+    """
+
+    def __init__(self, spec: WindowSpec, make_engine: Any, name: str, max_lag: int = 32, max_early: int = 32) -> None:
+        for label, value, low in (("max_lag", max_lag, 1), ("max_early", max_early, 0)):
+            if not isinstance(value, (int, np.integer)) or value < low:
+                raise ConfigError(f"{label} must be an integer >= {low}; got {value!r}")
+        self.spec = spec
+        self.name = name
+        self.max_lag = int(max_lag)
+        self.max_early = int(max_early)
+        self.ring = spec.window + self.max_lag + self.max_early + 2
+        self._engine = make_engine(self.ring)
+        self._own = np.zeros((self.ring, N_FEATURES))
+        self._rem = np.zeros((self.ring, N_FEATURES))
+        self._real = np.zeros(self.ring, dtype=bool)  # slot holds a received sample …
+        self._row_of = np.full(self.ring, -1, dtype=np.int64)  # … of this row
+        self._used = np.zeros(N_FEATURES)
+        self._pred = np.zeros(N_FEATURES)
+        self._used_view = self._used.view()
+        self._used_view.flags.writeable = False
+        self._pred_view = self._pred.view()
+        self._pred_view.flags.writeable = False
+        self.reset()
+
+    # --- constructors ------------------------------------------------------------------
+    @classmethod
+    def from_lean(cls, model: LeanModel, **kwargs: Any) -> "StreamingPredictor":
+        """The lean numba engine of an exported network."""
+        spec = WindowSpec(model.side, model.window, model.leader_sees_next)
+        name = kwargs.pop("name", model.method)
+        return cls(spec, lambda ring: _LeanEngine(model, ring), name, **kwargs)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike, **kwargs: Any) -> "StreamingPredictor":
+        """The lean LeFo predictor of a checkpoint folder (or a ``lean.safetensors`` export)."""
+        return cls.from_lean(LeanModel.from_checkpoint(path), **kwargs)
+
+    @classmethod
+    def from_predictor(cls, predictor: Any, **kwargs: Any) -> "StreamingPredictor":
+        """Any fitted :class:`~lefo.predictors.base.Predictor` (baselines, PyTorch LeFo)."""
+        name = kwargs.pop("name", getattr(predictor, "name", "predictor"))
+        return cls(predictor.spec, lambda ring: _PredictorEngine(predictor, ring), name, **kwargs)
+
+    # --- state -------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget everything; the next row is 0."""
+        self._own.fill(0.0)
+        self._rem.fill(0.0)
+        self._real.fill(False)
+        self._row_of.fill(-1)
+        self._t = 0
+        self._own_row = -1
+        self._dirty = -1  # first row whose stored prediction is stale (−1: none)
+        self.n_concealed = 0
+        self.n_resynced = 0
+
+    @property
+    def side(self) -> str:
+        return self.spec.side
+
+    @property
+    def row(self) -> int:
+        """The row the next :meth:`commit` produces."""
+        return self._t
+
+    @property
+    def ready(self) -> bool:
+        """Whether the current row has a full window behind it (else concealment holds)."""
+        return self._t >= self.spec.window
+
+    def has_real(self, row: int) -> bool:
+        s = row % self.ring
+        return bool(self._real[s] and self._row_of[s] == row)
+
+    # --- per row -----------------------------------------------------------------------
+    def push_own(self, sample: np.ndarray) -> None:
+        """The local side's sample of the current row (always known)."""
+        s = self._t % self.ring
+        self._own[s] = sample
+        self._own_row = self._t
+
+    def receive(self, seq: int, sample: np.ndarray) -> int:
+        """A remote sample of row ``seq`` arrived; returns ACCEPTED, LATE, EARLY, DUPLICATE, STALE or TOO_EARLY."""
+        t = self._t
+        if seq < t - self.max_lag:
+            return STALE
+        if seq > t + self.max_early:
+            return TOO_EARLY
+        s = seq % self.ring
+        if self._real[s] and self._row_of[s] == seq:
+            return DUPLICATE
+        self._rem[s] = sample
+        self._real[s] = True
+        self._row_of[s] = seq
+        if seq < t:
+            if self._dirty < 0 or seq + 1 < self._dirty:
+                self._dirty = seq + 1
+            self.n_resynced += 1
+            return LATE
+        return ACCEPTED if seq == t else EARLY
+
+    def push_remote(self, sample: np.ndarray | None) -> int:
+        """The remote sample of the current row, or ``None`` when it is missing."""
+        if sample is None:
+            return MISSING
+        return self.receive(self._t, sample)
+
+    def predict_next(self) -> np.ndarray:
+        """(9,) read-only view: the prediction of the current remote row from the windows
+        (after resynchronising on late samples). Valid until the next call."""
+        self._resync()
+        self._predict(self._t, self._pred)
+        return self._pred_view
+
+    def commit(self) -> np.ndarray:
+        """(9,) read-only view: the remote value used for the current row; advances a row."""
+        t = self._t
+        s = t % self.ring
+        if not (self._real[s] and self._row_of[s] == t):
+            self._resync()
+            self._predict(t, self._pred)
+            self._rem[s] = self._pred
+            self._real[s] = False
+            self._row_of[s] = t
+            self.n_concealed += 1
+        self._used[:] = self._rem[s]
+        self._t = t + 1
+        return self._used_view
+
+    def step(self, own: np.ndarray, remote: np.ndarray | None = None) -> np.ndarray:
+        """push_own(own); push_remote(remote); commit(): the value used for this row."""
+        self.push_own(own)
+        if remote is not None:
+            self.receive(self._t, remote)
+        return self.commit()
+
+    def run(self, own: np.ndarray, remote: np.ndarray, arrived: np.ndarray) -> np.ndarray:
+        """(n, 9) the values used over a whole stream, a remote row arriving on time where
+        ``arrived`` is True and missing otherwise (a convenience loop over :meth:`step`)."""
+        own = np.asarray(own, dtype=np.float64)
+        remote = np.asarray(remote, dtype=np.float64)
+        arrived = np.asarray(arrived, dtype=bool)
+        if own.shape != remote.shape or own.ndim != 2 or own.shape[1] != N_FEATURES or arrived.shape != own.shape[:1]:
+            raise DataError(f"own and remote must be (n, {N_FEATURES}) and arrived (n,); got "
+                            f"{own.shape}, {remote.shape}, {arrived.shape}")
+        out = np.empty_like(own)
+        for i in range(own.shape[0]):
+            out[i] = self.step(own[i], remote[i] if arrived[i] else None)
+        return out
+
+    # --- internals ---------------------------------------------------------------------
+    def _predict(self, row: int, out: np.ndarray) -> None:
+        if row < self.spec.window:  # warm-up: hold the newest remote value
+            out[:] = self._rem[(row - 1) % self.ring] if row > 0 else 0.0
+            return
+        if self.spec.sees_own_next and self._own_row < row:
+            raise ConfigError(
+                f"the {self.side} side sees its own sample of row {row} when predicting it: "
+                f"call push_own(sample) for row {row} first"
+            )
+        self._engine.predict(self._own, self._rem, row, out)
+
+    def _resync(self) -> None:
+        """Recompute the predictions of rows after a late real sample (Sec. 'resynchronise')."""
+        first = self._dirty
+        if first < 0:
+            return
+        t = self._t
+        first = max(first, t - self.max_lag)
+        for j in range(first, t):
+            s = j % self.ring
+            if not self._real[s] and self._row_of[s] == j:
+                self._predict(j, self._pred)
+                self._rem[s] = self._pred
+        self._dirty = -1
