@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -156,10 +157,10 @@ def test_schedule_marks_losses_and_is_reproducible():
     np.testing.assert_array_equal(Channel(config).duplicates(20_000), Channel(config).duplicates(20_000))
     np.testing.assert_array_equal(a1 < 0, Channel(config).loss_mask(20_000))
     assert set(np.unique(a1[a1 < 0])) == {-1}
-    other = Channel(ChannelConfig(**{**config.__dict__, "seed": 43})).schedule(20_000)
+    other = Channel(dataclasses.replace(config, seed=43)).schedule(20_000)
     assert not np.array_equal(a1, other)
     # separate streams: changing the jitter leaves the loss pattern as it was
-    calmer = Channel(ChannelConfig(**{**config.__dict__, "jitter_ms": 0.2})).schedule(20_000)
+    calmer = Channel(dataclasses.replace(config, jitter_ms=0.2)).schedule(20_000)
     np.testing.assert_array_equal(calmer < 0, a1 < 0)
     dup = Channel(config).duplicates(N_STAT)
     assert abs(dup.mean() - 0.05) < Z * math.sqrt(0.05 * 0.95 / N_STAT)

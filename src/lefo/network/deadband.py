@@ -174,7 +174,7 @@ class DeadbandEncoder:
     :meth:`reset` is always sent. Steps with a C-contiguous float64 array of length ``dim``
     allocate no arrays (about 0.7 µs a step from Python); other inputs (lists, float32)
     are copied into an internal buffer. Non-finite samples are not checked here (a NaN
-    is never sent); inside a jitted loop call :func:`deadband_step` directly.
+    after the first sample is never sent); inside a jitted loop call :func:`deadband_step` directly.
     """
 
     def __init__(self, config: DeadbandConfig, dim: int = 3) -> None:
