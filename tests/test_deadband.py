@@ -45,7 +45,7 @@ def random_walk(seed: int, n: int, d: int, scale: float, offset: float) -> np.nd
     return offset + np.cumsum(rng.normal(0.0, scale, size=(n, d)), axis=0)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True, database=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
     n=st.integers(1, 150),
