@@ -201,8 +201,9 @@ class Channel:
         beyond n − 1 (a packet still in flight at the end).
         """
         n = check_count(n)
-        dt_ms = 1e3 * check_real("Channel.schedule", "dt_s", dt_s, 0.0, math.inf,
-                            low_open=True, high_open=True)
+        dt_s = check_real("Channel.schedule", "dt_s", dt_s, 0.0, math.inf,
+                          low_open=True, high_open=True)
+        dt_ms = 1e3 * dt_s
         lost = self.loss_mask(n)
         total_ms = self.config.delay_ms + self.jitter_ms_samples(n)
         arrival = np.arange(n, dtype=np.int64) + np.floor(total_ms / dt_ms + 0.5).astype(np.int64)
