@@ -31,7 +31,7 @@ from .arrays import read_npy_trace, write_npy_trace
 from .tabular import read_csv_trace, read_parquet_trace, write_csv_trace, write_parquet_trace
 
 __all__ = [
-    "read_trace", "write_trace", "read_archive", "iter_archive", "list_archive",
+    "ARCHIVE_FIXTURE", "read_trace", "write_trace", "read_archive", "iter_archive", "list_archive",
     "read_archive_pair", "write_archive_recording", "ArchiveRecording", "ARCHIVE_TASKS",
     "dataset_name", "archive_task_name", "SUPPORTED",
 ]
@@ -41,6 +41,9 @@ SUPPORTED = (".csv, .parquet (.pq), .npy (a folder with human.npy and robot.npy,
              "STEM_human.npy / STEM_robot.npy), an archive *Client.csv / *Server.csv pair")
 
 _PARQUET = (".parquet", ".pq")
+
+#: The small archive-layout fixture shipped with lefo (``Dataset/NoViscocity/…``); see its README.
+ARCHIVE_FIXTURE = Path(__file__).resolve().parent.parent / "data" / "archive_fixture"
 
 
 def _is_archive_name(path: Path) -> bool:
