@@ -329,3 +329,22 @@ def test_trace_too_short_for_its_use(tmp_path):
     trace = read_trace(path)
     with pytest.raises(DataError, match=r"'bad' has 5 samples; a window of 10 needs at least 11"):
         trace.require_length(11, "a window of 10")
+
+
+def test_npy_without_rows(tmp_path):
+    np.save(tmp_path / "human.npy", np.zeros((0, 9)))
+    np.save(tmp_path / "robot.npy", np.zeros((0, 9)))
+    raises(tmp_path, "human.npy", "no rows")
+
+
+def test_true_false_column(tmp_path):
+    lines = csv_lines(tmp_path, n=3)
+    lines = [lines[0]] + [set_cell(l, 9, "True") for l in lines[1:]]
+    path = write_lines(tmp_path / "b.csv", lines)
+    raises(path, "b.csv", "'human_force_z'", r"row 0 \(line 2\)", "true/false")
+
+
+def test_archive_empty_server(tmp_path):
+    client, server = archive_pair(tmp_path)
+    server.write_text("")
+    raises(client, "recServer.csv", "empty")

@@ -178,3 +178,20 @@ def test_written_files_get_umask_permissions_like_open(tmp_path):
     with open(tmp_path / "plain", "w"):
         pass
     assert path.stat().st_mode & 0o777 == (tmp_path / "plain").stat().st_mode & 0o777
+
+
+def test_excel_style_csv_with_bom_and_crlf(tmp_path):
+    trace = make_trace(n=10)
+    frame = pd.DataFrame(np.column_stack([trace.time, trace.human, trace.robot]), columns=columns())
+    path = tmp_path / "excel.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + frame.to_csv(index=False, lineterminator="\r\n").encode())
+    got = read_trace(path)
+    assert np.array_equal(got.time, trace.time) and np.array_equal(got.robot, trace.robot)
+
+
+def test_folder_with_unrelated_npy_and_an_archive_pair_reads_the_pair(tmp_path):
+    from lefo.io import write_archive_recording
+
+    write_archive_recording(make_trace(n=20), tmp_path, "r")
+    np.save(tmp_path / "notes.npy", np.zeros(3))
+    assert read_trace(tmp_path).name == "r"

@@ -64,7 +64,8 @@ def read_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
     path = Path(path)
     if path.is_dir():
         clients = sorted(path.glob(f"*{CLIENT_SUFFIX}"))
-        npy = any(path.glob("*.npy"))
+        npy = any((path / f"{side}.npy").is_file() or any(path.glob(f"*_{side}.npy"))
+                  for side in ("human", "robot"))
         if npy:
             return read_npy_trace(path, sample_rate_hz=sample_rate_hz)
         if len(clients) == 1:

@@ -41,7 +41,10 @@ def numeric_matrix(frame: pd.DataFrame, where: str | os.PathLike, first_data_lin
     out = np.empty((len(frame), frame.shape[1]), dtype=np.float64)
     for j in range(frame.shape[1]):
         col = frame.iloc[:, j]
-        if pd.api.types.is_bool_dtype(col.dtype) or not pd.api.types.is_numeric_dtype(col.dtype):
+        if pd.api.types.is_bool_dtype(col.dtype) and len(col):
+            raise DataError(f"{where}: column {labels[j]}, {at_row(0, first_data_line)}: found "
+                            f"{col.iloc[0]!r}; expected a number, not a true/false column")
+        if not pd.api.types.is_numeric_dtype(col.dtype):
             coerced = pd.to_numeric(col, errors="coerce")
             bad = coerced.isna().to_numpy() & col.notna().to_numpy()
             if bad.any():
@@ -56,13 +59,16 @@ def numeric_matrix(frame: pd.DataFrame, where: str | os.PathLike, first_data_lin
 
 
 def check_finite(values: np.ndarray, labels: Sequence[str], where: str | os.PathLike,
-                 first_data_line: int | None) -> None:
-    """Raise at the first NaN, empty or infinite cell of a (n, k) array; ``labels`` name its columns."""
+                 first_data_line: int | None, nan_text: str = "an empty cell or NaN") -> None:
+    """Raise at the first NaN, empty or infinite cell of a (n, k) array; ``labels`` name its columns.
+
+    ``nan_text`` describes a NaN in the message (in a table it may have been an empty cell).
+    """
     bad = ~np.isfinite(values)
     if bad.any():
         row, col = (int(i) for i in np.argwhere(bad)[0])
         value = values[row, col]
-        found = "an empty cell or NaN" if np.isnan(value) else repr(float(value))
+        found = nan_text if np.isnan(value) else repr(float(value))
         raise DataError(
             f"{where}: column {labels[col]}, {at_row(row, first_data_line)}: found {found}; "
             "expected a finite number (drop or interpolate the sample)"
@@ -74,6 +80,11 @@ def check_increasing(time: np.ndarray, label: str, where: str | os.PathLike,
     """Raise at the first timestamp that does not exceed the one before it."""
     if time.shape[0] < 2:
         return
+
+    def fmt(v: float) -> str:
+        v = float(v)
+        return str(int(v)) if unit == "µs" and v.is_integer() else repr(v)
+
     step = np.diff(time)
     bad = step <= 0
     if bad.any():
@@ -81,6 +92,6 @@ def check_increasing(time: np.ndarray, label: str, where: str | os.PathLike,
         kind = "a duplicate of" if step[row - 1] == 0 else "earlier than"
         raise DataError(
             f"{where}: column {label}, {at_row(row, first_data_line)}: timestamp "
-            f"{time[row]!r} {unit} is {kind} the previous one ({time[row - 1]!r} {unit}); "
+            f"{fmt(time[row])} {unit} is {kind} the previous one ({fmt(time[row - 1])} {unit}); "
             "expected strictly increasing timestamps (remove duplicate or out-of-order rows)"
         )

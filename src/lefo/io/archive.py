@@ -99,7 +99,7 @@ def read_archive_side(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, 
         raise DataError(f"{path}: the file is empty; expected a header row (Timestamp, position, "
                         "velocity, force, PacketRate) and data rows")
     try:
-        frame = pd.read_csv(path, header=0, encoding="utf-8", skip_blank_lines=False)
+        frame = pd.read_csv(path, header=0, encoding="utf-8-sig", skip_blank_lines=False)
     except pd.errors.EmptyDataError:
         raise DataError(f"{path}: the file is empty; expected a header row and data rows") from None
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:

@@ -130,7 +130,7 @@ def read_npy_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0) -
         if arr.shape[0] == 0:
             raise DataError(f"{file}: has no rows; expected at least one sample")
         arr = arr.astype(np.float64, copy=False)
-        check_finite(arr, quoted(FEATURES), file, None)
+        check_finite(arr, quoted(FEATURES), file, None, nan_text="NaN")
         sides[side] = arr
     n_h, n_r = sides["human"].shape[0], sides["robot"].shape[0]
     if n_h != n_r:
@@ -145,7 +145,7 @@ def read_npy_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0) -
             raise DataError(f"{files.time}: has shape {time.shape}; expected ({n_h},), "
                             "one time (s) per row of the sides")
         time = time.astype(np.float64, copy=False)
-        check_finite(time[:, None], [repr(TIME_COLUMN)], files.time, None)
+        check_finite(time[:, None], [repr(TIME_COLUMN)], files.time, None, nan_text="NaN")
         check_increasing(time, repr(TIME_COLUMN), files.time, None)
     else:
         time = np.arange(n_h, dtype=np.float64) / meta["sample_rate_hz"]

@@ -95,7 +95,7 @@ def read_csv_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0) -
     """Read a CSV in our layout (with or without the ``# lefo:`` metadata line)."""
     path = Path(path)
     _require_file(path)
-    with open(path, encoding="utf-8", newline="") as fh:
+    with open(path, encoding="utf-8-sig", newline="") as fh:
         first = fh.readline()
     meta = None
     skip = 0
@@ -103,7 +103,7 @@ def read_csv_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0) -
         meta = parse_metadata(first[len(CSV_META_PREFIX):].strip(), f"{path} line 1")
         skip = 1
     try:
-        frame = pd.read_csv(path, skiprows=skip, encoding="utf-8", skip_blank_lines=False)
+        frame = pd.read_csv(path, skiprows=skip, encoding="utf-8-sig", skip_blank_lines=False)
     except pd.errors.EmptyDataError:
         raise DataError(f"{path}: no header row after the metadata line; expected the columns "
                         f"{', '.join(columns()[:2])}, … and data rows") from None
