@@ -72,14 +72,14 @@ def _check_columns(arr: np.ndarray, name: str) -> None:
     if bad.any():
         row, col = np.argwhere(bad)[0]
         raise DataError(
-            f"{name}[{row}, {col}] is {arr[row, col]!r}; mutual information needs finite samples "
+            f"{name}[{row}, {col}] is {float(arr[row, col])!r}; mutual information needs finite samples "
             "(drop the rows with NaN/inf from both arrays first)"
         )
     std = arr.std(axis=0)
     if (std == 0).any():
         col = int(np.flatnonzero(std == 0)[0])
         raise DataError(
-            f"{name} column {col} is constant ({arr[0, col]!r} in all {arr.shape[0]} rows); "
+            f"{name} column {col} is constant ({float(arr[0, col])!r} in all {arr.shape[0]} rows); "
             "mutual information with a constant is zero and the KSG scaling is undefined "
             "(leave the column out)"
         )
