@@ -7,6 +7,9 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays as float_arrays
 
 from lefo.errors import DataError
 from lefo.features import columns
@@ -195,3 +198,10 @@ def test_folder_with_unrelated_npy_and_an_archive_pair_reads_the_pair(tmp_path):
     write_archive_recording(make_trace(n=20), tmp_path, "r")
     np.save(tmp_path / "notes.npy", np.zeros(3))
     assert read_trace(tmp_path).name == "r"
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(values=float_arrays(np.float64, (4, 18), elements=st.floats(allow_nan=False, allow_infinity=False)))
+def test_csv_round_trip_is_exact_for_any_finite_float(tmp_path, values):
+    trace = Trace(np.arange(4) / 1000.0, values[:, :9], values[:, 9:], name="any")
+    assert_same(read_trace(write_trace(trace, tmp_path / "any.csv")), trace)
