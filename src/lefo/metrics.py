@@ -1,0 +1,153 @@
+"""The field's accuracy metrics, per feature, named as in ``notes/data-and-metrics.md``.
+
+Every function takes ``pred`` and ``true`` of shape (n, d) (d = 9: position xyz in m,
+velocity xyz in m/s, force xyz in N; a 1-D array is one feature) and returns a (d,) array,
+one value per feature. Rows where either array has a NaN (e.g. the first rows of
+:meth:`~lefo.predictors.base.Predictor.predict_series`, which have no history) are dropped
+from both; infinities and an all-NaN result are errors.
+
+| function | name in the notes | definition, per feature, over the evaluated rows |
+| --- | --- | --- |
+| :func:`accuracy` | LeFo accuracy | mean of clamp(1 − abs(ŝ − s) / max abs(s), 0, 1) |
+| :func:`range_accuracy` | range accuracy | 1 − MAE / (max(s) − min(s)) |
+| :func:`nrmse_accuracy` | NRMSE accuracy | 1 − ‖ŝ − s‖₂ / ‖s‖₂ |
+| :func:`psnr_db` | PSNR | 10·log10(range² / MSE) dB |
+| :func:`rmse` | RMSE | sqrt(mean((ŝ − s)²)), physical units |
+| :func:`mae` | MAE | mean(abs(ŝ − s)), physical units |
+
+Accuracies are fractions (1.0 = 100 %). Only the LeFo accuracy is clamped per sample; the
+range and NRMSE accuracies can be negative when the error exceeds the scale.
+
+Degenerate scale (a feature whose normaliser is 0, e.g. force in free air where s is 0
+throughout): the ratio error / scale is 0/0 for an exact prediction and x/0 = +inf
+otherwise. We take that limit sample by sample: the score of a sample is 1 where ŝ = s
+exactly and 0 elsewhere, so the three accuracies become the fraction of exactly predicted
+samples (a value in [0, 1], never NaN). PSNR is +inf when MSE = 0 (perfect prediction,
+whatever the range) and −inf when the range is 0 but MSE > 0; no warning is raised.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import DataError
+
+__all__ = [
+    "METRICS", "LABELS", "accuracy", "range_accuracy", "nrmse_accuracy", "psnr_db", "rmse", "mae",
+    "evaluate_all", "valid_rows",
+]
+
+#: Metric names in report order (keys of :func:`evaluate_all`).
+METRICS: tuple[str, ...] = ("accuracy", "range_accuracy", "nrmse_accuracy", "psnr_db", "rmse", "mae")
+#: Display names, exactly as in data-and-metrics.md.
+LABELS: dict[str, str] = {
+    "accuracy": "LeFo accuracy",
+    "range_accuracy": "range accuracy",
+    "nrmse_accuracy": "NRMSE accuracy",
+    "psnr_db": "PSNR (dB)",
+    "rmse": "RMSE",
+    "mae": "MAE",
+}
+
+
+def valid_rows(pred: object, true: object) -> tuple[np.ndarray, np.ndarray]:
+    """(m, d) copies of ``pred`` and ``true`` without the rows where either has a NaN.
+
+    Raises:
+        DataError: shapes differ, an infinity appears, or no row is left.
+    """
+    p = np.asarray(pred, dtype=np.float64)
+    t = np.asarray(true, dtype=np.float64)
+    if p.ndim == 1:
+        p = p[:, None]
+    if t.ndim == 1:
+        t = t[:, None]
+    if p.shape != t.shape or p.ndim != 2:
+        raise DataError(
+            f"pred and true must have the same shape (n, d); got {np.shape(pred)} and {np.shape(true)}"
+        )
+    for name, a in (("pred", p), ("true", t)):
+        inf = np.isinf(a)
+        if inf.any():
+            row, col = np.argwhere(inf)[0]
+            raise DataError(f"{name}[{row}, {col}] is {float(a[row, col])!r}; metrics need finite values or NaN")
+    keep = ~(np.isnan(p).any(axis=1) | np.isnan(t).any(axis=1))
+    if not keep.any():
+        raise DataError(
+            f"no row of the {p.shape[0]} given has both a prediction and a true value (all rows hold a NaN); "
+            "the series is too short for the predictor's window, or the predictor produced NaN"
+        )
+    return p[keep], t[keep]
+
+
+def _ratio_score(err: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Per-sample 1 − err / scale, with the scale = 0 limit (1 where err = 0, else 0 … see module)."""
+    zero = scale == 0
+    safe = np.where(zero, 1.0, scale)
+    score = 1.0 - err / safe
+    return np.where(zero, (err == 0).astype(np.float64), score)
+
+
+def accuracy(pred: object, true: object) -> np.ndarray:
+    """The LeFo paper's accuracy per feature: mean over samples of clamp(1 − |ŝ − s| / max|s|, 0, 1).
+
+    max|s| is taken over the evaluated (non-NaN) rows of ``true``. Returns a (d,) array of
+    fractions in [0, 1]; a feature with max|s| = 0 scores the fraction of samples with ŝ = 0.
+    """
+    p, t = valid_rows(pred, true)
+    scale = np.abs(t).max(axis=0)  # (d,)
+    score = _ratio_score(np.abs(p - t), scale[None, :])  # (m, d)
+    return np.clip(score, 0.0, 1.0).mean(axis=0)
+
+
+def range_accuracy(pred: object, true: object) -> np.ndarray:
+    """Range accuracy per feature: 1 − MAE / (max(s) − min(s)); zero range as in the module note."""
+    p, t = valid_rows(pred, true)
+    err = np.abs(p - t)
+    scale = t.max(axis=0) - t.min(axis=0)
+    out = 1.0 - err.mean(axis=0) / np.where(scale == 0, 1.0, scale)
+    return np.where(scale == 0, (err == 0).mean(axis=0), out)
+
+
+def nrmse_accuracy(pred: object, true: object) -> np.ndarray:
+    """NRMSE accuracy per feature: 1 − ‖ŝ − s‖₂ / ‖s‖₂; ‖s‖₂ = 0 as in the module note."""
+    p, t = valid_rows(pred, true)
+    diff = p - t
+    num = np.sqrt((diff**2).sum(axis=0))
+    den = np.sqrt((t**2).sum(axis=0))
+    out = 1.0 - num / np.where(den == 0, 1.0, den)
+    return np.where(den == 0, (diff == 0).mean(axis=0), out)
+
+
+def psnr_db(pred: object, true: object) -> np.ndarray:
+    """PSNR per feature in dB: 10·log10((max(s) − min(s))² / MSE); +inf if MSE = 0, −inf if only the range is 0."""
+    p, t = valid_rows(pred, true)
+    mse = ((p - t) ** 2).mean(axis=0)
+    rng = t.max(axis=0) - t.min(axis=0)
+    ok = (mse > 0) & (rng > 0)
+    ratio = np.where(ok, rng**2 / np.where(mse > 0, mse, 1.0), 1.0)
+    out = 10.0 * np.log10(ratio)
+    out = np.where(mse == 0, np.inf, out)
+    return np.where((mse > 0) & (rng == 0), -np.inf, out)
+
+
+def rmse(pred: object, true: object) -> np.ndarray:
+    """Root-mean-square error per feature, in the feature's unit (m, m/s, N)."""
+    p, t = valid_rows(pred, true)
+    return np.sqrt(((p - t) ** 2).mean(axis=0))
+
+
+def mae(pred: object, true: object) -> np.ndarray:
+    """Mean absolute error per feature, in the feature's unit (m, m/s, N)."""
+    p, t = valid_rows(pred, true)
+    return np.abs(p - t).mean(axis=0)
+
+
+def evaluate_all(pred: object, true: object) -> dict[str, np.ndarray]:
+    """Every metric of :data:`METRICS`: name -> (d,) array, on the same rows."""
+    p, t = valid_rows(pred, true)
+    funcs = {
+        "accuracy": accuracy, "range_accuracy": range_accuracy, "nrmse_accuracy": nrmse_accuracy,
+        "psnr_db": psnr_db, "rmse": rmse, "mae": mae,
+    }
+    return {name: funcs[name](p, t) for name in METRICS}
