@@ -15,6 +15,7 @@ a folder holding one Client/Server pair    that archive recording
 :func:`write_trace` writes by suffix: ``.csv``, ``.parquet`` (or ``.pq``), or no suffix for an
 npy folder. Every write is atomic (temporary file in the same folder, then ``os.replace``).
 Whole archive trees: :func:`read_archive`, :func:`list_archive`, :func:`iter_archive`.
+Other modules write their own outputs atomically with :func:`atomic_file` / :func:`atomic_files`.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from ..errors import DataError
 from ..trace import Trace
+from ._atomic import atomic_file, atomic_files
 from .archive import CLIENT_SUFFIX, SERVER_SUFFIX, read_archive_pair, write_archive_recording
 from .archive_tree import (ARCHIVE_TASKS, ArchiveRecording, archive_task_name, dataset_name,
                            iter_archive, list_archive, read_archive)
@@ -33,7 +35,7 @@ from .tabular import read_csv_trace, read_parquet_trace, write_csv_trace, write_
 __all__ = [
     "ARCHIVE_FIXTURE", "read_trace", "write_trace", "read_archive", "iter_archive", "list_archive",
     "read_archive_pair", "write_archive_recording", "ArchiveRecording", "ARCHIVE_TASKS",
-    "dataset_name", "archive_task_name", "SUPPORTED",
+    "dataset_name", "archive_task_name", "SUPPORTED", "atomic_file", "atomic_files",
 ]
 
 #: What :func:`read_trace` and :func:`write_trace` accept, for messages and ``--help``.
