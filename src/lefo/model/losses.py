@@ -59,10 +59,10 @@ def gaussian_kl(target: torch.Tensor, mu: torch.Tensor, log_var: torch.Tensor,
     """(b, d) elementwise KL(N(target, σ₀²) ‖ N(mu, exp(log_var))) in nats."""
     if not measurement_std > 0:
         raise ConfigError(f"measurement_std must be > 0; got {measurement_std!r}")
-    var0 = measurement_std ** 2
-    # KL = ln(σ/σ₀) + (σ₀² + (s − μ)²) / (2σ²) − ½
-    return (0.5 * log_var - math.log(measurement_std)
-            + (var0 + (target - mu) ** 2) * torch.exp(-log_var) * 0.5 - 0.5)
+    # KL = ln(σ/σ₀) + (σ₀² + (s − μ)²) / (2σ²) − ½ = ½ [d + e^(−d) − 1 + (s − μ)²/σ²],
+    # d = ln σ² − ln σ₀²; written with expm1 so that it is exactly 0 when μ = s and σ = σ₀.
+    d = log_var - 2.0 * math.log(measurement_std)
+    return 0.5 * (d + torch.expm1(-d) + (target - mu) ** 2 * torch.exp(-log_var))
 
 
 def _logdet_spd(cov: torch.Tensor) -> torch.Tensor:

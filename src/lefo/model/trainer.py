@@ -78,9 +78,10 @@ class SideTrainer:
                 idx = order[i * b:(i + 1) * b]
                 out = self.net(self.x[idx])
                 loss = self.loss(out, self.y[idx])
-                if not torch.isfinite(loss):
+                value = float(loss.detach())
+                if not math.isfinite(value):
                     raise DataError(
-                        f"the {self.side}-side loss became {loss.item()} at step {self.steps} (minibatch {i}); "
+                        f"the {self.side}-side loss became {value} at step {self.steps} (minibatch {i}); "
                         "training diverged: lower TrainConfig.lr or check the trace for outliers"
                     )
                 self.optimizer.zero_grad(set_to_none=True)
@@ -88,7 +89,7 @@ class SideTrainer:
                 nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
                 self.optimizer.step()
                 self.steps += 1
-                total += loss.item()
+                total += value
                 count += 1
         return total / count if count else math.nan
 
