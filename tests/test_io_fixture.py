@@ -44,7 +44,8 @@ def test_fixture_reads_with_both_last_column_names(maker):
     assert drag.params["server_last_column"] == "ForcePacketRate"
     assert tap.params["clock_offset_s"] == pytest.approx(3.2, abs=1e-4)
     assert drag.params["clock_offset_s"] == pytest.approx(7.45, abs=1e-4)
-    for trace, made in ((tap, maker.tapping_trace()), (drag, maker.drag_trace())):
+    for trace, made in ((tap, maker.fixture_trace("tapping_max_stiffness_z")),
+                        (drag, maker.fixture_trace("drag_max_stiffness_y"))):
         assert np.array_equal(trace.time, np.arange(len(trace)) / 1000.0)
         assert len(trace) >= 999
         n = len(trace)
@@ -60,9 +61,10 @@ def test_fixture_reads_with_both_last_column_names(maker):
             late = (stamps - stamps[0])[:n] > np.arange(n) * 1000
             held = np.where(late, np.arange(n) - 1, np.arange(n))
             assert late.any() and np.array_equal(got[:, 6:], made.side(side)[held, 6:])
-    # the physics the fixture encodes: robot proxy stays on the surface, pushes out of it
-    assert tap.robot[:, 2].min() >= 0.0 and tap.robot[:, 8].min() >= 0.0 and tap.robot[:, 8].max() > 3.0
-    assert (drag.robot[:, 1] == 0.0).all() and drag.robot[:, 7].min() >= 3.0
+    # both recordings hold contact (force) phases, within the Falcon's 8 N
+    for trace in (tap, drag):
+        force = np.abs(trace.robot[:, 6:])
+        assert force.max() <= 8.0 and (force.sum(axis=1) > 0).mean() > 0.1
 
 
 def test_fixture_tasks_map_to_lefo_datasets():
@@ -75,5 +77,6 @@ def test_script_regenerates_the_same_bytes(maker, tmp_path, capsys):
     shipped = sorted(p.relative_to(ARCHIVE_FIXTURE) for p in ARCHIVE_FIXTURE.rglob("*") if p.is_file())
     made = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
     assert made == shipped
-    for rel in shipped:
-        assert (tmp_path / rel).read_bytes() == (ARCHIVE_FIXTURE / rel).read_bytes(), rel
+    stale = [str(rel) for rel in shipped if (tmp_path / rel).read_bytes() != (ARCHIVE_FIXTURE / rel).read_bytes()]
+    assert not stale, (f"the shipped fixture differs from what its script writes now ({', '.join(stale)}); "
+                       "if the simulator changed on purpose, run scripts/make_archive_fixture.py and commit")
