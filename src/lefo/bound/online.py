@@ -30,7 +30,6 @@ from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
 from ..predictors.base import Predictor
 from ..trace import Trace
-from ..windows import WindowSpec
 
 __all__ = ["OnlineConfig", "SegmentData", "OnlineUpdater", "sgd_steps", "side_loss_of"]
 
@@ -51,6 +50,7 @@ class OnlineConfig:
         batch_size: windows per step, drawn without replacement from the segment; ``None``
             or a value ≥ the segment's windows uses the whole segment (full-batch steps).
         dropout: keep dropout active during updates (training mode), as in training.
+        grad_clip: max gradient L2 norm per step, as in training (``None``: no clipping).
         seed: seed of the mini-batch draws.
     """
 
@@ -60,6 +60,7 @@ class OnlineConfig:
     momentum: float = 0.9
     batch_size: int | None = 32
     dropout: bool = True
+    grad_clip: float | None = 1.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -73,6 +74,17 @@ class OnlineConfig:
             raise ConfigError(f"momentum must be in [0, 1); got {self.momentum!r}")
         if self.batch_size is not None and (not isinstance(self.batch_size, (int, np.integer)) or self.batch_size < 2):
             raise ConfigError(f"batch_size must be None or an integer >= 2 (the MI loss needs 2 samples); got {self.batch_size!r}")
+        if self.grad_clip is not None and not self.grad_clip > 0:
+            raise ConfigError(f"grad_clip must be None or > 0; got {self.grad_clip!r}")
+
+    @classmethod
+    def from_train(cls, config, **overrides) -> "OnlineConfig":
+        """The optimiser settings of a :class:`~lefo.model.train.TrainConfig` (lr, momentum,
+        batch, clipping, dropout on when the network has dropout), with ``overrides``."""
+        base = {"lr": config.lr, "momentum": config.momentum, "batch_size": config.batch_size,
+                "grad_clip": config.grad_clip, "dropout": config.dropout > 0}
+        base.update(overrides)
+        return cls(**base)
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -95,17 +107,18 @@ def side_loss_of(predictor) -> LossFn:
     from ..model.losses import side_loss
 
     cfg = dict(predictor.config or {})
-    kwargs = {k: float(cfg[k]) for k in ("measurement_std", "fidelity", "ridge") if k in cfg}
+    names = {"measurement_std": "measurement_std", "fidelity": "fidelity", "mi_ridge": "ridge"}
+    kwargs = {arg: float(cfg[key]) for key, arg in names.items() if key in cfg}
     return side_loss(predictor.side, predictor.method, **kwargs)
 
 
 def sgd_steps(net: torch.nn.Module, loss_fn: LossFn, data: SegmentData, optimizer: torch.optim.Optimizer,
               steps: int, batch_size: int | None, generator: torch.Generator, dropout: bool = True,
-              scheduler: torch.optim.lr_scheduler.LRScheduler | None = None) -> float:
+              grad_clip: float | None = None) -> float:
     """``steps`` optimiser steps on ``data``; returns the mean training loss over the steps.
 
     A step uses ``batch_size`` windows drawn without replacement (the whole segment when
-    ``batch_size`` is None or not smaller than it). ``scheduler`` (if any) steps once per step.
+    ``batch_size`` is None or not smaller than it); gradients are clipped to ``grad_clip`` (L2).
     """
     m = len(data)
     if m < 2:
@@ -124,9 +137,9 @@ def sgd_steps(net: torch.nn.Module, loss_fn: LossFn, data: SegmentData, optimize
         if not torch.isfinite(loss):
             raise DataError("the online update diverged (non-finite loss); lower the learning rate or update_steps")
         loss.backward()
+        if grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
         optimizer.step()
-        if scheduler is not None:
-            scheduler.step()
         total += float(loss.detach())
     net.eval()
     return total / steps
@@ -176,27 +189,24 @@ class OnlineUpdater(Predictor):
 
     def prepare(self, segment: Trace) -> SegmentData:
         """Normalised pairs whose targets lie in ``segment`` (earlier rows come from the carried tail)."""
-        from ..model.normalise import reference
-        from ..model.predictor import preprocess
+        from ..model.train import prepare_side
 
-        human, robot = np.asarray(segment.human), np.asarray(segment.robot)
-        offset = 0
+        part, offset = segment, 0
         if self._tail is not None:
-            human = np.concatenate([self._tail[0], human])
-            robot = np.concatenate([self._tail[1], robot])
             offset = self._tail[0].shape[0]
-        spec: WindowSpec = self.spec
-        if human.shape[0] <= spec.window:
+            dt = 1.0 / segment.sample_rate_hz
+            time = np.concatenate([segment.time[0] - dt * np.arange(offset, 0, -1), segment.time])
+            part = Trace(time=time, human=np.concatenate([self._tail[0], segment.human]),
+                         robot=np.concatenate([self._tail[1], segment.robot]), name=segment.name,
+                         sample_rate_hz=segment.sample_rate_hz)
+        w = self.spec.window
+        if len(part) <= w:
             raise DataError(
                 f"segment {segment.name!r} has {len(segment)} samples and {offset} carried over; windows of "
-                f"{spec.window} need at least {spec.window + 1} rows (use a longer --segment-len)"
+                f"{w} need at least {w + 1} rows (use a longer --segment-len)"
             )
-        win = spec.build(human, robot)
-        norm = self.predictor.normaliser
-        z, _ = preprocess(win.human, win.robot, spec, norm)
-        ref = reference(win.human, win.robot, spec.target_side, norm.target)
-        y = (win.target - ref - norm.out_mean) / norm.out_std  # the network's target, normalised
-        return SegmentData(torch.from_numpy(z), torch.from_numpy(y.astype(np.float32)), win.index - offset)
+        x, y = prepare_side(part, self.spec, self.predictor.normaliser)
+        return SegmentData(x, y, np.arange(w, len(part)) - offset)
 
     def commit(self, segment: Trace) -> None:
         """Carry ``segment``'s last ``window`` rows over to the next segment's windows."""
@@ -211,7 +221,7 @@ class OnlineUpdater(Predictor):
         """``update_steps`` optimiser steps on prepared data; returns their mean loss."""
         c = self.config
         loss = sgd_steps(self.network, self.loss_fn, data, self._optimizer, c.update_steps, c.batch_size,
-                         self._generator, dropout=c.dropout)
+                         self._generator, dropout=c.dropout, grad_clip=c.grad_clip)
         self.segments_seen_ += 1
         self.last_loss_ = loss
         log.debug("%s side: segment %d updated, mean loss %.5g", self.side, self.segments_seen_, loss)

@@ -48,6 +48,10 @@ log = logging.getLogger(__name__)
 #: ``reason`` values: the bound held, or which omitted term made L exceed it.
 REASONS: tuple[str, str, str] = ("held", "first-order", "higher-order")
 
+#: Caps of the sign check (λ_min, ARPACK restarts of ~20 HVPs) and the power cross-check (HVPs).
+_SPECTRUM_RESTARTS = 25
+_POWER_STEPS = 600
+
 _ARRAYS = ("segment", "loss_before", "loss_after", "actual", "first_order", "second_order", "bound",
            "higher_order", "lambda_max", "lambda_residual", "lambda_converged", "n_hvp", "step_sq", "holds")
 
@@ -157,8 +161,16 @@ class BoundResult:
                    spectrum=dict(data.get("spectrum", {})))
 
 
+def _require_segments(name: str, n: int, seg: int) -> None:
+    if n // seg < 2:
+        raise ConfigError(
+            f"trace {name!r} has {n} samples to update on, {n // seg} segment(s) of {seg}; the verification needs "
+            f"at least 2 (use a longer trace or a smaller --segment-len)"
+        )
+
+
 def verify_online(updater: OnlineUpdater, trace: Trace, max_segments: int | None = None, tol: float = 1e-6,
-                  lanczos_maxiter: int | None = 2000, check_every: int | None = None,
+                  lanczos_maxiter: int | None = 300, check_every: int | None = None,
                   progress: Callable[[int, int], None] | None = None) -> BoundResult:
     """Update ``updater`` segment by segment along ``trace`` and verify the bound at every step.
 
@@ -172,11 +184,7 @@ def verify_online(updater: OnlineUpdater, trace: Trace, max_segments: int | None
     starts = list(range(0, n - seg + 1, seg))
     if max_segments is not None:
         starts = starts[: max_segments + 1]
-    if len(starts) < 2:
-        raise ConfigError(
-            f"trace {trace.name!r} ({n} samples) holds {len(starts)} segment(s) of {seg}; the verification needs at "
-            f"least 2 (use a longer trace or a smaller --segment-len)"
-        )
+    _require_segments(trace.name, n, seg)
     net, loss_fn = updater.network, updater.loss_fn
     updater.reset()
     prev = updater.prepare(trace.slice(starts[0], starts[0] + seg))
@@ -193,8 +201,10 @@ def verify_online(updater: OnlineUpdater, trace: Trace, max_segments: int | None
         top = lambda_max(op, v0=v0, tol=tol, maxiter=lanczos_maxiter)
         v0 = top.vector
         if i == 1 or i == last or (check_every and i % check_every == 0):
-            low = lambda_min(op, tol=tol, maxiter=lanczos_maxiter)
-            power = power_lambda_max(op, v0=None, tol=max(tol, 1e-6), maxiter=3000, seed=i)
+            # λ_min sits near the bulk of the spectrum and converges slowly: a capped effort,
+            # reported with its residual and converged flag.
+            low = lambda_min(op, tol=tol, maxiter=_SPECTRUM_RESTARTS)
+            power = power_lambda_max(op, v0=None, tol=max(tol, 1e-6), maxiter=_POWER_STEPS, seed=i)
             spectrum[str(i)] = {"lambda_max": top.summary(), "lambda_min": low.summary(), "power": power.summary()}
         theta_prev = flat_parameters(list(net.parameters()))
         data = updater.prepare(segment)
@@ -228,29 +238,27 @@ def verify_bound(trace: Trace, predictor=None, side: str = "human", online: Onli
                  tol: float = 1e-6, progress: Callable[[int, int], None] | None = None) -> BoundResult:
     """The Fig. 3 verification of one side on one trace.
 
-    Without ``predictor`` the side is first trained on the trace's training part (70 %,
-    validation 10 %) with ``train_config``; the online updates then run along the rest of the
-    trace (the validation and test parts), which the network has not been trained on. A given
-    ``predictor`` is copied (the caller's network is not changed) and updated along the trace
-    after its training part.
+    Without ``predictor`` the side is first trained on the trace's training part (70 %; the
+    validation part picks the game step) with ``train_config`` (default: the paper's
+    settings). The online updates then run along the rest of the trace (validation and test
+    parts), which the network was not trained on. A given ``predictor`` is copied (the
+    caller's network is not changed). ``online`` defaults to the training optimiser's
+    settings (:meth:`OnlineConfig.from_train`).
     """
     from ..model.predictor import LefoPredictor
-    from ..windows import WindowSpec
+    from ..model.train import TrainConfig
 
-    train, _, _ = trace.split()
-    a, _ = trace.split_indices()
+    a, b = trace.split_indices()
+    seg = (online.segment_len if online is not None else OnlineConfig().segment_len)
+    _require_segments(trace.name, len(trace) - a, seg)
     if predictor is None:
-        cfg = train_config
-        if cfg is None:
-            from ..model.train import TrainConfig
-            cfg = TrainConfig()
-        spec = WindowSpec(side, cfg.window, cfg.leader_sees_next)
-        predictor = LefoPredictor(spec, method=method, config=cfg.to_json(), seed=seed)
-        val = trace.slice(a, trace.split_indices()[1], f"{trace.name}[val]")
-        predictor.fit(train, val)
+        cfg = train_config or TrainConfig()
+        predictor = LefoPredictor(cfg.spec(side), method=method, config=cfg.to_json(), seed=seed)
+        predictor.fit(trace.slice(0, a, f"{trace.name}[train]"), trace.slice(a, b, f"{trace.name}[val]"))
     else:
+        cfg = TrainConfig.from_json(predictor.config) if predictor.config else (train_config or TrainConfig())
         predictor = copy.copy(predictor)
         predictor.network = copy.deepcopy(predictor.network)
-    updater = OnlineUpdater(predictor, online or OnlineConfig(seed=seed))
-    return verify_online(updater, trace.slice(a, len(trace), f"{trace.name}"), max_segments=max_segments,
-                         tol=tol, progress=progress)
+    updater = OnlineUpdater(predictor, online or OnlineConfig.from_train(cfg, seed=seed))
+    return verify_online(updater, trace.slice(a, len(trace), trace.name), max_segments=max_segments, tol=tol,
+                         progress=progress)
