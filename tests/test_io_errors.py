@@ -348,3 +348,13 @@ def test_archive_empty_server(tmp_path):
     client, server = archive_pair(tmp_path)
     server.write_text("")
     raises(client, "recServer.csv", "empty")
+
+
+def test_bad_reader_arguments(tmp_path):
+    from lefo.errors import ConfigError
+
+    path = write_trace(make_trace(3), tmp_path / "ok.csv")
+    with pytest.raises(ConfigError, match="sample_rate_hz must be a positive number of Hz; got 0"):
+        read_trace(path, sample_rate_hz=0)
+    with pytest.raises(ConfigError, match="client_side must be 'human' or 'robot'; got 'left'"):
+        read_trace(path, client_side="left")

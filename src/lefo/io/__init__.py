@@ -20,10 +20,11 @@ Other modules write their own outputs atomically with :func:`atomic_file` / :fun
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
-from ..errors import DataError
+from ..errors import ConfigError, DataError
 from ..trace import Trace
 from ._atomic import atomic_file, atomic_files
 from .archive import CLIENT_SUFFIX, SERVER_SUFFIX, read_archive_pair, write_archive_recording
@@ -63,6 +64,10 @@ def read_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
         client_side: for archive recordings, the side of the Client file (``"human"``
             by default; ``"robot"`` swaps Client and Server).
     """
+    if not (isinstance(sample_rate_hz, (int, float)) and math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        raise ConfigError(f"sample_rate_hz must be a positive number of Hz; got {sample_rate_hz!r}")
+    if client_side not in ("human", "robot"):
+        raise ConfigError(f"client_side must be 'human' or 'robot'; got {client_side!r}")
     path = Path(path)
     if path.is_dir():
         clients = sorted(path.glob(f"*{CLIENT_SUFFIX}"))
