@@ -145,8 +145,8 @@ def _predict_flat(xflat, ref, norm, residual, params, dims, offsets, work, idx, 
     """preprocess → MLP → postprocess for one flat float64 window ``xflat`` (D,) and ref (9,).
 
     Mirrors lefo.model.predictor.preprocess/postprocess operation for operation (float64):
-    x = flat − tile(ref); z = (x − in_mean) / in_std → float32; pred = ref + y·out_std + out_mean.
-    ``norm`` packs in_mean (D), in_std (D), out_mean (9), out_std (9); ``work`` is float32
+    x = flat − tile(ref); z = (x − in_mean) / in_std → float32; pred = ref + y·out_scale + out_mean.
+    ``norm`` packs in_mean (D), in_std (D), out_mean (9), out_scale (9); ``work`` is float32
     scratch laid out as [2 hidden buffers of max width | z (D) | y (9)].
     """
     d = dims[0]
@@ -228,7 +228,7 @@ class LeanModel:
     params: np.ndarray   # packed float32 weights (see pack_mlp)
     dims: np.ndarray     # int64 layer widths, input first
     offsets: np.ndarray  # int64 layer offsets into params
-    norm: np.ndarray     # float64: in_mean (D), in_std (D), out_mean (9), out_std (9)
+    norm: np.ndarray     # float64: in_mean (D), in_std (D), out_mean (9), out_scale (9)
     method: str = "lefo"
 
     def __post_init__(self) -> None:
@@ -258,8 +258,10 @@ class LeanModel:
         if mean_outputs != list(range(N_FEATURES)):
             raise DataError(f"the lean kernel expects the mean in outputs 0..8; the export says {mean_outputs}")
         params, dims, offsets = pack_mlp(list(arrays["weights"]), list(arrays["biases"]), outputs=N_FEATURES)
-        norm = np.concatenate([np.asarray(arrays[k], dtype=np.float64).ravel()
-                               for k in ("in_mean", "in_std", "out_mean", "out_std")])
+        # out_scale = out_std, except 0 for targets constant in training (the model's rule)
+        scale = arrays.get("out_scale", arrays["out_std"])
+        norm = np.concatenate([np.asarray(v, dtype=np.float64).ravel()
+                               for v in (arrays["in_mean"], arrays["in_std"], arrays["out_mean"], scale)])
         return cls(side=str(arrays["side"]), window=int(arrays["window"]),
                    leader_sees_next=bool(arrays["leader_sees_next"]), residual=arrays["target"] == "residual",
                    params=params, dims=dims, offsets=offsets, norm=norm, method=str(arrays.get("method", "lefo")))

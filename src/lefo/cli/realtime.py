@@ -1,0 +1,162 @@
+"""Real-time commands: ``bench``, ``conceal``, ``conceal-sweep``, ``teleop``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+__all__ = ["register"]
+
+
+def _add_source(p: argparse.ArgumentParser) -> None:
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--dataset", help="simulate this dataset (see lefo datasets)")
+    src.add_argument("--trace", help="read this trace file")
+    p.add_argument("--sim-seed", type=int, default=0, help="simulator seed for --dataset (default 0)")
+    p.add_argument("--sim-duration", type=float, default=None,
+                   help="simulated seconds for --dataset (default: the dataset's)")
+
+
+def _add_loss(p: argparse.ArgumentParser, loss_default: float) -> None:
+    p.add_argument("--loss", type=float, default=loss_default, help=f"packet loss rate, a fraction (default {loss_default})")
+    p.add_argument("--burst", type=float, default=1.0,
+                   help="mean loss-burst length in packets: 1 = Bernoulli, > 1 = Gilbert-Elliott (default 1)")
+    p.add_argument("--delay", type=float, default=0.0, help="one-way delay, ms (default 0)")
+    p.add_argument("--jitter", type=float, default=0.0, help="mean extra uniform jitter, ms (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="channel seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def _trace(args: argparse.Namespace, checkpoint: str | None) -> Any:
+    from ..errors import ConfigError
+    from ..realtime.methods import runs_trace
+    from ..runs import load_source
+
+    if args.dataset or args.trace:
+        return load_source(args.dataset, args.trace, args.sim_seed, args.sim_duration)[0]
+    trace = runs_trace(checkpoint) if checkpoint else None
+    if trace is None:
+        raise ConfigError("give --dataset NAME or --trace FILE (the checkpoint folder keeps no trace)")
+    return trace
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from ..realtime.bench import run_bench
+
+    result = run_bench(args.checkpoint, repeats=args.repeats, seed=args.seed)
+    print(json.dumps(result.to_json(), indent=2) if args.json else result.to_text())
+    return 0
+
+
+def _conceal(args: argparse.Namespace) -> int:
+    from ..realtime.conceal import ConcealConfig, conceal_trace
+    from ..realtime.methods import lean_models, streaming_predictors
+
+    methods = tuple(args.methods.split(","))
+    config = ConcealConfig(loss_rate=args.loss, burst_mean=args.burst, delay_ms=args.delay, jitter_ms=args.jitter,
+                           playout_ms=args.playout, deadband_k=args.deadband, seed=args.seed)
+    trace = _trace(args, args.checkpoint)
+    lean = lean_models(args.checkpoint) if args.checkpoint else None
+    if lean is None and "lefo" in methods:
+        methods = tuple(m for m in methods if m != "lefo")
+        print("lefo conceal: no --checkpoint, so LeFo is left out", file=sys.stderr)
+    predictors = streaming_predictors(methods, trace, lean, max_lag=config.max_lag)
+    result = conceal_trace(trace.split()[2], predictors, config)
+    if args.json:
+        print(json.dumps(result.to_json(), indent=2))
+    else:
+        print(result.to_markdown())
+        for side, c in result.channel.items():
+            print(f"{side} receiver: {c['rows']} rows, {c['lost']} lost, {c['late']} late, {c['concealed']} concealed, "
+                  f"mean burst {c['mean_burst']:.2f}, longest {c['max_burst']}")
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from ..realtime.methods import runs_trace
+    from ..realtime.sweep import concealment_sweep
+    from ..errors import ConfigError
+
+    items = []
+    for folder in args.checkpoints:
+        trace = runs_trace(folder)
+        if trace is None:
+            raise ConfigError(f"{folder}: not a runs folder with a kept trace (make it with lefo train --out)")
+        items.append((trace, folder))
+    table = concealment_sweep(items, rates=args.rates, bursts=args.bursts, seed=args.seed,
+                              methods=tuple(args.methods.split(",")),
+                              progress=None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True)))
+    paths = table.write(args.out)
+    if args.json:
+        print(json.dumps(table.to_json(), indent=2))
+    else:
+        print(table.to_markdown())
+        print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def _teleop(args: argparse.Namespace) -> int:
+    from ..realtime.methods import lean_models
+    from ..realtime.teleop import TeleopConfig, format_report, run_teleop
+
+    trace = _trace(args, args.checkpoint)
+    start = args.start_row
+    if start is None:  # the test part, unless the session is longer than it
+        start = trace.split_indices()[1]
+        if start + int(args.session * 1000) > len(trace):
+            start = max(0, len(trace) - int(args.session * 1000))
+    config = TeleopConfig(duration_s=args.session, start_row=start, loss_rate=args.loss,
+                          burst_mean=args.burst, delay_ms=args.delay, jitter_ms=args.jitter,
+                          duplicate=args.duplicate, seed=args.seed, method=args.method, bind=args.bind)
+    models = lean_models(args.checkpoint) if args.checkpoint else {}
+    report = run_teleop(trace, models, config)
+    print(json.dumps(report, indent=2) if args.json else format_report(report))
+    return 130 if report.get("interrupted") else 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="per-prediction latency: lean streaming path vs PyTorch eager",
+                       description="Per-prediction latency, batch 1, one thread, of both networks through the "
+                                   "streaming path, the bare lean kernel, NumPy, onnxruntime and PyTorch eager.")
+    p.add_argument("--checkpoint", help="time this checkpoint's networks (default: freshly initialised default-size ones)")
+    p.add_argument("--repeats", type=int, default=20000, help="timed calls per path (default 20000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_bench)
+
+    p = sub.add_parser("conceal", help="offline loss concealment of both sides' streams, every method",
+                       description="Pass each side's stream through a lossy channel and conceal with LeFo, hold, "
+                                   "extrapolation and Kalman; score the used signal against the truth.")
+    _add_source(p)
+    p.add_argument("--checkpoint", help="LeFo checkpoint (a runs folder, a run-XX folder, or human/ + robot/)")
+    _add_loss(p, 0.1)
+    p.add_argument("--playout", type=float, default=None, help="receiver deadline after sending, ms (default: --delay)")
+    p.add_argument("--deadband", type=float, default=None, help="Weber deadband fraction per feature group (default: off)")
+    p.add_argument("--methods", default="lefo,hold,extrapolation,kalman", help="comma-separated (default all)")
+    p.set_defaults(func=_conceal)
+
+    p = sub.add_parser("conceal-sweep", help="concealment over loss rates x mean bursts x datasets: table + plot")
+    p.add_argument("--checkpoints", nargs="+", required=True, help="runs folders (lefo train --out), one per dataset")
+    p.add_argument("--out", required=True, help="folder for sweep.json, sweep.md, sweep.png")
+    p.add_argument("--rates", type=float, nargs="+", default=[0.01, 0.05, 0.10, 0.20])
+    p.add_argument("--bursts", type=float, nargs="+", default=[1.0, 5.0, 20.0])
+    p.add_argument("--methods", default="lefo,hold,extrapolation,kalman")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_sweep)
+
+    p = sub.add_parser("teleop", help="a live 1 kHz session: operator and remote processes over UDP",
+                       description="Operator (human side) and remote (robot side) endpoints as two processes "
+                                   "exchanging UDP datagrams at 1 kHz, with a seeded impairment stage; both conceal.")
+    p.add_argument("--checkpoint", help="LeFo checkpoint (needed for --method lefo)")
+    _add_source(p)
+    p.add_argument("--duration", dest="session", type=float, default=10.0, help="session length, s (default 10)")
+    p.add_argument("--start-row", type=int, default=None, help="first trace row replayed (default: the test part)")
+    _add_loss(p, 0.0)
+    p.add_argument("--duplicate", type=float, default=0.0, help="probability a packet is sent twice (default 0)")
+    p.add_argument("--method", default="lefo", help="lefo, hold or extrapolation (default lefo)")
+    p.add_argument("--bind", default="127.0.0.1", help="address both endpoints bind (default loopback)")
+    p.set_defaults(func=_teleop)

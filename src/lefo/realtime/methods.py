@@ -1,0 +1,107 @@
+"""The concealment methods by name, as StreamingPredictors: LeFo (lean) and the baselines.
+
+``lefo`` is the checkpoint's network on the lean kernel; ``hold``, ``extrapolation`` and
+``kalman`` are :mod:`lefo.predictors.baselines` behind the same streaming interface (fitted
+on the trace's training part where they learn anything).
+
+A checkpoint argument may be a side-pair folder (``DIR/human``, ``DIR/robot``), a runs
+folder written by ``lefo train`` (``DIR/manifest.json``; its first run is used), or one
+side's folder / lean export.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+from ..errors import CheckpointError, ConfigError
+from ..features import SIDES
+from ..trace import Trace
+from ..windows import WindowSpec
+from .lean import LeanModel
+from .streaming import StreamingPredictor
+
+__all__ = ["METHODS", "BASELINES", "side_folders", "runs_trace", "baseline_predictor", "lean_models",
+           "streaming_predictors"]
+
+log = logging.getLogger(__name__)
+
+BASELINES: tuple[str, ...] = ("hold", "extrapolation", "kalman")
+METHODS: tuple[str, ...] = ("lefo", *BASELINES)
+
+
+def side_folders(checkpoint: str | os.PathLike) -> dict[str, Path]:
+    """side → checkpoint folder of that side (see the module docstring for the layouts)."""
+    root = Path(checkpoint)
+    if not root.exists():
+        raise CheckpointError(f"checkpoint {root} does not exist (give the folder lefo train wrote, or a run-XX folder)")
+    if all((root / s).is_dir() for s in SIDES):
+        return {s: root / s for s in SIDES}
+    manifest = root / "manifest.json"
+    if manifest.is_file():
+        try:
+            runs = json.loads(manifest.read_text())["runs"]
+            first = root / runs[0]["name"]
+        except (ValueError, KeyError, IndexError, TypeError) as exc:
+            raise CheckpointError(f"{manifest}: no readable list of runs ({exc})") from exc
+        if len(runs) > 1:
+            log.info("%s holds %d runs; using the first (%s)", root, len(runs), first.name)
+        return side_folders(first)
+    raise CheckpointError(f"{root} holds neither human/ and robot/ checkpoint folders nor a manifest.json of runs")
+
+
+def runs_trace(checkpoint: str | os.PathLike) -> Trace | None:
+    """The trace a runs folder was trained on (its kept copy), or None if it has none."""
+    root = Path(checkpoint)
+    for folder in (root, root.parent):
+        manifest = folder / "manifest.json"
+        if manifest.is_file():
+            from ..io import read_trace
+
+            try:
+                name = json.loads(manifest.read_text())["trace"]["file"]
+            except (ValueError, KeyError, TypeError) as exc:
+                raise CheckpointError(f"{manifest}: no trace entry ({exc})") from exc
+            return read_trace(folder / name)
+    return None
+
+
+def baseline_predictor(name: str, side: str, train: Trace | None, val: Trace | None = None) -> Any:
+    """A fitted baseline :class:`~lefo.predictors.base.Predictor` of one side."""
+    from ..predictors import baselines
+
+    classes = {"hold": baselines.HoldLast, "extrapolation": baselines.LinearExtrapolation, "kalman": baselines.KalmanCV}
+    if name not in classes:
+        raise ConfigError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")
+    predictor = classes[name](WindowSpec(side))
+    if train is not None:
+        predictor.fit(train, val)
+    elif name == "kalman":
+        raise ConfigError("the Kalman baseline must be fitted on a training part (its noise levels are learnt)")
+    return predictor
+
+
+def lean_models(checkpoint: str | os.PathLike) -> dict[str, LeanModel]:
+    """side → LeanModel of a checkpoint (exported once; PyTorch is needed only here)."""
+    return {side: LeanModel.from_checkpoint(folder) for side, folder in side_folders(checkpoint).items()}
+
+
+def streaming_predictors(methods: tuple[str, ...] | list[str], trace: Trace, lean: dict[str, LeanModel] | None = None,
+                         max_lag: int = 32, max_early: int = 32) -> dict[str, dict[str, StreamingPredictor]]:
+    """side → method → StreamingPredictor, baselines fitted on ``trace``'s training part."""
+    train, val, _ = trace.split()
+    out: dict[str, dict[str, StreamingPredictor]] = {s: {} for s in SIDES}
+    for method in methods:
+        for side in SIDES:
+            if method == "lefo":
+                if lean is None or side not in lean:
+                    raise ConfigError("method 'lefo' needs a checkpoint (--checkpoint DIR)")
+                sp = StreamingPredictor.from_lean(lean[side], name="lefo", max_lag=max_lag, max_early=max_early)
+            else:
+                sp = StreamingPredictor.from_predictor(baseline_predictor(method, side, train, val), name=method,
+                                                       max_lag=max_lag, max_early=max_early)
+            out[side][method] = sp
+    return out
