@@ -69,7 +69,14 @@ class RunSet:
 
     @property
     def method(self) -> str:
-        return self.manifest["method"]
+        """Table name: the method, with the non-default target form / asymmetry appended."""
+        cfg = self.manifest.get("config", {})
+        name = self.manifest["method"]
+        if cfg.get("target", "residual") != "residual":
+            name += f"-{cfg['target']}"
+        if not cfg.get("leader_sees_next", True):
+            name += "-noleadnext"
+        return name
 
 
 def _atomic_json(path: Path, data: dict[str, Any]) -> None:

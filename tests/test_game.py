@@ -1,0 +1,71 @@
+"""Algorithm 1: history, stopping on tolerance, choosing the step on validation, and that
+the leader (which sees its own next move) learns a delayed response better than hold."""
+
+import math
+
+import numpy as np
+import pytest
+
+from lefo.model.train import TrainConfig, train_pair
+from lefo.trace import Trace
+
+TINY = dict(window=4, human_depth=2, robot_depth=2, width=16, eval_samples=300)
+
+
+def delayed_trace(n=3000, delay=2, seed=0):
+    """A smooth human signal and a robot that repeats it ``delay`` samples later."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 1000.0
+    human = np.zeros((n, 9))
+    for d in range(6):
+        for f in rng.uniform(0.5, 4.0, 3):
+            human[:, d] += rng.uniform(0.5, 1.0) * np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
+    robot = np.vstack([np.repeat(human[:1], delay, 0), human[:-delay]])
+    return Trace(t, human, robot, name="delayed", seed=seed)
+
+
+def test_history_is_recorded_and_best_step_kept():
+    res = train_pair(delayed_trace(1500), TrainConfig(max_iterations=3, tolerance=0.0, **TINY), seed=0)
+    h = res.history
+    assert h["stopped"] == "max_iterations" and h["iteration"] == [1, 2, 3]
+    for key in ("L", "I", "KL", "L_train", "I_train", "KL_train", "mse_human", "mse_robot", "lr"):
+        assert len(h[key]) == 3 and all(math.isfinite(v) for v in h[key]), key
+    np.testing.assert_allclose(h["L"], np.array(h["I"]) - np.array(h["KL"]))  # Eq. 9
+    assert all(kl >= 0 for kl in h["KL"]) and h["lr"][1] < h["lr"][0]
+    assert h["best_iteration"] == int(np.argmax(h["L"])) + 1 and h["best_value"] == max(h["L"])
+    assert res.human.history == h and res.human.seed == 0
+
+
+def test_stops_on_tolerance():
+    res = train_pair(delayed_trace(1200), TrainConfig(max_iterations=6, tolerance=1e9, **TINY), seed=1)
+    assert res.history["stopped"] == "tolerance" and len(res.history["L"]) == 2
+
+
+def test_mse_method_uses_validation_mse():
+    res = train_pair(delayed_trace(1200), TrainConfig(max_iterations=2, tolerance=0.0, **TINY), seed=2,
+                     method="mse")
+    h = res.history
+    crit = -(np.array(h["mse_human"]) + np.array(h["mse_robot"]))
+    np.testing.assert_allclose(h["criterion"], crit)
+    assert res.human.name == "mse" and res.robot.network[-1].out_features == 9
+
+
+def test_seeds_reproduce_and_differ():
+    cfg = TrainConfig(max_iterations=1, **TINY)
+    trace = delayed_trace(1200)
+    a, b, c = (train_pair(trace, cfg, seed=s) for s in (5, 5, 6))
+    _, _, test = trace.split()
+    pa, pb, pc = (r.robot.predict_series(test) for r in (a, b, c))
+    np.testing.assert_array_equal(pa, pb)
+    assert not np.allclose(pa[4:], pc[4:])
+
+
+def test_leader_beats_hold_on_a_delayed_response():
+    trace = delayed_trace(4000, delay=2)
+    res = train_pair(trace, TrainConfig(max_iterations=4, tolerance=0.0, **TINY), seed=0)
+    _, _, test = trace.split()
+    pred = res.human.predict_series(test)[10:, :6]
+    true = test.robot[10:, :6]
+    hold = test.robot[9:-1, :6]
+    # R(t) = H(t−2) is inside the leader's window: it must do far better than hold
+    assert np.mean(np.abs(pred - true)) < 0.5 * np.mean(np.abs(hold - true))
