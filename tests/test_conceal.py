@@ -1,0 +1,158 @@
+"""Offline concealment: channel schedules, the used signal against brute-force references,
+scoring subsets, the sweep and the ``lefo conceal`` command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from lefo.cli import main
+from lefo.io import write_trace
+from lefo.model.checkpoint import save_checkpoint
+from lefo.model.nets import build_network
+from lefo.model.normalise import Normaliser
+from lefo.model.predictor import LefoPredictor
+from lefo.network import receive_zoh
+from lefo.predictors.baselines import HoldLast
+from lefo.realtime.conceal import (BURST_CLASSES, ConcealConfig, conceal_stream, conceal_trace, receiver_schedule,
+                                   run_lengths)
+from lefo.realtime.lean import LeanModel
+from lefo.realtime.methods import streaming_predictors
+from lefo.realtime.streaming import StreamingPredictor
+from lefo.realtime.sweep import concealment_sweep
+from lefo.trace import Trace
+from lefo.windows import WindowSpec
+
+torch.set_num_threads(1)
+
+
+def smooth_trace(n: int = 3000, seed: int = 0) -> Trace:
+    rng = np.random.default_rng(seed)
+    human = np.cumsum(np.cumsum(rng.normal(scale=1e-5, size=(n, 9)), axis=0), axis=0)
+    robot = np.roll(human, 3, axis=0) * 0.9 + rng.normal(scale=1e-6, size=(n, 9))
+    return Trace(np.arange(n) / 1000.0, human, robot, name="smooth")
+
+
+def lean_pair(trace: Trace) -> dict[str, LeanModel]:
+    out = {}
+    for side, depth in (("human", 3), ("robot", 2)):
+        torch.manual_seed(1)
+        spec = WindowSpec(side)
+        train = trace.split()[0]
+        norm = Normaliser.fit(spec.build(train.human, train.robot), spec)
+        net = build_network(spec.input_dim, 9 if side == "human" else 18, depth).eval()
+        out[side] = LeanModel.from_predictor(LefoPredictor(spec, net, norm))
+    return out
+
+
+def hold(side: str) -> StreamingPredictor:
+    return StreamingPredictor.from_predictor(HoldLast(WindowSpec(side)))
+
+
+def test_no_loss_uses_the_true_signal():
+    tr = smooth_trace(400)
+    arrival = np.arange(len(tr))
+    used, arrived = conceal_stream(hold("human"), tr.human, tr.robot, arrival)
+    assert arrived.all() and np.array_equal(used, tr.robot)
+
+
+def test_hold_equals_the_channels_zero_order_hold_under_bernoulli_loss():
+    tr = smooth_trace(2000)
+    config = ConcealConfig(loss_rate=0.2, burst_mean=1.0, seed=3)
+    sent, arrival = receiver_schedule(tr.robot, config, 0)
+    assert (arrival[:config.warmup] == np.arange(config.warmup)).all()
+    used, arrived = conceal_stream(hold("human"), tr.human, tr.robot, arrival)
+    held, fresh, _ = receive_zoh(tr.robot, sent, arrival)  # the network module's own receiver
+    assert np.array_equal(arrived, fresh)
+    assert np.array_equal(used, held)
+    assert abs((~arrived[config.warmup:]).mean() - 0.2) < 0.03
+
+
+def test_delay_jitter_playout_and_late_resync_match_a_brute_force_reference():
+    """Hold with a playout deadline: row r uses the newest row i ≤ r whose packet arrived by
+    tick r + lag (late packets resynchronise the window, so they count once they are in)."""
+    tr = smooth_trace(1500, seed=4)
+    config = ConcealConfig(loss_rate=0.1, burst_mean=4.0, delay_ms=3.0, jitter_ms=2.0, seed=9)
+    _, arrival = receiver_schedule(tr.human, config, 1)
+    lag = config.lag
+    used, arrived = conceal_stream(hold("robot"), tr.robot, tr.human, arrival, lag)
+    n = len(tr)
+    for r in range(config.warmup, n):
+        ok = [i for i in range(max(0, r - 31), r + 1) if 0 <= arrival[i] <= r + lag]
+        assert arrived[r] == (0 <= arrival[r] <= r + lag)
+        assert np.array_equal(used[r], tr.human[max(ok)])
+    assert 0 < (~arrived).sum() < n
+
+
+def test_run_lengths_and_burst_classes():
+    missing = np.array([0, 1, 0, 1, 1, 1, 0, 0] + [1] * 25 + [0], bool)
+    runs = run_lengths(missing)
+    assert runs.tolist()[:8] == [0, 1, 0, 3, 3, 3, 0, 0] and set(runs[8:33]) == {25} and runs[-1] == 0
+    counts = [((runs >= lo) & (runs <= hi)).sum() for _, lo, hi in BURST_CLASSES]
+    assert counts == [1, 3, 0, 25] and sum(counts) == missing.sum()
+
+
+def test_conceal_trace_scores_every_method_on_one_schedule():
+    tr = smooth_trace()
+    preds = streaming_predictors(("lefo", "hold", "extrapolation", "kalman"), tr, lean_pair(tr))
+    test = tr.split()[2]
+    result = conceal_trace(test, preds, ConcealConfig(loss_rate=0.2, burst_mean=5.0, seed=1))
+    for side in ("human", "robot"):
+        scores = result.scores[side]
+        assert set(scores) == {"lefo", "hold", "extrapolation", "kalman"}
+        for method, s in scores.items():
+            assert s["arrived"]["rows"] + s["concealed"]["rows"] == s["all"]["rows"] == len(test) - 32
+            assert sum(s[f"burst {label}"]["rows"] for label, _, _ in BURST_CLASSES) == s["concealed"]["rows"]
+            assert s["arrived"]["metrics"]["rmse"] == [0.0] * 9  # arrived rows are the truth
+        assert result.channel[side]["concealed"] == scores["hold"]["concealed"]["rows"]
+    # the same schedule for every method; on this smooth signal extrapolation beats hold
+    h = result.scores["human"]
+    assert h["extrapolation"]["concealed"]["metrics"]["rmse"][0] < h["hold"]["concealed"]["metrics"]["rmse"][0]
+    json.dumps(result.to_json(), allow_nan=False)
+    assert "| human | lefo | concealed |" in result.to_markdown()
+
+
+def test_sweep_table_and_files(tmp_path):
+    tr = smooth_trace(2500)
+    table = concealment_sweep([(tr, lean_pair(tr))], rates=(0.05, 0.2), bursts=(1.0, 5.0), seed=0,
+                              methods=("lefo", "hold", "extrapolation"))
+    assert len(table.rows) == 1 * 2 * 2 * 2 * 3
+    assert all(r["concealed"] > 0 for r in table.rows)
+    more = table.value("smooth", "human", "hold", 0.2, 5.0, "concealed")
+    less = table.value("smooth", "human", "hold", 0.05, 5.0, "concealed")
+    assert more > less
+    paths = table.write(tmp_path / "sweep")
+    assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "**" in paths["markdown"].read_text()
+    assert json.loads(paths["json"].read_text())["rates"] == [0.05, 0.2]
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(Exception, match="loss rate"):
+        ConcealConfig(loss_rate=5.0)
+    with pytest.raises(Exception, match="burst"):
+        ConcealConfig(burst_mean=0.5)
+
+
+def test_conceal_command(tmp_path, capsys):
+    tr = smooth_trace(2500)
+    path = tmp_path / "trace.csv"
+    write_trace(tr, path)
+    lean_dir = tmp_path / "ckpt"
+    for side, depth in (("human", 2), ("robot", 2)):
+        torch.manual_seed(0)
+        spec = WindowSpec(side)
+        train = tr.split()[0]
+        norm = Normaliser.fit(spec.build(train.human, train.robot), spec)
+        net = build_network(spec.input_dim, 9 if side == "human" else 18, depth).eval()
+        save_checkpoint(LefoPredictor(spec, net, norm), lean_dir / side)
+    rc = main(["conceal", "--trace", str(path), "--checkpoint", str(lean_dir), "--loss", "0.1", "--burst", "5",
+               "--methods", "lefo,hold,extrapolation", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["scores"]["human"]) == {"lefo", "hold", "extrapolation"}
+    assert out["config"]["loss_model"] == "gilbert_elliott"
+    assert main(["conceal", "--trace", str(path), "--loss", "2"]) == 2  # a LefoError: message, exit 2

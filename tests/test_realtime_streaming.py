@@ -1,0 +1,190 @@
+"""The StreamingPredictor: windows as WindowSpec, rollouts as predict_series, resync, codes."""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+import torch
+
+from lefo.errors import ConfigError
+from lefo.model.nets import build_network
+from lefo.model.normalise import Normaliser
+from lefo.model.predictor import LefoPredictor
+from lefo.predictors.baselines import HoldLast, LinearExtrapolation
+from lefo.realtime.lean import LeanModel
+from lefo.realtime.streaming import (ACCEPTED, DUPLICATE, EARLY, LATE, MISSING, STALE, TOO_EARLY,
+                                     StreamingPredictor)
+from lefo.trace import Trace
+from lefo.windows import WindowSpec
+
+torch.set_num_threads(1)
+
+
+def smooth_trace(n: int = 1200, seed: int = 0) -> Trace:
+    rng = np.random.default_rng(seed)
+    human = np.cumsum(np.cumsum(rng.normal(scale=1e-4, size=(n, 9)), axis=0), axis=0)
+    robot = np.roll(human, 3, axis=0) * 0.9 + rng.normal(scale=1e-5, size=(n, 9))
+    return Trace(np.arange(n) / 1000.0, human, robot, name="smooth")
+
+
+def lefo_predictor(side: str, depth: int = 3, seed: int = 0) -> LefoPredictor:
+    torch.manual_seed(seed)
+    spec = WindowSpec(side)
+    train = smooth_trace(seed=seed).split()[0]
+    norm = Normaliser.fit(spec.build(train.human, train.robot), spec)
+    return LefoPredictor(spec, build_network(spec.input_dim, 9 if side == "human" else 18, depth).eval(), norm)
+
+
+def streams(trace: Trace, side: str) -> tuple[np.ndarray, np.ndarray]:
+    other = "robot" if side == "human" else "human"
+    return trace.side(side), trace.side(other)
+
+
+@pytest.mark.parametrize("side", ["human", "robot"])
+def test_lossless_predictions_equal_predict_batch_on_windowspec_windows(side):
+    tr = smooth_trace(300)
+    p = lefo_predictor(side)
+    spec = p.spec
+    win = spec.build(tr.human, tr.robot)
+    expected = p.predict_batch(win.human, win.robot)  # rows t = w … n−1
+    lean = StreamingPredictor.from_lean(LeanModel.from_predictor(p))
+    torch_sp = StreamingPredictor.from_predictor(p)
+    own, rem = streams(tr, side)
+    got_lean, got_torch = [], []
+    for t in range(len(tr)):
+        for sp, got in ((lean, got_lean), (torch_sp, got_torch)):
+            sp.push_own(own[t])
+            if t >= spec.window:
+                got.append(sp.predict_next().copy())
+            sp.receive(t, rem[t])
+            sp.commit()
+    scale = np.abs(expected - win.last_target).max()
+    assert np.abs(np.array(got_torch) - expected).max() <= 1e-6 * scale
+    assert np.abs(np.array(got_lean) - expected).max() <= 1e-5 * scale
+
+
+@pytest.mark.parametrize("side", ["human", "robot"])
+def test_burst_concealment_is_the_horizon_rollout(side):
+    """Over a burst starting at s, row s+k−1 is concealed with the horizon-k rollout of
+    Predictor.predict_series (the predictor's own outputs fill the remote window)."""
+    tr = smooth_trace(200)
+    s, burst = 80, 15
+    arrived = np.ones(len(tr), bool)
+    arrived[s:s + burst] = False
+    own, rem = streams(tr, side)
+    for pred in (LinearExtrapolation(WindowSpec(side)).fit(tr), lefo_predictor(side)):
+        used = StreamingPredictor.from_predictor(pred).run(own, rem, arrived)
+        assert np.array_equal(used[arrived], rem[arrived])
+        for k in range(1, burst + 1):
+            rollout = pred.predict_series(tr, horizon=k)[s + k - 1]
+            tol = 0.0 if isinstance(pred, LinearExtrapolation) else 1e-4 * np.abs(rem).max()
+            assert np.abs(used[s + k - 1] - rollout).max() <= tol + 1e-15
+
+
+def test_lean_and_pytorch_streams_agree_under_random_loss():
+    tr = smooth_trace(400, seed=2)
+    rng = np.random.default_rng(5)
+    arrived = rng.random(len(tr)) > 0.3
+    for side in ("human", "robot"):
+        p = lefo_predictor(side, depth=12 if side == "human" else 8)
+        own, rem = streams(tr, side)
+        a = StreamingPredictor.from_lean(LeanModel.from_predictor(p)).run(own, rem, arrived)
+        b = StreamingPredictor.from_predictor(p).run(own, rem, arrived)
+        assert np.abs(a - b).max() <= 1e-5 * np.abs(rem).max()
+
+
+def test_late_sample_resynchronises_the_window():
+    """A late sample inside the window gives the same next prediction as if it had come on time."""
+    tr = smooth_trace(120)
+    own, rem = streams(tr, "human")
+    pred = LinearExtrapolation(WindowSpec("human")).fit(tr)
+    late = StreamingPredictor.from_predictor(pred)
+    ontime = StreamingPredictor.from_predictor(pred)
+    for t in range(60):
+        late.step(own[t], rem[t])
+        ontime.step(own[t], rem[t])
+    for t in range(60, 66):  # rows 60 … 65 missing for `late`; row 61 arrives at row 66
+        late.step(own[t], None)
+        ontime.step(own[t], rem[t] if t == 61 else None)
+    late.push_own(own[66])
+    assert late.receive(61, rem[61]) == LATE
+    ontime.push_own(own[66])
+    assert np.array_equal(late.predict_next(), ontime.predict_next())
+    assert np.array_equal(late.commit(), ontime.commit())
+    assert late.n_resynced == 1
+
+
+def test_receive_codes_and_hold_during_warm_up():
+    tr = smooth_trace(80)
+    own, rem = streams(tr, "robot")
+    sp = StreamingPredictor.from_predictor(HoldLast(WindowSpec("robot")).fit(tr), max_lag=4, max_early=3)
+    assert np.array_equal(sp.step(own[0], None), np.zeros(9))  # nothing yet: zeros
+    sp.step(own[1], rem[1])
+    assert np.array_equal(sp.step(own[2], None), rem[1])  # warm-up: hold the newest value
+    for t in range(3, 30):
+        sp.step(own[t], rem[t])
+    sp.push_own(own[30])
+    assert sp.receive(30, rem[30]) == ACCEPTED
+    assert sp.receive(30, rem[30]) == DUPLICATE
+    assert sp.receive(32, rem[32]) == EARLY
+    assert sp.receive(34, rem[34]) == TOO_EARLY
+    assert sp.receive(27, rem[27]) == DUPLICATE  # inside max_lag, already real
+    assert sp.receive(25, rem[25]) == STALE  # older than max_lag rows
+    assert sp.push_remote(None) == MISSING
+    sp.commit()
+    sp.step(own[31], None)
+    sp.push_own(own[32])
+    assert sp.has_real(32)  # the early sample was kept for its row
+    assert np.array_equal(sp.commit(), rem[32])
+
+
+def test_human_side_needs_its_own_sample_first_robot_side_ignores_it():
+    tr = smooth_trace(60)
+    for side in ("human", "robot"):
+        p = lefo_predictor(side)
+        sp = StreamingPredictor.from_lean(LeanModel.from_predictor(p))
+        own, rem = streams(tr, side)
+        for t in range(20):
+            sp.step(own[t], rem[t])
+        if side == "human":
+            with pytest.raises(ConfigError, match="push_own"):
+                sp.commit()
+        sp.push_own(own[20])
+        a = sp.predict_next().copy()
+        sp.push_own(own[20] + 1e-3)  # change the own sample of the predicted row
+        b = sp.predict_next().copy()
+        if side == "human":
+            assert not np.array_equal(a, b)  # the leader sees its own next move
+        else:
+            assert np.array_equal(a, b)  # the follower does not
+
+
+def test_tick_allocates_nothing_and_returns_the_same_buffers():
+    tr = smooth_trace(800)
+    p = lefo_predictor("human", depth=12)
+    sp = StreamingPredictor.from_lean(LeanModel.from_predictor(p))
+    own, rem = streams(tr, "human")
+    for t in range(100):
+        sp.step(own[t], rem[t])
+    sp.push_own(own[100])
+    pred = sp.predict_next()
+    first = sp.commit()
+    assert not first.flags.writeable
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        before, _ = tracemalloc.get_traced_memory()
+        for t in range(101, 700):
+            sp.push_own(own[t])
+            sp.push_remote(rem[t] if t % 7 == 0 else None)  # mostly concealing (the expensive path)
+            used = sp.commit()
+            assert used is first
+        after, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    sp.push_own(own[700])
+    assert sp.predict_next() is pred
+    # a (180,) float64 temporary per tick would show as > 1.4 kB of peak
+    assert after - before < 512 and peak - before < 1024
