@@ -96,6 +96,7 @@ class TeleopSession:
     logs: dict[str, Any] = field(default_factory=dict)
     t0_ns: int = 0
     n_rows: int = 0
+    ports: dict[str, int] = field(default_factory=dict)  # side → UDP port its endpoint bound
 
     def start(self) -> None:
         cfg = self.config
@@ -133,6 +134,7 @@ class TeleopSession:
         deadline = time.monotonic() + cfg.startup_timeout_s
         for side, proc in self.procs.items():
             ports[side] = self._await_ready(side, proc, deadline)
+        self.ports = dict(ports)
         self.t0_ns = time.perf_counter_ns() + 200_000_000  # both start 0.2 s from now
         for side, proc in self.procs.items():
             assert proc.stdin is not None
