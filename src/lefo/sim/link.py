@@ -35,7 +35,7 @@ class LinkParams:
     """Deadband triggers and channel impairments of both directions."""
 
     velocity_deadband: DeadbandConfig = DeadbandConfig(k=0.1, floor=0.01)  # m/s, forward
-    position_cap_m: float = 0.5e-3  # forward: also send when the position moved this far
+    position_cap_m: float = 0.1e-3  # forward: also send when the position moved this far (m)
     force_deadband: DeadbandConfig = DeadbandConfig(k=0.1, floor=0.05)  # N, backward
     forward: ChannelConfig = ChannelConfig(delay_ms=1.0, jitter_ms=0.5)
     backward: ChannelConfig = ChannelConfig(delay_ms=1.0, jitter_ms=0.5)

@@ -88,7 +88,9 @@ def closed_loop(x_int, v_int, grip, operator, device, window, planes, boxes, con
             human[t, i] = quantise(x, res, half)
         for i in range(3):
             human[t, 3 + i] = (human[t, i] - human[back, i]) / window_s  # Chai3D 15 ms velocity
-        fx, fy, fz = clamp_norm(held_f[0], held_f[1], held_f[2], fmax)
+        # the driver's clamp; the remote already saturated what it sent, so this only acts
+        # beyond round-off (a looser limit keeps the held force bit-identical to the sent one)
+        fx, fy, fz = clamp_norm(held_f[0], held_f[1], held_f[2], fmax * (1.0 + 1e-9))
         human[t, 6], human[t, 7], human[t, 8] = fx, fy, fz
         # arm impedance about the intent: M ë + B ė + K e = F_displayed
         stiff = k0 * (1.0 + k_gain * grip[t])

@@ -4,7 +4,8 @@ Each tick the received device position is the *goal*. The proxy (a point that ne
 a solid) moves toward it:
 
 1. along the segment proxy → goal until the first surface it would cross, stopping ε
-   outside (constraint 1, normal n₀); with no surface in the way it reaches the goal;
+   outside (constraint 1, normal n₀); with no surface in the way it reaches the goal; a
+   proxy already resting on that surface stays put (no creep of ε·tan θ per tick);
 2. toward the goal projected onto constraint 1's plane, where the friction cone decides
    how far (below); a surface crossed on the way is constraint 2;
 3. along the line where the two constraint planes meet, toward the goal's projection on
@@ -221,9 +222,13 @@ def proxy_step(proxy, goal, planes, boxes, mus, mud, hysteresis, eps, slipping):
     if t > 1.0:
         proxy[0], proxy[1], proxy[2] = gx, gy, gz
         return 0, True
-    px = proxy[0] + t * (gx - proxy[0])
-    py = proxy[1] + t * (gy - proxy[1])
-    pz = proxy[2] + t * (gz - proxy[2])
+    if nx * proxy[0] + ny * proxy[1] + nz * proxy[2] - c <= 2.0 * eps:
+        # already resting on this surface: no tangential creep of ε·tan θ per tick
+        px, py, pz = proxy[0], proxy[1], proxy[2]
+    else:
+        px = proxy[0] + t * (gx - proxy[0])
+        py = proxy[1] + t * (gy - proxy[1])
+        pz = proxy[2] + t * (gz - proxy[2])
     px, py, pz = _onto_face(px, py, pz, nx, ny, nz, c, eps)
     # stage 2: toward the goal projected onto constraint plane 1 (ε outside)
     tx, ty, tz = _onto_face(gx, gy, gz, nx, ny, nz, c, eps)

@@ -1,0 +1,54 @@
+"""Smoke tests of `lefo datasets`, `lefo simulate` and `lefo plot` in a subprocess."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+
+from lefo.io import read_trace
+from lefo.sim import DATASETS, simulate
+
+
+def lefo(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lefo", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=120)
+
+
+def test_datasets_lists_every_name():
+    out = lefo("datasets")
+    assert out.returncode == 0, out.stderr
+    for name in DATASETS:
+        assert name in out.stdout
+
+
+def test_simulate_writes_files_and_summary_then_plot(tmp_path):
+    out = lefo("simulate", "tapping_max_stiffness_z", "--duration", "0.5", "--seed", "3",
+               "--out", str(tmp_path / "data"))
+    assert out.returncode == 0, out.stderr
+    path = tmp_path / "data" / "tapping_max_stiffness_z.csv"
+    assert path.is_file() and "tapping_max_stiffness_z" in out.stdout and "500" in out.stdout
+    trace = read_trace(path)
+    again = simulate("tapping_max_stiffness_z", seed=3, duration=0.5)
+    np.testing.assert_array_equal(trace.human, again.human)
+    np.testing.assert_array_equal(trace.robot, again.robot)
+    png = tmp_path / "fig.png"
+    out = lefo("plot", str(path), "--out", str(png))
+    assert out.returncode == 0, out.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_all_parquet(tmp_path):
+    out = lefo("simulate", "all", "--duration", "0.2", "--format", "parquet", "--out", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    assert sorted(p.stem for p in tmp_path.glob("*.parquet")) == sorted(DATASETS)
+
+
+def test_errors_exit_2_with_a_message(tmp_path):
+    out = lefo("simulate", "nope", "--out", str(tmp_path))
+    assert out.returncode == 2 and "unknown dataset" in out.stderr and "holding" in out.stderr
+    out = lefo("simulate", "holding", "--duration", "-3", "--out", str(tmp_path))
+    assert out.returncode == 2 and "duration" in out.stderr and out.stdout == ""
+    out = lefo("plot", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "x.png"))
+    assert out.returncode == 2 and "missing.csv" in out.stderr
