@@ -36,6 +36,7 @@ import logging
 import os
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from ..errors import ConfigError, DataError
@@ -54,6 +55,47 @@ log = logging.getLogger(__name__)
 ACCEPTED, LATE, EARLY, DUPLICATE, STALE, TOO_EARLY, MISSING = range(7)
 
 
+@nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
+def _lean_row(own, rem, row, cfg, norm, params, dims, offsets, xbuf, work, idx, out):  # pragma: no cover
+    """The prediction of one row, or the warm-up hold (rows before a full window)."""
+    if row < cfg[0]:
+        ring = cfg[1]
+        for f in range(out.shape[0]):
+            out[f] = rem[(row - 1) % ring, f] if row > 0 else 0.0
+    else:
+        predict_ring(own, rem, row, cfg, norm, params, dims, offsets, xbuf, work, idx, out)
+
+
+@nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
+def _lean_commit(own, rem, real, row_of, t, dirty, max_lag, cfg, norm, params, dims, offsets, xbuf, work, idx,
+                 pred, used):  # pragma: no cover - compiled
+    """StreamingPredictor.commit for the lean engine in one compiled call (same rules as the
+    Python path: resynchronise the rows after a late sample, then conceal row t if missing).
+    Returns (dirty, concealed)."""
+    ring = cfg[1]
+    s = t % ring
+    concealed = 0
+    if not (real[s] and row_of[s] == t):
+        if dirty >= 0:
+            first = max(dirty, t - max_lag)
+            for j in range(first, t):
+                sj = j % ring
+                if (not real[sj]) and row_of[sj] == j:
+                    _lean_row(own, rem, j, cfg, norm, params, dims, offsets, xbuf, work, idx, pred)
+                    for f in range(pred.shape[0]):
+                        rem[sj, f] = pred[f]
+            dirty = -1
+        _lean_row(own, rem, t, cfg, norm, params, dims, offsets, xbuf, work, idx, pred)
+        for f in range(pred.shape[0]):
+            rem[s, f] = pred[f]
+        real[s] = False
+        row_of[s] = t
+        concealed = 1
+    for f in range(used.shape[0]):
+        used[f] = rem[s, f]
+    return dirty, concealed
+
+
 class _LeanEngine:
     """Predictions from the numba kernel (no PyTorch, no allocation)."""
 
@@ -67,6 +109,11 @@ class _LeanEngine:
     def predict(self, own: np.ndarray, rem: np.ndarray, row: int, out: np.ndarray) -> None:
         m = self.model
         predict_ring(own, rem, row, self.cfg, m.norm, m.params, m.dims, m.offsets, self.xbuf, self.work, self.idx, out)
+
+    def commit(self, sp: "StreamingPredictor", t: int) -> tuple[int, int]:
+        m = self.model
+        return _lean_commit(sp._own, sp._rem, sp._real, sp._row_of, t, sp._dirty, sp.max_lag, self.cfg, m.norm,
+                            m.params, m.dims, m.offsets, self.xbuf, self.work, self.idx, sp._pred, sp._used)
 
 
 class _PredictorEngine:
@@ -110,6 +157,8 @@ class StreamingPredictor:
         self.max_early = int(max_early)
         self.ring = spec.window + self.max_lag + self.max_early + 2
         self._engine = make_engine(self.ring)
+        self._fast = self._engine if isinstance(self._engine, _LeanEngine) else None
+        self._needs_own = spec.sees_own_next
         self._own = np.zeros((self.ring, N_FEATURES))
         self._rem = np.zeros((self.ring, N_FEATURES))
         self._real = np.zeros(self.ring, dtype=bool)  # slot holds a received sample …
@@ -215,6 +264,13 @@ class StreamingPredictor:
     def commit(self) -> np.ndarray:
         """(9,) read-only view: the remote value used for the current row; advances a row."""
         t = self._t
+        if self._fast is not None:  # the lean engine: the whole commit in one compiled call
+            if self._needs_own and self._own_row < t and t >= self.spec.window:
+                self._predict(t, self._pred)  # raises the missing-own-sample error
+            self._dirty, concealed = self._fast.commit(self, t)
+            self.n_concealed += concealed
+            self._t = t + 1
+            return self._used_view
         s = t % self.ring
         if not (self._real[s] and self._row_of[s] == t):
             self._resync()
