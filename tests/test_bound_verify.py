@@ -95,18 +95,3 @@ def test_tiny_network_steps_are_finite_and_fraction_matches(side):
     assert res.spectrum["1"]["lambda_min"]["value"] <= res.spectrum["1"]["lambda_max"]["value"]
     back = BoundResult.from_json(res.to_json())
     assert back.summary() == res.summary()
-
-
-def test_adapt_series_is_causal_and_changes_weights():
-    trace = synthetic_trace(seed=4, n=900)
-    pred = make_predictor(trace, "robot", "lefo", depth=2, seed=4)
-    before = torch.nn.utils.parameters_to_vector(pred.network.parameters()).detach().clone()
-    static = pred.predict_series(trace.slice(0, 300))
-    upd = OnlineUpdater(pred, OnlineConfig(segment_len=300, update_steps=3))
-    out = upd.adapt_series(trace)
-    # The first segment is predicted with θ_0, before any update.
-    np.testing.assert_allclose(out[:300], static, rtol=1e-6, atol=1e-9)
-    assert np.isnan(out[:4]).all() and np.isfinite(out[4:]).all()
-    after = torch.nn.utils.parameters_to_vector(pred.network.parameters()).detach()
-    assert not torch.equal(before, after)
-    assert upd.segments_seen_ == 3

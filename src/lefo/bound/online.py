@@ -165,11 +165,16 @@ class OnlineUpdater(Predictor):
         self.predictor = predictor
         self.config = config or OnlineConfig()
         self.name = f"{predictor.name}-online"
-        self.loss_fn = side_loss_of(predictor)
-        self._optimizer = torch.optim.SGD(predictor.network.parameters(), lr=self.config.lr,
+        self._tail: tuple[np.ndarray, np.ndarray] | None = None
+        self._restart()
+
+    def _restart(self) -> None:
+        """A fresh optimiser (no momentum yet), minibatch generator and counters."""
+        self.loss_fn = side_loss_of(self.predictor)
+        self._optimizer = torch.optim.SGD(self.predictor.network.parameters(), lr=self.config.lr,
                                           momentum=self.config.momentum)
         self._generator = torch.Generator().manual_seed(self.config.seed)
-        self._tail: tuple[np.ndarray, np.ndarray] | None = None
+        self._tail = None
         self.segments_seen_ = 0
         self.last_loss_ = float("nan")
 
@@ -180,7 +185,7 @@ class OnlineUpdater(Predictor):
     def fit(self, train: Trace, val: Trace | None = None) -> "OnlineUpdater":
         """Train the wrapped predictor from scratch, then reset the online state."""
         self.predictor.fit(train, val)
-        self.__init__(self.predictor, self.config)
+        self._restart()
         return self
 
     def reset(self) -> None:

@@ -10,9 +10,10 @@ from pathlib import Path
 __all__ = ["register"]
 
 
-def _add_source(p: argparse.ArgumentParser) -> None:
+def _add_source(p: argparse.ArgumentParser, name: str) -> None:
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--dataset", help="simulated dataset name (see `lefo datasets`), e.g. drag_max_stiffness_y")
+    src.add_argument("--dataset", help="simulated dataset name (see `lefo datasets`), e.g. drag_max_stiffness_y"
+                     + ("; 'all' runs every dataset" if name == "bound" else ""))
     src.add_argument("--trace", help="trace file or folder (any format `lefo info` reads)")
     p.add_argument("--duration", type=float, default=None, help="simulated trace length in s (default: the dataset's)")
     p.add_argument("--data-seed", type=int, default=0, help="seed of the simulated trace (default 0)")
@@ -39,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "online segment by segment along the rest of the trace; at every step compare the actual "
                     "loss change L = L_{n-1}(θ_n) − L_{n-1}(θ_{n-1}) with ½ΔθᵀHΔθ, the bound ½λ_max‖Δθ‖² and "
                     "the first-order term Δθᵀ∇L.")
-    _add_source(p)
+    _add_source(p, "bound")
     p.add_argument("--side", choices=("human", "robot", "both"), default="both", help="which player (default both)")
     p.add_argument("--segment-len", type=int, default=250, help="samples per online segment S_n (default 250)")
     p.add_argument("--update-steps", type=int, default=10, help="optimiser steps per segment (default 10)")
@@ -56,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Train under each setting (with / without dropout, learning-rate decay values, initial "
                     "learning rates, batch sizes) on segment S_{n-1}, then on S_n, and plot (λ_max, ‖Δθ‖²) "
                     "coloured by the measured L. The trainings run in parallel processes.")
-    _add_source(p)
+    _add_source(p, "bound-sweep")
     p.add_argument("--side", choices=("human", "robot"), default="human", help="which player (default human)")
     p.add_argument("--jobs", type=int, default=2, help="parallel training processes (default 2)")
     p.add_argument("--segment-len", type=int, default=2000, help="samples in each of S_{n-1}, S_n (default 2000)")
@@ -106,15 +107,10 @@ def _write_json(path: Path, data: dict) -> None:
 def _bound(args: argparse.Namespace) -> int:
     import torch
 
-    from ..bound.figures import plot_verification
-    from ..bound.online import OnlineConfig
-    from ..bound.verify import verify_bound
     from ..errors import ConfigError
     from ..model.checkpoint import load_checkpoint
 
     torch.set_num_threads(1)
-    trace = _load(args)
-    cfg = _train_config(args)
     loaded = {}
     for folder in args.checkpoint:
         pred = load_checkpoint(folder)
@@ -124,38 +120,60 @@ def _bound(args: argparse.Namespace) -> int:
     if missing:
         raise ConfigError(f"--checkpoint gave {sorted(loaded)} but --side needs {list(sides)}; add the {missing} "
                           "side's checkpoint folder or choose --side")
+    if args.dataset == "all":
+        if loaded:
+            raise ConfigError("--dataset all trains every dataset's players; it cannot take --checkpoint")
+        from ..sim import list_datasets, simulate
+
+        traces = (simulate(name, seed=args.data_seed, duration=args.duration) for name, _ in list_datasets())
+    else:
+        traces = iter([_load(args)])
+    payloads = {}
+    rows = []
+    for trace in traces:
+        results = _bound_one(trace, args, sides, loaded)
+        payloads[trace.name] = {"trace": trace.name, "sides": {s: r.to_json() for s, r in results.items()}}
+        rows += [(trace.name, side, r) for side, r in results.items()]
+    if args.json:
+        json.dump(payloads if args.dataset == "all" else next(iter(payloads.values())), sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return 0
+    print(f"Taylor bound L ≤ ½ λ_max ‖Δθ‖² (segments of {args.segment_len} samples, {args.update_steps} updates each)")
+    print(f"{'trace':<34} {'side':<6} {'steps':>5} {'held':>5} {'fraction':>8} {'1st-order':>9} {'higher':>6} "
+          f"{'median λ_max':>12} {'λ conv.':>7} {'HVP/step':>8}")
+    for name, side, r in rows:
+        s = r.summary()
+        print(f"{name:<34} {side:<6} {s['steps']:>5d} {int(r.holds.sum()):>5d} {100 * s['fraction_held']:>7.1f}% "
+              f"{s['reasons']['first-order']:>9d} {s['reasons']['higher-order']:>6d} "
+              f"{s['lambda_max_median']:>12.4g} {100 * s['lambda_converged_fraction']:>6.0f}% {s['mean_hvp_per_step']:>8.1f}")
+    if args.out is not None:
+        print(f"wrote bound_<trace>.json and bound_verification_<trace>.png to {args.out}")
+    return 0
+
+
+def _bound_one(trace, args: argparse.Namespace, sides: tuple[str, ...], loaded: dict) -> dict:
+    from ..bound.figures import plot_verification
+    from ..bound.online import OnlineConfig
+    from ..bound.verify import verify_bound
+
+    cfg = _train_config(args)
     batch = cfg.batch_size if args.batch_size is None else (None if args.batch_size == 0 else args.batch_size)
     results = {}
     for side in sides:
         online = OnlineConfig.from_train(cfg, segment_len=args.segment_len, update_steps=args.update_steps,
                                          batch_size=batch, seed=args.seed)
         if not args.json:
-            print(f"{side} side: {'loaded' if side in loaded else 'training'}, then {args.max_segments} online steps "
-                  f"of {args.update_steps} updates on {args.segment_len}-sample segments …", file=sys.stderr)
+            print(f"{trace.name}, {side} side: {'loaded' if side in loaded else 'training'}, then at most "
+                  f"{args.max_segments} online steps …", file=sys.stderr)
         results[side] = verify_bound(trace, predictor=loaded.get(side), side=side, online=online, train_config=cfg,
                                      seed=args.seed, max_segments=args.max_segments)
-    payload = {"trace": trace.name, "sides": {s: r.to_json() for s, r in results.items()}}
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         stem = trace.name.replace("/", "_")
-        _write_json(args.out / f"bound_{stem}.json", payload)
+        _write_json(args.out / f"bound_{stem}.json",
+                    {"trace": trace.name, "sides": {s: r.to_json() for s, r in results.items()}})
         plot_verification(results, args.out / f"bound_verification_{stem}.png", dpi=args.dpi)
-    if args.json:
-        json.dump(payload, sys.stdout, indent=1)
-        sys.stdout.write("\n")
-        return 0
-    print(f"Taylor bound L ≤ ½ λ_max ‖Δθ‖² on {trace.name} (segments of {args.segment_len} samples, "
-          f"{args.update_steps} updates each)")
-    print(f"{'side':<6} {'steps':>5} {'held':>6} {'fraction':>8} {'1st-order':>9} {'higher':>7} "
-          f"{'median λ_max':>12} {'λ conv.':>7} {'HVP/step':>8}")
-    for side, r in results.items():
-        s = r.summary()
-        print(f"{side:<6} {s['steps']:>5d} {int(r.holds.sum()):>6d} {100 * s['fraction_held']:>7.1f}% "
-              f"{s['reasons']['first-order']:>9d} {s['reasons']['higher-order']:>7d} "
-              f"{s['lambda_max_median']:>12.4g} {100 * s['lambda_converged_fraction']:>6.0f}% {s['mean_hvp_per_step']:>8.1f}")
-    if args.out is not None:
-        print(f"wrote {args.out}/bound_{trace.name}.json and bound_verification_{trace.name}.png")
-    return 0
+    return results
 
 
 def _sweep(args: argparse.Namespace) -> int:
