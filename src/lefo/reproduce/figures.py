@@ -18,7 +18,7 @@ __all__ = ["fig2_accuracy", "fig3_bound", "fig4_parameter_space", "conceal_sweep
            "METHOD_COLOURS", "SIDE_COLOURS"]
 
 SIDE_COLOURS = {"human": "#1f5fa8", "robot": "#d9822b"}
-METHOD_COLOURS = {"lefo": "#1f5fa8", "mse": "#6baed6", "hold": "#7f7f7f", "linear": "#2ca02c",
+METHOD_COLOURS = {"lefo": "#1f5fa8", "mse": "#6baed6", "hold": "#7f7f7f", "extrapolation": "#2ca02c",
                   "kalman": "#9467bd", "var": "#8c564b", "truth": "#111111"}
 SHORT = ["pos x", "pos y", "pos z", "vel x", "vel y", "vel z", "force x", "force y", "force z"]
 DPI = 96

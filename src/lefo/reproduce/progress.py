@@ -1,7 +1,7 @@
 """The two progress bars of a grid run, on stderr: the whole grid, and the current cell.
 
 The grid bar advances by each cell's estimated cost (:attr:`~lefo.reproduce.grid.Kind.cost_s`),
-so its time remaining weighs a training cell more than a table cell; its postfix counts
+so its time remaining weighs a training cell more than a table cell; its label counts
 cells. The cell bar follows the oldest running cell's own progress reports
 (``ctx.progress(done, total)``), with that cell's time remaining. ``enabled=False`` (the
 CLI's ``--quiet``) draws nothing.
@@ -32,7 +32,7 @@ class GridProgress:
         if not enabled:
             self.grid = self.cell = None
             return
-        fmt = "{desc}: {percentage:3.0f}%|{bar}| {postfix} [{elapsed}<{remaining}]"
+        fmt = "{desc}: {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]"
         self.grid = tqdm(total=max(total_cost, 1e-9), initial=done_cost, desc="grid", file=sys.stderr,
                          bar_format=fmt, position=0, dynamic_ncols=True, leave=True)
         self.cell = tqdm(total=1, desc="cell", file=sys.stderr, position=1, dynamic_ncols=True,
@@ -42,7 +42,7 @@ class GridProgress:
 
     def _postfix(self) -> None:
         if self.grid is not None:
-            self.grid.set_postfix_str(f"{self.n_done}/{self.n_cells} cells", refresh=True)
+            self.grid.set_description_str(f"grid {self.n_done}/{self.n_cells} cells", refresh=True)
 
     def cell_started(self, key: str, label: str) -> None:
         """Show ``label`` in the cell bar if no older cell is still running."""
@@ -56,9 +56,11 @@ class GridProgress:
     def cell_progress(self, key: str, done: int, total: int, what: str = "") -> None:
         if self.cell is None or key != self._current or total <= 0:
             return
-        if self.cell.total != total:
-            self.cell.total = total
-        self.cell.n = min(done, total)
+        done = min(done, total)
+        if self.cell.total == total and self.cell.n == done:
+            return
+        self.cell.total = total
+        self.cell.n = done
         self.cell.refresh()
 
     def poll_file(self, key: str, path: Path) -> None:

@@ -19,8 +19,8 @@ __all__ = ["Table", "METHOD_ORDER", "METRICS", "fig2_tables", "table1", "inferen
            "bound_table", "sweep_table", "conceal_table", "conceal_dataset_table", "published_table",
            "later_work_table", "ordered_methods"]
 
-METHOD_ORDER = ("lefo", "mse", "hold", "linear", "kalman", "var")
-METHOD_TITLES = {"lefo": "LeFo", "mse": "MSE ablation", "hold": "hold last", "linear": "linear extrap.",
+METHOD_ORDER = ("lefo", "mse", "hold", "extrapolation", "kalman", "var")
+METHOD_TITLES = {"lefo": "LeFo", "mse": "MSE ablation", "hold": "hold last", "extrapolation": "linear extrap.",
                  "kalman": "Kalman (CV)", "var": "VAR"}
 #: metric -> (title, higher is better)
 METRICS = {"lefo_accuracy": ("LeFo accuracy (%)", True), "range_accuracy": ("range accuracy (%)", True),

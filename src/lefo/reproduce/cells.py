@@ -1,0 +1,151 @@
+"""The concrete cells of the reproduce grid: data, training, evaluation, baselines, inference time.
+
+Each is ``func(params, inputs, ctx) -> dict`` (see :mod:`lefo.reproduce.execute`) and calls
+the parts' public library functions; nothing here re-implements them:
+
+- ``dataset_cell``: :func:`lefo.simulate` or :func:`lefo.read_trace` → ``trace.parquet``;
+- ``train_cell``: :func:`lefo.model.train_pair` → ``human/`` and ``robot/`` checkpoints;
+- ``evaluate_cell`` / ``baseline_cell``: predictions at horizon H over the chronological
+  test part, scored with :func:`lefo.metrics.evaluate_all` (every metric, per feature);
+- ``inference_cell``: per-prediction time, batch 1, one thread, through the lean streaming
+  path and through PyTorch eager (:mod:`lefo.realtime`).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+
+from ..features import SIDES
+from ..trace import Trace
+
+__all__ = ["dataset_cell", "train_cell", "evaluate_cell", "baseline_cell", "inference_cell",
+           "load_trace", "test_metrics", "REPORTED_METRICS"]
+
+log = logging.getLogger(__name__)
+
+TRACE_FILE = "trace.parquet"
+#: Metric names of :func:`lefo.metrics.evaluate_all` kept in the report, and their report names.
+REPORTED_METRICS = {"accuracy": "lefo_accuracy", "range_accuracy": "range_accuracy",
+                    "nrmse_accuracy": "nrmse_accuracy", "rmse": "rmse"}
+
+
+def load_trace(inputs: dict[str, Any], name: str = "data") -> Trace:
+    """The trace a ``dataset`` dependency wrote."""
+    from ..io import read_trace
+
+    return read_trace(inputs[name].file(TRACE_FILE))
+
+
+def dataset_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
+    """Simulate a dataset (``source: sim``) or read a file / archive recording; save it."""
+    from ..io import read_trace, write_trace
+
+    source = params["source"]
+    if source == "sim":
+        from ..sim import simulate
+
+        trace = simulate(params["name"], seed=params["seed"], duration=params.get("duration_s"))
+    elif source == "archive":
+        trace = read_trace(params["client"])
+    elif source == "file":
+        trace = read_trace(params["path"])
+    else:
+        raise ValueError(f"unknown dataset source {source!r}")
+    trace = Trace(time=trace.time, human=trace.human, robot=trace.robot, name=params["name"],
+                  sample_rate_hz=trace.sample_rate_hz, seed=trace.seed, params=trace.params)
+    write_trace(trace, ctx.workdir / TRACE_FILE)
+    a, b = trace.split_indices()
+    return {"name": trace.name, "samples": len(trace), "duration_s": trace.duration,
+            "sample_rate_hz": trace.sample_rate_hz, "split": [a, b], "source": source,
+            "recording": params.get("recording") or params.get("path")}
+
+
+def train_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
+    """Train both players (``method`` lefo or mse, one seed) and save their checkpoints."""
+    from ..model import TrainConfig, save_checkpoint, train_pair
+
+    trace = load_trace(inputs)
+    config = TrainConfig(**params["config"])
+    total = config.max_iterations
+
+    def progress(record: dict) -> None:
+        ctx.progress(int(record.get("iteration", 0)) + 1, total, "game iteration")
+
+    result = train_pair(trace, config, seed=params["seed"], method=params["method"], progress=progress)
+    save_checkpoint(result.human, ctx.workdir / "human")
+    save_checkpoint(result.robot, ctx.workdir / "robot")
+    hist = result.history
+    return {"method": params["method"], "seed": params["seed"],
+            "best_iteration": hist.get("best_iteration"), "best_value": hist.get("best_value"),
+            "iterations": len(hist.get("L", [])) if isinstance(hist.get("L"), list) else None}
+
+
+def test_metrics(predictors: dict[str, Any], trace: Trace, horizon: int = 1) -> dict[str, dict[str, list]]:
+    """Per side, every reported metric (nine per-feature values) on the chronological test part.
+
+    Predictions run over the whole trace (a prediction only uses samples before its row, or
+    the leader's own next sample), and only the test rows (the last 20 %) are scored, so the
+    first test rows have their full window of history.
+    """
+    from ..metrics import evaluate_all
+
+    _, b = trace.split_indices()
+    out = {}
+    for side, predictor in predictors.items():
+        pred = predictor.predict_series(trace, horizon=horizon)[b:]
+        true = trace.side(predictor.spec.target_side)[b:]
+        metrics = evaluate_all(pred, true)
+        out[side] = {REPORTED_METRICS[k]: np.asarray(v, dtype=float).tolist()
+                     for k, v in metrics.items() if k in REPORTED_METRICS}
+    return out
+
+
+def evaluate_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
+    """A trained pair's metrics on the test part."""
+    from ..model import load_checkpoint
+
+    trace = load_trace(inputs)
+    model = inputs["model"]
+    predictors = {side: load_checkpoint(model.dir / side) for side in SIDES}
+    return {"method": model.result["method"], "seed": model.result["seed"],
+            "metrics": test_metrics(predictors, trace, params.get("horizon", 1))}
+
+
+def baseline_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
+    """A baseline fitted on the training part (validation part where it uses one), scored on the test part."""
+    from ..predictors.baselines import BASELINES
+    from ..windows import WindowSpec
+
+    trace = load_trace(inputs)
+    train, val, _ = trace.split()
+    predictors = {}
+    for side in SIDES:
+        predictors[side] = BASELINES[params["method"]](WindowSpec(side)).fit(train, val)
+    return {"method": params["method"], "metrics": test_metrics(predictors, trace, params.get("horizon", 1))}
+
+
+def inference_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
+    """Table 1: µs per prediction (all nine features at once), batch 1, one thread.
+
+    Measured by :func:`lefo.realtime.bench.run_bench` on run 0's checkpoints: ``lean`` is its
+    "stream tick" (a full concealing row of the streaming predictor), ``torch`` its PyTorch
+    eager forward; every path it times is kept in ``paths``.
+    """
+    from ..realtime.bench import run_bench
+
+    bench = run_bench(str(inputs["model"].dir), repeats=int(params["repeats"]))
+    rows = bench.to_json()["rows"]
+    out: dict[str, Any] = {}
+    paths: dict[str, Any] = {}
+    for r in rows:
+        entry = {"median_us": r["median_us"], "p99_us": r["p99_us"], "n": bench.repeats}
+        paths.setdefault(r["side"], {})[r["path"]] = entry
+        if r["path"] == "stream tick":
+            out.setdefault(r["side"], {})["lean"] = entry
+        elif r["path"] == "torch eager":
+            out.setdefault(r["side"], {})["torch"] = entry
+    return {"sides": out, "paths": paths, "floors": bench.floors,
+            "note": "per prediction of all nine features; batch 1; one thread"}
