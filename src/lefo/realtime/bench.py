@@ -259,7 +259,7 @@ def run_bench(checkpoint: str | None = None, repeats: int = 20000, seed: int = 0
                              float(np.abs(y.astype(np.float64) - ref).max())),
             "numpy": (time_calls(run_np, repeats), float(np.abs(np_out - ref).max())),
             "onnxruntime": (time_calls(ort_call, repeats), float(np.abs(ort_out[0].astype(np.float64) - ref).max())),
-            "torch eager": (time_calls(torch_call, max(2000, repeats // 5)), 0.0),
+            "torch eager": (time_calls(torch_call, max(100, repeats // 5), warmup=50), 0.0),
             "call floor": (time_calls(lambda: _empty(lean.params, lean.dims, lean.offsets, z1, wk, idx, y), repeats), np.nan),
         }
         torch_median = float(np.median(timings["torch eager"][0]))

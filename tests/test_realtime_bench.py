@@ -1,0 +1,39 @@
+"""``lefo bench``: every path is timed for both networks and agrees with PyTorch (no timing asserts)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from lefo.cli import main
+from lefo.realtime.bench import run_bench, time_calls
+
+
+def test_time_calls_counts_every_call():
+    calls = []
+    ns = time_calls(lambda: calls.append(1), repeats=50, warmup=5)
+    assert ns.shape == (50,) and len(calls) == 55 and (ns >= 0).all()
+
+
+def test_bench_paths_and_agreement():
+    result = run_bench(repeats=100, seed=1)
+    paths = {"stream tick", "lean predict", "lean forward", "numpy", "onnxruntime", "torch eager", "call floor"}
+    for side in ("human", "robot"):
+        rows = {r.path: r for r in result.rows if r.side == side}
+        assert set(rows) == paths
+        for name in ("lean forward", "numpy", "onnxruntime"):  # same network output as PyTorch
+            assert rows[name].max_abs_diff < 1e-4
+        assert rows["torch eager"].ratio_vs_torch == 1.0
+        assert all(r.median_us > 0 and r.p99_us >= r.median_us for r in rows.values())
+    assert result.floors["human"]["dense_macs"] == 180 * 100 + 11 * 100 * 100 + 100 * 9
+    assert result.floors["robot"]["dense_macs"] == 180 * 100 + 7 * 100 * 100 + 100 * 9
+    assert "freshly initialised" in result.source and result.gemm_gflops > 0
+    assert "flop floor" in result.to_text()
+    assert np.isfinite(json.dumps(result.to_json(), allow_nan=True).count("median_us"))
+
+
+def test_bench_command_json(capsys):
+    assert main(["bench", "--repeats", "50", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {r["side"] for r in out["rows"]} == {"human", "robot"}
