@@ -77,3 +77,26 @@ def test_sweep_in_parallel_processes_equals_serial():
         assert np.isfinite([p["lambda_max"], p["step_sq"], p["actual"]]).all()
         assert p["holds"] == (p["actual"] <= p["bound"])
     assert serial.fraction_held == pytest.approx(np.mean([p["holds"] for p in serial.points]))
+
+
+def test_bound_command_updates_loaded_checkpoints_without_changing_them(trace_file, tmp_path):
+    from lefo.io import read_trace
+    from lefo.model.checkpoint import load_checkpoint, save_checkpoint
+
+    from test_bound_verify import make_predictor
+
+    trace = read_trace(trace_file)
+    folders = []
+    for side in ("human", "robot"):
+        folder = tmp_path / side
+        save_checkpoint(make_predictor(trace, side, "lefo", depth=2, seed=7), folder)
+        folders += ["--checkpoint", str(folder)]
+    before = (tmp_path / "human" / "weights.safetensors").read_bytes()
+    proc = _lefo("bound", "--trace", str(trace_file), *folders, "--segment-len", "200", "--update-steps", "2",
+                 "--max-segments", "2", "--json")
+    assert proc.returncode == 0, proc.stderr
+    payload = json.loads(proc.stdout)
+    assert payload["sides"]["human"]["n_params"] == sum(
+        p.numel() for p in load_checkpoint(tmp_path / "human").network.parameters())
+    assert len(payload["sides"]["robot"]["steps"]["holds"]) == 2
+    assert (tmp_path / "human" / "weights.safetensors").read_bytes() == before
