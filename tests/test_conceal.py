@@ -156,3 +156,14 @@ def test_conceal_command(tmp_path, capsys):
     assert set(out["scores"]["human"]) == {"lefo", "hold", "extrapolation"}
     assert out["config"]["loss_model"] == "gilbert_elliott"
     assert main(["conceal", "--trace", str(path), "--loss", "2"]) == 2  # a LefoError: message, exit 2
+
+
+def test_deadband_sends_fewer_packets_and_hold_is_its_zero_order_hold():
+    tr = smooth_trace(1500)
+    config = ConcealConfig(loss_rate=0.0, deadband_k=0.1, seed=0)
+    sent, arrival = receiver_schedule(tr.robot, config, 0)
+    assert sent[:config.warmup].all() and 0.0 < sent.mean() < 1.0
+    assert (arrival[~sent] == -1).all()
+    used, arrived = conceal_stream(hold("human"), tr.human, tr.robot, arrival)
+    held, fresh, _ = receive_zoh(tr.robot, sent, arrival)
+    assert np.array_equal(arrived, sent) and np.array_equal(used, held)
