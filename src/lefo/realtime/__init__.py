@@ -11,6 +11,16 @@ from typing import Any
 _EXPORTS = {
     "LeanModel": "lefo.realtime.lean",
     "StreamingPredictor": "lefo.realtime.streaming",
+    "ConcealConfig": "lefo.realtime.conceal",
+    "ConcealResult": "lefo.realtime.conceal",
+    "conceal_trace": "lefo.realtime.conceal",
+    "SweepTable": "lefo.realtime.sweep",
+    "concealment_sweep": "lefo.realtime.sweep",
+    "streaming_predictors": "lefo.realtime.methods",
+    "lean_models": "lefo.realtime.methods",
+    "TeleopConfig": "lefo.realtime.teleop",
+    "run_teleop": "lefo.realtime.teleop",
+    "run_bench": "lefo.realtime.bench",
 }
 
 __all__ = list(_EXPORTS)
