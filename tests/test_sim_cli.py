@@ -52,3 +52,22 @@ def test_errors_exit_2_with_a_message(tmp_path):
     assert out.returncode == 2 and "duration" in out.stderr and out.stdout == ""
     out = lefo("plot", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "x.png"))
     assert out.returncode == 2 and "missing.csv" in out.stderr
+
+
+def test_plot_trace_contact_mask_and_errors(tmp_path):
+    import pytest
+
+    from lefo.errors import DataError
+    from lefo.plotting import contact_mask, plot_trace
+
+    trace = simulate("tap_and_hold_max_stiffness_z_fast", duration=1.0)
+    mask = contact_mask(trace)
+    assert mask.dtype == bool and 0.0 < mask.mean() < 1.0
+    assert np.all(trace.robot[~mask, 6:9] == 0.0)
+    out = plot_trace(trace, tmp_path / "t.svg", compact=False)
+    assert out.read_text().lstrip().startswith("<?xml")
+    with pytest.raises(DataError, match="unsupported image type"):
+        plot_trace(trace, tmp_path / "t.gif")
+    with pytest.raises(DataError, match="does not exist"):
+        plot_trace(trace, tmp_path / "nowhere" / "t.png")
+    assert not list(tmp_path.glob(".*tmp"))  # no temporary file left behind

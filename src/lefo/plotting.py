@@ -33,9 +33,25 @@ def contact_mask(trace: Trace, threshold_n: float = CONTACT_FORCE_N) -> np.ndarr
     return np.linalg.norm(trace.robot[:, GROUPS["force"]], axis=1) > threshold_n
 
 
+def _save_png_palette(fig, fh, dpi: int) -> None:
+    """PNG with a 64-colour palette: about 4x smaller than RGBA, no visible difference here."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    buf.seek(0)
+    with Image.open(buf) as im:
+        im.convert("RGB").quantize(colors=64).save(fh, format="PNG", optimize=True)
+
+
 def plot_trace(trace: Trace, path: str | os.PathLike, *, title: str | None = None,
-               dpi: int = 80) -> Path:
-    """Draw ``trace`` into the image file ``path`` (format from its suffix, e.g. .png); returns it."""
+               dpi: int = 80, compact: bool = True) -> Path:
+    """Draw ``trace`` into the image file ``path`` (format from its suffix, e.g. .png); returns it.
+
+    ``compact`` writes PNGs with a 64-colour palette (small files for docs and reports).
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -80,7 +96,10 @@ def plot_trace(trace: Trace, path: str | os.PathLike, *, title: str | None = Non
     os.chmod(tmp, 0o666 & ~umask)  # what open() would give (mkstemp alone gives 0600)
     try:
         with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="jpeg" if fmt == "jpg" else fmt, dpi=dpi)
+            if fmt == "png" and compact:
+                _save_png_palette(fig, fh, dpi)
+            else:
+                fig.savefig(fh, format="jpeg" if fmt == "jpg" else fmt, dpi=dpi)
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
