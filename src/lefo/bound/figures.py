@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ConfigError
 from .sweep import SweepResult
 from .verify import BoundResult
 
@@ -77,7 +78,11 @@ def plot_parameter_space(result: SweepResult, path: str | os.PathLike, dpi: int 
     plt = _pyplot()
     from matplotlib.colors import SymLogNorm
 
-    lam, sq, loss = result.column("lambda_max"), result.column("step_sq"), result.column("actual")
+    ok = np.isfinite(result.column("lambda_max")) & np.isfinite(result.column("step_sq"))
+    points = [p for p, good in zip(result.points, ok) if good]
+    lam, sq, loss = (result.column(k)[ok] for k in ("lambda_max", "step_sq", "actual"))
+    if not points:
+        raise ConfigError(f"the sweep on {result.name!r} has no completed training to plot")
     fig, ax = plt.subplots(figsize=(7.0, 4.8))
     positive = bool((lam > 0).all() and (sq > 0).all())
     if positive:
@@ -91,14 +96,15 @@ def plot_parameter_space(result: SweepResult, path: str | os.PathLike, dpi: int 
     lim = max(np.abs(loss).max(), 1e-12)
     sc = ax.scatter(lam, sq, c=loss, s=size, cmap="coolwarm", edgecolors="black", linewidths=0.5,
                     norm=SymLogNorm(linthresh=max(lim * 1e-3, 1e-12), vmin=-lim, vmax=lim))
-    for p, x, y in zip(result.points, lam, sq):
+    for p, x, y in zip(points, lam, sq):
         ax.annotate(p["name"] + ("" if p["holds"] else " (L > bound)"), (x, y), fontsize=6,
                     xytext=(4, 3), textcoords="offset points")
     fig.colorbar(sc, ax=ax, label=r"measured $L = L_{n-1}(\theta_n) - L_{n-1}(\theta_{n-1})$")
     ax.set_xlabel(r"$\lambda_{max}$ of $\nabla^2L_{n-1}(\theta_{n-1})$")
     ax.set_ylabel(r"$\|\Delta\theta\|^2$")
-    ax.set_title(f"{result.name}, {result.side} side: {len(result.points)} trainings, bound held at "
-                 f"{sum(p['holds'] for p in result.points)}", fontsize=10)
+    diverged = f", {len(result.failed)} diverged" if result.failed else ""
+    ax.set_title(f"{result.name}, {result.side} side: {len(points)} trainings{diverged}, bound held at "
+                 f"{sum(p['holds'] for p in points)}", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     out = _save(fig, path, dpi)

@@ -92,7 +92,14 @@ class SweepResult:
 
     @property
     def fraction_held(self) -> float:
-        return float(np.mean([p["holds"] for p in self.points])) if self.points else float("nan")
+        """Fraction of the completed trainings (no ``error``) where L ≤ ½ λ_max ‖Δθ‖²."""
+        ok = [p["holds"] for p in self.points if "error" not in p]
+        return float(np.mean(ok)) if ok else float("nan")
+
+    @property
+    def failed(self) -> tuple[dict[str, Any], ...]:
+        """Points whose training diverged (they carry ``error``)."""
+        return tuple(p for p in self.points if "error" in p)
 
     def column(self, key: str) -> np.ndarray:
         return np.asarray([p[key] for p in self.points], dtype=np.float64)
@@ -114,7 +121,24 @@ def _init_worker() -> None:
 
 def sweep_point(setting: dict[str, Any], trace_path: str, side: str, segment_len: int, base: dict[str, Any],
                 seed: int, tol: float = 1e-6) -> dict[str, Any]:
-    """Train under one setting and measure its point (runs in a worker process)."""
+    """Train under one setting and measure its point (runs in a worker process).
+
+    A training that diverges is a result too: the point carries ``error`` and NaN values.
+    """
+    from ..errors import DataError
+
+    try:
+        return _measure_point(setting, trace_path, side, segment_len, base, seed, tol)
+    except DataError as exc:
+        nan = float("nan")
+        keys = ("loss_before", "loss_after", "actual", "first_order", "second_order", "bound", "higher_order",
+                "step_sq", "lambda_max", "lambda_residual", "gradient_norm", "final_train_loss", "seconds")
+        return {**setting, **{k: nan for k in keys}, "lambda_converged": False, "n_hvp": 0, "holds": False,
+                "error": str(exc)}
+
+
+def _measure_point(setting: dict[str, Any], trace_path: str, side: str, segment_len: int, base: dict[str, Any],
+                   seed: int, tol: float) -> dict[str, Any]:
     import torch
 
     from ..model.losses import output_dim, side_loss
@@ -159,7 +183,7 @@ def sweep_point(setting: dict[str, Any], trace_path: str, side: str, segment_len
         epoch += 1
     delta = flat_parameters(list(net.parameters())) - theta_prev
     terms = taylor_terms(op, delta, top.value, op.loss, segment_loss(net, loss_fn, prev))
-    return {**dataclasses.asdict(st), **terms, "lambda_max": top.value, "lambda_residual": top.residual,
+    return {**setting, **terms, "lambda_max": top.value, "lambda_residual": top.residual,
             "lambda_converged": top.converged, "n_hvp": op.n_hvp, "holds": bool(terms["actual"] <= terms["bound"]),
             "gradient_norm": float(np.linalg.norm(op.gradient)), "final_train_loss": train_loss,
             "seconds": time.perf_counter() - t_start}

@@ -207,7 +207,12 @@ def _sweep(args: argparse.Namespace) -> int:
           f"{result.seconds:.1f} s with {args.jobs} job(s)")
     print(f"{'setting':<34} {'λ_max':>10} {'‖Δθ‖²':>10} {'L':>11} {'½ΔθᵀHΔθ':>11} {'bound':>10} {'held':>5}")
     for p in result.points:
+        if "error" in p:
+            print(f"{p['name']:<34} training diverged: {p['error']}")
+            continue
         print(f"{p['name']:<34} {p['lambda_max']:>10.4g} {p['step_sq']:>10.4g} {p['actual']:>11.4g} "
               f"{p['second_order']:>11.4g} {p['bound']:>10.4g} {'yes' if p['holds'] else 'NO':>5}")
-    print(f"bound held for {sum(p['holds'] for p in result.points)} of {len(result.points)} settings")
+    done = [p for p in result.points if "error" not in p]
+    print(f"bound held for {sum(p['holds'] for p in done)} of {len(done)} completed trainings"
+          + (f" ({len(result.failed)} diverged)" if result.failed else ""))
     return 0
