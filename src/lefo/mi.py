@@ -125,16 +125,24 @@ def prepare_samples(x: object, y: object, *, noise: float = 1e-10, seed: int | N
     return out[0], out[1]
 
 
+_CHUNK = 1024  # points per block of the distance passes: the block of `out` stays in L1 cache
+
+
 def _joint_distances(pt: np.ndarray, i: int, out: np.ndarray) -> None:
     """out[j] = max_c |pt[c, j] − pt[c, i]|: Chebyshev distances of point i to all (pt is (d, n))."""
     d, n = pt.shape
-    for j in range(n):
-        out[j] = abs(pt[0, j] - pt[0, i])
-    for c in range(1, d):
-        a = pt[c, i]
-        row = pt[c]
-        for j in range(n):
-            out[j] = max(out[j], abs(row[j] - a))
+    for j0 in range(0, n, _CHUNK):
+        j1 = min(n, j0 + _CHUNK)
+        o = out[j0:j1]
+        a = pt[0, i]
+        row = pt[0, j0:j1]
+        for j in range(j1 - j0):
+            o[j] = abs(row[j] - a)
+        for c in range(1, d):
+            a = pt[c, i]
+            row = pt[c, j0:j1]
+            for j in range(j1 - j0):
+                o[j] = max(o[j], abs(row[j] - a))
 
 
 def _brute_counts(xt: np.ndarray, yt: np.ndarray, k: int, estimator: int, start: int, stop: int,
@@ -157,9 +165,10 @@ def _brute_counts(xt: np.ndarray, yt: np.ndarray, k: int, estimator: int, start:
         best[:] = np.inf
         best_j[:] = -1
         worst = np.inf
+        dy[i] = np.inf  # keeps the point itself out of its neighbours (restored below)
         for j in range(n):
             v = max(dx[j], dy[j])  # ‖z_i − z_j‖∞
-            if v < worst and j != i:
+            if v < worst:
                 p = k - 1
                 while p > 0 and best[p - 1] > v:
                     best[p] = best[p - 1]
@@ -168,6 +177,7 @@ def _brute_counts(xt: np.ndarray, yt: np.ndarray, k: int, estimator: int, start:
                 best[p] = v
                 best_j[p] = j
                 worst = best[k - 1]
+        dy[i] = 0.0
         cx = 0
         cy = 0
         if estimator == 1:
