@@ -40,18 +40,24 @@ def test_simulate_writes_files_and_summary_then_plot(tmp_path):
 
 
 def test_simulate_all_parquet(tmp_path):
-    out = lefo("simulate", "all", "--duration", "0.2", "--format", "parquet", "--out", str(tmp_path))
+    out = lefo("simulate", "all", "--duration", "0.2", "--format", "parquet", "--out", str(tmp_path),
+               "--plots", str(tmp_path / "fig"))
     assert out.returncode == 0, out.stderr
     assert sorted(p.stem for p in tmp_path.glob("*.parquet")) == sorted(DATASETS)
+    assert sorted(p.stem for p in (tmp_path / "fig").glob("*.png")) == sorted(DATASETS)
 
 
-def test_errors_exit_2_with_a_message(tmp_path):
-    out = lefo("simulate", "nope", "--out", str(tmp_path))
-    assert out.returncode == 2 and "unknown dataset" in out.stderr and "holding" in out.stderr
-    out = lefo("simulate", "holding", "--duration", "-3", "--out", str(tmp_path))
-    assert out.returncode == 2 and "duration" in out.stderr and out.stdout == ""
-    out = lefo("plot", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "x.png"))
-    assert out.returncode == 2 and "missing.csv" in out.stderr
+def test_errors_exit_2_with_a_message(tmp_path, capsys):
+    from lefo.cli import main
+
+    assert main(["simulate", "nope", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown dataset" in err and "holding" in err
+    assert main(["simulate", "holding", "--duration", "-3", "--out", str(tmp_path)]) == 2
+    captured = capsys.readouterr()
+    assert "duration" in captured.err and captured.out == ""
+    assert main(["plot", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "x.png")]) == 2
+    assert "missing.csv" in capsys.readouterr().err
 
 
 def test_plot_trace_contact_mask_and_errors(tmp_path):

@@ -189,3 +189,20 @@ def test_backward_deadband_threshold_sets_the_rate():
         sent = np.flatnonzero(r.sent_backward[1:]) + 1
         # a sample equal to its predecessor is never sent (that one was sent or was inside too)
         assert np.all(np.any(f[sent] != f[sent - 1], axis=1))
+
+
+@pytest.mark.parametrize("loss", ["bernoulli", "gilbert_elliott"])
+def test_lossy_jittery_link_is_still_exactly_reconstructed(loss):
+    from lefo.network import ChannelConfig
+
+    channel = ChannelConfig(delay_ms=2.0, jitter_ms=1.5, jitter="pareto", loss=loss, loss_rate=0.2,
+                            burst_mean=4.0 if loss == "gilbert_elliott" else 1.0)
+    link = LinkParams(forward=channel, backward=channel)
+    r = simulate_full("shearing", seed=1, duration=4.0, link=link)
+    lost = r.schedules.backward_arrival < 0
+    assert 0.1 < lost.mean() < 0.3
+    np.testing.assert_array_equal(goal_from_human(r), r.goal_m)
+    held, _, _ = receive_zoh(r.trace.robot[:, 6:9], r.sent_backward, r.schedules.backward_arrival)
+    np.testing.assert_array_equal(held, r.trace.human[:, 6:9])
+    f = r.trace.robot[:, 6:9]
+    assert np.all(np.hypot(f[:, 0], f[:, 1]) <= f[:, 2] + 1e-9)  # μs = 1

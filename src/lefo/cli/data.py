@@ -24,6 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="length in s (default: each dataset's own, 8-12 s)")
     s.add_argument("--out", default="out/datasets", metavar="DIR", help="output folder (default out/datasets)")
     s.add_argument("--format", choices=("csv", "parquet"), default="csv", help="file format (default csv)")
+    s.add_argument("--plots", default=None, metavar="PLOT_DIR",
+                   help="also draw each trace into PLOT_DIR/NAME.png (as `lefo plot` does)")
     s.set_defaults(func=_simulate)
 
     p = subparsers.add_parser(
@@ -57,6 +59,11 @@ def _simulate(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} exists and is not a folder; give a folder path")
     out.mkdir(parents=True, exist_ok=True)
+    plots = Path(args.plots) if args.plots else None
+    if plots is not None:
+        if plots.exists() and not plots.is_dir():
+            raise ConfigError(f"--plots {plots} exists and is not a folder; give a folder path")
+        plots.mkdir(parents=True, exist_ok=True)
     header = (f"{'dataset':<34} {'samples':>7} {'dur s':>6} {'|F|max H':>8} {'|F|max R':>8} "
               f"{'contact':>7} {'fwd red.':>8} {'bwd red.':>8}  file")
     for i, name in enumerate(names):
@@ -65,6 +72,10 @@ def _simulate(args: argparse.Namespace) -> int:
             print(header)
             print("-" * len(header))
         path = write_trace(trace, out / f"{name}.{args.format}")
+        if plots is not None:
+            from ..plotting import plot_trace
+
+            plot_trace(trace, plots / f"{name}.png")
         st = trace.params["stats"]
         print(f"{name:<34} {len(trace):>7d} {trace.duration:>6.2f} {st['max_force_n']['human']:>7.2f}N "
               f"{st['max_force_n']['robot']:>7.2f}N {100 * st['contact_fraction']:>6.1f}% "

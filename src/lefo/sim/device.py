@@ -39,11 +39,9 @@ class FalconParams:
     resolution_m: float = 25.4e-3 / 400.0  # 400 dpi = 63.5 µm
     velocity_window_s: float = 0.015  # Chai3D's backward-difference window
     max_force_n: float = 8.0
-    max_stiffness_n_per_m: float = 3000.0  # materials give stiffness as a fraction of this
 
     def __post_init__(self) -> None:
-        for name in ("workspace_half_width_m", "velocity_window_s", "max_force_n",
-                     "max_stiffness_n_per_m"):
+        for name in ("workspace_half_width_m", "velocity_window_s", "max_force_n"):
             if not float(getattr(self, name)) > 0:
                 raise ConfigError(f"FalconParams.{name} must be > 0; got {getattr(self, name)!r}")
         if not float(self.resolution_m) >= 0:
