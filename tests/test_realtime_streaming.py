@@ -188,3 +188,38 @@ def test_tick_allocates_nothing_and_returns_the_same_buffers():
     assert sp.predict_next() is pred
     # a (180,) float64 temporary per tick would show as > 1.4 kB of peak
     assert after - before < 512 and peak - before < 1024
+
+
+@pytest.mark.parametrize("lean", [True, False])
+def test_prepared_concealment_equals_the_unprepared_one(lean):
+    """prepare() before the deadline gives the same rows, also when a late sample or a new
+    own sample arrives after it (the prepared prediction is then recomputed)."""
+    tr = smooth_trace(500, seed=3)
+    rng = np.random.default_rng(8)
+    p = lefo_predictor("human", depth=4)
+    make = (lambda: StreamingPredictor.from_lean(LeanModel.from_predictor(p))) if lean else \
+        (lambda: StreamingPredictor.from_predictor(p))
+    a, b = make(), make()
+    own, rem = streams(tr, "human")
+    held_back: list[int] = []
+    for t in range(len(tr)):
+        for sp, prepare in ((a, True), (b, False)):
+            sp.push_own(own[t])
+            if prepare and t >= 5:
+                sp.prepare()
+            if t % 5 == 0 and t > 20:
+                sp.push_own(own[t])  # the same sample again still invalidates
+        late = [s for s in held_back if rng.random() < 0.4]
+        for s in late:
+            held_back.remove(s)
+        arrive = rng.random() > 0.35
+        for sp in (a, b):
+            for s in late:
+                assert sp.receive(s, rem[s]) in (LATE, STALE)
+            if arrive:
+                sp.receive(t, rem[t])
+        if not arrive and rng.random() < 0.5:
+            held_back.append(t)
+        ua, ub = a.commit().copy(), b.commit().copy()
+        assert np.array_equal(ua, ub), t
+    assert a.n_resynced > 10

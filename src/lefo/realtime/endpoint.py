@@ -17,8 +17,12 @@ Per tick k (deadline t0 + offset + k·period on the machine-wide monotonic clock
 3. row k − lag is committed: the remote value used is the real sample if it came in time,
    else the concealment.
 
-Pacing: sleep until ``spin_us`` before the deadline, then busy-wait. A tick whose work ends
-after the next tick's deadline missed its deadline. The loop allocates no arrays and the
+Pacing: sleep until ``spin_us`` before the deadline, then busy-wait. While it waits, the
+endpoint already pushes its own sample of the row and prepares the row's concealment
+(:meth:`StreamingPredictor.prepare`: every input is known before the deadline), so a
+missing packet costs no forward pass inside the tick; a late sample arriving in the tick
+makes the commit recompute it. The preparation time is reported on its own. A tick whose
+work (deadline → commit) ends after the next tick's deadline missed its deadline. The loop allocates no arrays and the
 garbage collector is off while it runs. SIGTERM / SIGINT end the loop at the next tick; the
 endpoint then says BYE to its peer and writes its report. Every wait has a timeout.
 """
@@ -97,7 +101,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
     n_ticks = n + drain
     period = int(cfg.get("period_us", 1000)) * 1000
     offset = int(cfg.get("offset_us", 0)) * 1000
-    spin = int(cfg.get("spin_us", 150)) * 1000
+    spin = int(cfg.get("spin_us", 250)) * 1000
     starts, packets, dup = _schedule({**cfg, "drain_ticks": drain}, n)
     sp = _predictor(cfg)
     # warm the kernels (numba cache load, first-call costs) before the clock starts
@@ -121,6 +125,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
     arrived = np.zeros(n, dtype=bool)
     received_rows = np.zeros(n, dtype=bool)
     compute_ns = np.zeros(n_ticks, dtype=np.int64)
+    prepare_ns = np.zeros(n_ticks, dtype=np.int64)
     sbuf = bytearray(pk.PACKET_SIZE)
     rbuf = bytearray(_RECV_SIZE)
     feat = np.zeros(N_FEATURES)
@@ -139,6 +144,12 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
             now = time.perf_counter_ns()
             if deadline - now > spin:
                 time.sleep((deadline - now - spin) * 1e-9)
+            row = k - lag
+            if 0 <= row < n:  # off the critical path: the row's own sample and its concealment
+                p0 = time.perf_counter_ns()
+                sp.push_own(own[row])
+                sp.prepare()
+                prepare_ns[k] = time.perf_counter_ns() - p0
             while time.perf_counter_ns() < deadline:
                 pass
             begin = time.perf_counter_ns()
@@ -197,9 +208,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
             if silence > longest_silence:
                 longest_silence = silence
             # 3. commit row k − lag
-            row = k - lag
             if 0 <= row < n:
-                sp.push_own(own[row])
                 arrived[row] = sp.has_real(row)
                 used[row] = sp.commit()
             end = time.perf_counter_ns()
@@ -218,6 +227,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
 
     rows = max(0, min(n, ticks_run - lag))
     ct = compute_ns[:ticks_run] / 1e3
+    pt = prepare_ns[:ticks_run][prepare_ns[:ticks_run] > 0] / 1e3
     report = {
         "role": cfg.get("role", side), "side": side, "method": sp.name, "ticks": ticks_run, "rows": rows,
         "stopped_by_signal": signal.Signals(stop.signal).name if stop.signal else None,
@@ -231,6 +241,9 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
         "compute_us": {"p50": float(np.percentile(ct, 50)) if ct.size else 0.0,
                        "p99": float(np.percentile(ct, 99)) if ct.size else 0.0,
                        "max": float(ct.max()) if ct.size else 0.0},
+        "prepare_us": {"p50": float(np.percentile(pt, 50)) if pt.size else 0.0,
+                       "p99": float(np.percentile(pt, 99)) if pt.size else 0.0,
+                       "max": float(pt.max()) if pt.size else 0.0},
         "missed_deadlines": missed, "lag_rows": lag,
     }
     out = Path(cfg["out"])

@@ -68,15 +68,18 @@ def _lean_row(own, rem, row, cfg, norm, params, dims, offsets, xbuf, work, idx, 
 
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
 def _lean_commit(own, rem, real, row_of, t, dirty, max_lag, cfg, norm, params, dims, offsets, xbuf, work, idx,
-                 pred, used):  # pragma: no cover - compiled
+                 pred, used, prepared):  # pragma: no cover - compiled
     """StreamingPredictor.commit for the lean engine in one compiled call (same rules as the
-    Python path: resynchronise the rows after a late sample, then conceal row t if missing).
+    Python path: resynchronise the rows after a late sample, then conceal row t if missing;
+    ``prepared``: ``pred`` already holds row t's prediction from unchanged windows).
     Returns (dirty, concealed)."""
     ring = cfg[1]
     s = t % ring
     concealed = 0
     if not (real[s] and row_of[s] == t):
-        if dirty >= 0:
+        if prepared:
+            pass
+        elif dirty >= 0:
             first = max(dirty, t - max_lag)
             for j in range(first, t):
                 sj = j % ring
@@ -85,7 +88,8 @@ def _lean_commit(own, rem, real, row_of, t, dirty, max_lag, cfg, norm, params, d
                     for f in range(pred.shape[0]):
                         rem[sj, f] = pred[f]
             dirty = -1
-        _lean_row(own, rem, t, cfg, norm, params, dims, offsets, xbuf, work, idx, pred)
+        if not prepared:
+            _lean_row(own, rem, t, cfg, norm, params, dims, offsets, xbuf, work, idx, pred)
         for f in range(pred.shape[0]):
             rem[s, f] = pred[f]
         real[s] = False
@@ -113,7 +117,8 @@ class _LeanEngine:
     def commit(self, sp: "StreamingPredictor", t: int) -> tuple[int, int]:
         m = self.model
         return _lean_commit(sp._own, sp._rem, sp._real, sp._row_of, t, sp._dirty, sp.max_lag, self.cfg, m.norm,
-                            m.params, m.dims, m.offsets, self.xbuf, self.work, self.idx, sp._pred, sp._used)
+                            m.params, m.dims, m.offsets, self.xbuf, self.work, self.idx, sp._pred, sp._used,
+                            sp._prepared == t)
 
 
 class _PredictorEngine:
@@ -200,6 +205,7 @@ class StreamingPredictor:
         self._t = 0
         self._own_row = -1
         self._dirty = -1  # first row whose stored prediction is stale (−1: none)
+        self._prepared = -1  # row whose prediction _pred holds from unchanged windows (−1: none)
         self.n_concealed = 0
         self.n_resynced = 0
 
@@ -227,6 +233,7 @@ class StreamingPredictor:
         s = self._t % self.ring
         self._own[s] = sample
         self._own_row = self._t
+        self._prepared = -1
 
     def receive(self, seq: int, sample: np.ndarray) -> int:
         """A remote sample of row ``seq`` arrived; returns ACCEPTED, LATE, EARLY, DUPLICATE, STALE or TOO_EARLY."""
@@ -244,6 +251,7 @@ class StreamingPredictor:
         if seq < t:
             if self._dirty < 0 or seq + 1 < self._dirty:
                 self._dirty = seq + 1
+            self._prepared = -1
             self.n_resynced += 1
             return LATE
         return ACCEPTED if seq == t else EARLY
@@ -256,10 +264,18 @@ class StreamingPredictor:
 
     def predict_next(self) -> np.ndarray:
         """(9,) read-only view: the prediction of the current remote row from the windows
-        (after resynchronising on late samples). Valid until the next call."""
+        (after resynchronising on late samples). Valid until the next call.
+
+        It is also kept as the row's concealment: if no late sample or new own sample comes
+        before :meth:`commit`, a missing row costs no second forward pass. A 1 kHz loop
+        calls it (as :meth:`prepare`) while it waits for the tick's deadline, taking the
+        network off the critical path."""
         self._resync()
         self._predict(self._t, self._pred)
+        self._prepared = self._t
         return self._pred_view
+
+    prepare = predict_next
 
     def commit(self) -> np.ndarray:
         """(9,) read-only view: the remote value used for the current row; advances a row."""
@@ -270,17 +286,20 @@ class StreamingPredictor:
             self._dirty, concealed = self._fast.commit(self, t)
             self.n_concealed += concealed
             self._t = t + 1
+            self._prepared = -1
             return self._used_view
         s = t % self.ring
         if not (self._real[s] and self._row_of[s] == t):
-            self._resync()
-            self._predict(t, self._pred)
+            if self._prepared != t:
+                self._resync()
+                self._predict(t, self._pred)
             self._rem[s] = self._pred
             self._real[s] = False
             self._row_of[s] = t
             self.n_concealed += 1
         self._used[:] = self._rem[s]
         self._t = t + 1
+        self._prepared = -1
         return self._used_view
 
     def step(self, own: np.ndarray, remote: np.ndarray | None = None) -> np.ndarray:

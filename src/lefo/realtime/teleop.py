@@ -211,7 +211,9 @@ class TeleopSession:
             rep = json.loads(path.read_text())
             used = read_npy(self.workdir / f"{side}_used.npy")
             arrived = read_npy(self.workdir / f"{side}_arrived.npy")
+            # the truth as it goes on the wire (float32 features): arrived rows then score exactly
             true = self.trace.side(OTHER_SIDE[side])[cfg.start_row:cfg.start_row + used.shape[0]]
+            true = true.astype(np.float32).astype(np.float64)
             acc: dict[str, Any] = {}
             for name, mask in (("all", np.ones(arrived.shape, bool)), ("arrived", arrived), ("concealed", ~arrived)):
                 if mask.sum() >= 2:
@@ -287,6 +289,8 @@ def format_report(report: dict[str, Any]) -> str:
             lines.append(f"  accuracy [{name}, {a['rows']} rows]: LeFo {a.get('accuracy', float('nan')):.4f}, range "
                          f"{a.get('range_accuracy', float('nan')):.4f}, NRMSE {a.get('nrmse_accuracy', float('nan')):.4f}")
         cu = e["compute_us"]
-        lines.append(f"  compute per tick p50 {cu['p50']:.1f} µs, p99 {cu['p99']:.1f} µs, max {cu['max']:.1f} µs; "
+        pu = e.get("prepare_us", {"p50": 0.0, "p99": 0.0})
+        lines.append(f"  compute per tick p50 {cu['p50']:.1f} µs, p99 {cu['p99']:.1f} µs, max {cu['max']:.1f} µs "
+                     f"(+ concealment prepared before the deadline: p50 {pu['p50']:.1f} µs, p99 {pu['p99']:.1f} µs); "
                      f"missed deadlines {e['missed_deadlines']}")
     return "\n".join(lines)
