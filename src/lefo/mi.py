@@ -25,6 +25,15 @@ the KD-tree is not) and tiny seeded noise breaks ties, exactly as scikit-learn's
 scikit-learn the estimate is not clipped at zero: a slightly negative value is the honest
 reading of independent samples, and a clip would bias averages.
 
+Two exact ways to find ε and the counts, with identical results (tested): ``"kdtree"`` (the
+joint k-NN with scipy's cKDTree, p = ∞; the marginal counts with one vectorised radius query
+each, scikit-learn's KDTree ``query_radius(count_only=True)``, 2–5× faster here than
+cKDTree's ``query_ball_point(return_length=True)`` and the same numbers), and ``"brute"``
+(an exhaustive numba kernel, vectorised over the other points: in 9 + 9 dimensions a
+KD-tree prunes almost nothing and the plain passes are several times faster; measured
+about 0.4 s of CPU for n = 10 000, see ``benchmarks/bench_ksg.py``). ``"auto"`` picks by n
+and dimension. Neither path loops over samples in Python.
+
 The paper's Eq. 19 and :func:`mutual_information_grouped`: Eq. 19 writes one ψ(N), one
 ψ(K) − 1/K and, for every sample, the sum ψ(n^f) + ψ(n^v) + ψ(n^p) of the marginal counts of
 the force, velocity and position groups (Eqs. 16–18, from the distances of Eqs. 13–15).

@@ -120,7 +120,9 @@ class KalmanCV(Predictor):
     every window), which leaves −m/2·(ln mean(e²) + 1): the λ of least mean squared error.
 
     Args:
-        spec: the window (a longer one than the paper's 10 lets the filter settle).
+        spec: the window. A longer one than the paper's 10 is allowed; on simulated traces
+            (tapping, 30 s) a window of 30 gave the same errors as 10 (measured), so the
+            registry's default spec is kept.
         ratios: candidate λ = q / r (positive).
         max_fit_windows: at most this many training windows, evenly spaced, are used to fit.
 

@@ -48,6 +48,9 @@ class VARPredictor(Predictor):
         trend: statsmodels trend term (``"c"`` constant, ``"n"`` none).
         condition_on_own_next: on the human side with ``spec.sees_own_next``, condition the
             forecast of the robot on the human's known next sample (see the module note).
+        select_samples: AIC compares the orders on the last this many training samples (each
+            order is one least-squares fit; on the whole of a long trace that takes minutes);
+            the chosen order is then fitted on the whole training part.
 
     Learned: ``order_`` (p), ``intercept_`` (18,) and ``coefs_`` (p, 18, 18) of the model in
     physical units (rows and columns in the order human_position_x … robot_force_z),
@@ -58,7 +61,7 @@ class VARPredictor(Predictor):
     name = "var"
 
     def __init__(self, spec: WindowSpec, order: int | None = None, max_order: int | None = None,
-                 trend: str = "c", condition_on_own_next: bool = True) -> None:
+                 trend: str = "c", condition_on_own_next: bool = True, select_samples: int = 10000) -> None:
         super().__init__(spec)
         self.available_lags = spec.window - 1 if spec.sees_own_next else spec.window
         for label, value in (("order", order), ("max_order", max_order)):
@@ -71,6 +74,9 @@ class VARPredictor(Predictor):
                 )
         if trend not in ("c", "n"):
             raise ConfigError(f"trend must be 'c' (constant) or 'n' (none); got {trend!r}")
+        if not isinstance(select_samples, (int, np.integer)) or select_samples < 100:
+            raise ConfigError(f"select_samples must be an integer >= 100; got {select_samples!r}")
+        self.select_samples = int(select_samples)
         self.order = order
         self.max_order = max_order
         self.trend = trend
@@ -112,11 +118,13 @@ class VARPredictor(Predictor):
             logger.info("var: %s predicted from other columns (exact affine relation on the training part)",
                         ", ".join(names[j] for j in dep))
 
-        model = VAR(z[:, indep])
+        data = z[:, indep]
         if self.order is not None:
-            res = model.fit(self.order, trend=self.trend)
+            order = self.order
         else:
-            res = model.fit(maxlags=p_max, ic="aic", trend=self.trend)
+            recent = data[-max(self.select_samples, n_min):]
+            order = int(VAR(recent).select_order(maxlags=p_max, trend=self.trend).aic)
+        res = VAR(data).fit(order, trend=self.trend)
         p = int(res.k_ar)
         b = np.asarray(res.coefs, dtype=np.float64).reshape(p, indep.size, indep.size)  # (p, r, r)
         c_z = np.asarray(res.intercept, dtype=np.float64) if self.trend == "c" else np.zeros(indep.size)
