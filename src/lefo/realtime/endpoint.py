@@ -126,6 +126,8 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
     received_rows = np.zeros(n, dtype=bool)
     compute_ns = np.zeros(n_ticks, dtype=np.int64)
     prepare_ns = np.zeros(n_ticks, dtype=np.int64)
+    cpu_ns = np.zeros(n_ticks, dtype=np.int64)  # CPU time of the tick: wall time minus preemption
+    cpu_clock = time.thread_time_ns
     sbuf = bytearray(pk.PACKET_SIZE)
     rbuf = bytearray(_RECV_SIZE)
     feat = np.zeros(N_FEATURES)
@@ -153,6 +155,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
             while time.perf_counter_ns() < deadline:
                 pass
             begin = time.perf_counter_ns()
+            cpu_begin = cpu_clock()
             # 1. impairment stage → sendto
             for j in range(starts[k], starts[k + 1]):
                 seq = int(packets[j])
@@ -212,6 +215,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
                 arrived[row] = sp.has_real(row)
                 used[row] = sp.commit()
             end = time.perf_counter_ns()
+            cpu_ns[k] = cpu_clock() - cpu_begin
             compute_ns[k] = end - begin
             if end > deadline + period:
                 missed += 1
@@ -227,6 +231,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
 
     rows = max(0, min(n, ticks_run - lag))
     ct = compute_ns[:ticks_run] / 1e3
+    cc = cpu_ns[:ticks_run] / 1e3
     pt = prepare_ns[:ticks_run][prepare_ns[:ticks_run] > 0] / 1e3
     report = {
         "role": cfg.get("role", side), "side": side, "method": sp.name, "ticks": ticks_run, "rows": rows,
@@ -241,6 +246,9 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
         "compute_us": {"p50": float(np.percentile(ct, 50)) if ct.size else 0.0,
                        "p99": float(np.percentile(ct, 99)) if ct.size else 0.0,
                        "max": float(ct.max()) if ct.size else 0.0},
+        "compute_cpu_us": {"p50": float(np.percentile(cc, 50)) if cc.size else 0.0,
+                           "p99": float(np.percentile(cc, 99)) if cc.size else 0.0,
+                           "max": float(cc.max()) if cc.size else 0.0},
         "prepare_us": {"p50": float(np.percentile(pt, 50)) if pt.size else 0.0,
                        "p99": float(np.percentile(pt, 99)) if pt.size else 0.0,
                        "max": float(pt.max()) if pt.size else 0.0},

@@ -290,7 +290,9 @@ def format_report(report: dict[str, Any]) -> str:
                          f"{a.get('range_accuracy', float('nan')):.4f}, NRMSE {a.get('nrmse_accuracy', float('nan')):.4f}")
         cu = e["compute_us"]
         pu = e.get("prepare_us", {"p50": 0.0, "p99": 0.0})
-        lines.append(f"  compute per tick p50 {cu['p50']:.1f} µs, p99 {cu['p99']:.1f} µs, max {cu['max']:.1f} µs "
-                     f"(+ concealment prepared before the deadline: p50 {pu['p50']:.1f} µs, p99 {pu['p99']:.1f} µs); "
-                     f"missed deadlines {e['missed_deadlines']}")
+        cc = e.get("compute_cpu_us", {"p50": 0.0, "p99": 0.0})
+        lines.append(f"  compute per tick (wall) p50 {cu['p50']:.1f} µs, p99 {cu['p99']:.1f} µs, max {cu['max']:.1f} µs; "
+                     f"CPU time p50 {cc['p50']:.1f} µs, p99 {cc['p99']:.1f} µs; concealment prepared before the "
+                     f"deadline p50 {pu['p50']:.1f} µs, p99 {pu['p99']:.1f} µs")
+        lines.append(f"  ticks that missed their {c['period_us'] / 1000:g} ms deadline: {e['missed_deadlines']} of {e['ticks']}")
     return "\n".join(lines)
