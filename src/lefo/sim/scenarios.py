@@ -50,7 +50,7 @@ def _taps(rng, duration, op, k, *, normal_axis: int, sign: float, surface: float
           site: np.ndarray, plan: MotionPlan, count: int | None, forces: list[float]) -> int:
     """Append taps on a surface (normal along ``normal_axis`` pointing ``sign``); returns how many."""
     done = 0
-    grip = 0.3
+    grip = 0.7  # a firm grip: the stiff taps then rarely bounce
     while plan.duration_s < duration and (count is None or done < count):
         iti = float(np.clip(rng.normal(0.6, 0.06), 0.45, 0.8))  # inter-tap interval (s)
         force = _u(rng, 0.8, 2.0)  # static force of the intended press; the impact adds to it
@@ -112,17 +112,17 @@ def _tap_and_hold(speed: str):
         forces: list[float] = []
         while plan.duration_s < duration:
             force = _u(rng, 1.8, 3.2) if fast else _u(rng, 2.0, 3.5)
-            depth = press_depth_m(force, 0.6, op, k)
+            depth = press_depth_m(force, 0.7, op, k)
             spot = site + np.append(rng.normal(0.0, 0.0015, 2), 0.0)
             press = spot - [0.0, 0.0, depth]
             hover = spot + [0.0, 0.0, _u(rng, 0.004, 0.007)]
             if fast:
-                down, hold, up, rest = (_u(rng, 0.14, 0.2), _u(rng, 0.7, 1.1),
+                down, hold, up, rest = (_u(rng, 0.17, 0.23), _u(rng, 0.7, 1.1),
                                         _u(rng, 0.12, 0.18), _u(rng, 0.25, 0.45))
             else:
                 down, hold, up, rest = (_u(rng, 0.6, 0.9), _u(rng, 1.3, 1.9),
                                         _u(rng, 0.6, 0.9), _u(rng, 0.35, 0.6))
-            plan.move(press, down, 0.6).hold(hold).move(hover, up, 0.2).hold(rest)
+            plan.move(press, down, 0.7).hold(hold).move(hover, up, 0.2).hold(rest)
             forces.append(round(force, 3))
         return plan, {"presses": len(forces), "target_force_n": forces}
 
@@ -184,7 +184,7 @@ def _shearing(rng, duration, op, k):
 
 
 def _holding(rng, duration, op, k):
-    grip = 0.6
+    grip = 0.7  # holding still: a firm grip
     base = np.array([_u(rng, -0.004, 0.004), _u(rng, -0.004, 0.004), GROUND_Z_M])
     force = _u(rng, 1.5, 3.0)
     depth = press_depth_m(force, grip, op, k)
