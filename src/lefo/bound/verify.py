@@ -139,6 +139,12 @@ class BoundResult:
         return {
             "name": self.name, "side": self.side, "method": self.method, "steps": self.n_steps,
             "fraction_held": self.fraction_held, "reasons": counts,
+            # Where L ≤ 0 the bound (≥ 0 when λ_max ≥ 0) holds trivially; these steps test it.
+            "steps_loss_grew": int(np.sum(a["actual"] > 0)),
+            "fraction_held_when_loss_grew": float(np.mean(a["holds"][a["actual"] > 0])) if np.any(a["actual"] > 0)
+            else float("nan"),
+            "median_bound_over_actual_when_grew": float(np.median(a["bound"][a["actual"] > 0] / a["actual"][a["actual"] > 0]))
+            if np.any(a["actual"] > 0) else float("nan"),
             "lambda_max_median": float(np.median(a["lambda_max"])) if self.n_steps else float("nan"),
             "lambda_converged_fraction": float(np.mean(a["lambda_converged"])) if self.n_steps else float("nan"),
             "median_abs_first_over_second": float(np.median(np.abs(a["first_order"]) / np.maximum(np.abs(a["second_order"]), 1e-300)))
@@ -200,12 +206,14 @@ def verify_online(updater: OnlineUpdater, trace: Trace, max_segments: int | None
         op = segment_operator(net, loss_fn, prev)           # ∇L_{n−1}, H at θ_{n−1}, graph cached
         top = lambda_max(op, v0=v0, tol=tol, maxiter=lanczos_maxiter)
         v0 = top.vector
+        diagnostic_hvp = 0
         if i == 1 or i == last or (check_every and i % check_every == 0):
             # λ_min sits near the bulk of the spectrum and converges slowly: a capped effort,
             # reported with its residual and converged flag.
             low = lambda_min(op, tol=tol, maxiter=_SPECTRUM_RESTARTS)
             power = power_lambda_max(op, v0=None, tol=max(tol, 1e-6), maxiter=_POWER_STEPS, seed=i)
             spectrum[str(i)] = {"lambda_max": top.summary(), "lambda_min": low.summary(), "power": power.summary()}
+            diagnostic_hvp = low.n_hvp + power.n_hvp
         theta_prev = flat_parameters(list(net.parameters()))
         data = updater.prepare(segment)
         updater.update_on(data)                             # θ_{n−1} → θ_n on S_n
@@ -218,17 +226,17 @@ def verify_online(updater: OnlineUpdater, trace: Trace, max_segments: int | None
         rows["lambda_max"].append(top.value)
         rows["lambda_residual"].append(top.residual)
         rows["lambda_converged"].append(top.converged)
-        rows["n_hvp"].append(op.n_hvp)
+        rows["n_hvp"].append(op.n_hvp - diagnostic_hvp)  # λ_max and ½ΔθᵀHΔθ (the sign checks not counted)
         rows["holds"].append(terms["actual"] <= terms["bound"])
         reasons.append(_reason(terms))
         prev = data
         if progress is not None:
             progress(i, last)
     arrays = {k: np.asarray(v) for k, v in rows.items()}
-    p = predictor = updater.predictor
-    result = BoundResult(name=trace.name, side=updater.side, method=p.method, n_params=int(theta_prev.size),
-                         online=updater.config.to_json(), arrays=arrays, reasons=tuple(reasons), spectrum=spectrum)
-    log.info("%s side on %s: bound held at %d of %d steps", predictor.side, trace.name,
+    result = BoundResult(name=trace.name, side=updater.side, method=updater.predictor.method,
+                         n_params=int(theta_prev.size), online=updater.config.to_json(), arrays=arrays,
+                         reasons=tuple(reasons), spectrum=spectrum)
+    log.info("%s side on %s: bound held at %d of %d steps", updater.side, trace.name,
              int(arrays["holds"].sum()), result.n_steps)
     return result
 

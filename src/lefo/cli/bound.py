@@ -139,13 +139,17 @@ def _bound(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
         return 0
     print(f"Taylor bound L ≤ ½ λ_max ‖Δθ‖² (segments of {args.segment_len} samples, {args.update_steps} updates each)")
-    print(f"{'trace':<34} {'side':<6} {'steps':>5} {'held':>5} {'fraction':>8} {'1st-order':>9} {'higher':>6} "
-          f"{'median λ_max':>12} {'λ conv.':>7} {'HVP/step':>8}")
+    print(f"{'trace':<34} {'side':<6} {'steps':>5} {'held':>5} {'fraction':>8} {'L>0':>4} {'held':>4} "
+          f"{'1st-order':>9} {'higher':>6} {'median λ_max':>12} {'λ conv.':>7} {'HVP/step':>8}")
     for name, side, r in rows:
         s = r.summary()
+        grew = r.actual > 0
         print(f"{name:<34} {side:<6} {s['steps']:>5d} {int(r.holds.sum()):>5d} {100 * s['fraction_held']:>7.1f}% "
+              f"{int(grew.sum()):>4d} {int(r.holds[grew].sum()):>4d} "
               f"{s['reasons']['first-order']:>9d} {s['reasons']['higher-order']:>6d} "
               f"{s['lambda_max_median']:>12.4g} {100 * s['lambda_converged_fraction']:>6.0f}% {s['mean_hvp_per_step']:>8.1f}")
+    print("held: steps with L ≤ bound; L>0 / held: the steps where the old segment's loss grew, and of those the "
+          "held ones; 1st-order / higher: failed steps by the omitted term that carried the excess")
     if args.out is not None:
         print(f"wrote bound_<trace>.json and bound_verification_<trace>.png to {args.out}")
     return 0
