@@ -246,3 +246,25 @@ def test_var_config_errors() -> None:
 
 def test_registry_names() -> None:
     assert {name: cls.name for name, cls in BASELINES.items()} == {n: n for n in ("hold", "extrapolation", "kalman", "var")}
+
+
+@pytest.mark.parametrize("name", ["hold", "extrapolation", "kalman", "var"])
+@pytest.mark.parametrize("side", ["human", "robot"])
+def test_no_input_from_beyond_what_the_side_may_see(name: str, side: str) -> None:
+    # Predicting row t: the robot side may see rows < t of both sides; the human side also
+    # its own row t. Changing what it may not see must not change the prediction.
+    y, *_ = var2_process(1500, 4, cross_cov=0.5)
+    tr = make_trace(y[:, :9], y[:, 9:])
+    pred = BASELINES[name](WindowSpec(side)).fit(tr)
+    base = pred.predict_series(tr)
+    t0 = 900
+    human, robot = y[:, :9].copy(), y[:, 9:].copy()
+    human[t0 + (1 if side == "human" else 0):] += 5.0
+    robot[t0:] -= 3.0
+    moved = pred.predict_series(make_trace(human, robot))
+    assert np.array_equal(moved[: t0 + 1], base[: t0 + 1], equal_nan=True)
+    if side == "human" and name == "var":
+        # the leader's own row t0 is used: moving it (only) changes the prediction of row t0
+        human = human.copy()  # Trace made the array read-only
+        human[t0] += 1.0
+        assert not np.array_equal(pred.predict_series(make_trace(human, robot))[t0], base[t0])
