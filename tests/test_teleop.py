@@ -91,14 +91,15 @@ def test_short_session_counts_and_malformed_packets(tmp_path):
         assert p["sent"] + p["dropped_by_impairment"] == p["scheduled"] == 1500
         assert 0 < p["dropped_by_impairment"] < 400  # 10 % loss, seeded
         # every well-formed packet lands in exactly one bucket
-        assert p["used"] + p["duplicate"] + p["stale"] + p["bye"] == p["received"]
+        assert p["used"] + p["duplicate"] + p["stale"] + p["bye"] == p["received"], p
         assert e["rows_lost"] <= e["rows_concealed"] and e["rows_received"] + e["rows_lost"] == e["rows"]
         assert e["concealment"]["arrived"]["accuracy"] == pytest.approx(1.0)
         assert 0.0 < e["concealment"]["concealed"]["accuracy"] <= 1.0
-        assert e["compute_us"]["p50"] > 0 and not e["outage"]
+        assert e["compute_us"]["p50"] > 0 and not e["outage"], e
     # loopback delivers what was sent: the remote got the operator's packets and duplicates
     # (+ the stale one we injected)
-    assert rem["packets"]["received"] == op["packets"]["sent"] + op["packets"]["duplicated"] + 1 + rem["packets"]["bye"]
+    o = op["packets"]
+    assert rem["packets"]["received"] == o["sent"] + o["duplicated"] - o["send_errors"] + 1 + rem["packets"]["bye"], (o, rem)
     text = format_report(report)
     assert "malformed 6" in text and "compute per tick" in text
     json.dumps(report, allow_nan=False)

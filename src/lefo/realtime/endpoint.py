@@ -110,6 +110,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
     sp.reset()
 
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)  # ride out scheduling stalls
     sock.bind((cfg.get("bind", "127.0.0.1"), int(cfg.get("port", 0))))
     sock.setblocking(False)
     print(f"READY {sock.getsockname()[1]}", file=ready_out, flush=True)
@@ -132,7 +133,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
     rbuf = bytearray(_RECV_SIZE)
     feat = np.zeros(N_FEATURES)
     stats = pk.PacketStats()
-    sent = duplicated = send_errors = missed = 0
+    sent = duplicated = send_errors = recv_errors = missed = 0
     peer_bye_tick = -1
     last_rx_tick = -1
     longest_silence = 0
@@ -160,23 +161,26 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
             for j in range(starts[k], starts[k + 1]):
                 seq = int(packets[j])
                 pk.encode_into(sbuf, side, seq, (t0 + offset + seq * period) // 1000, own[seq])
+                sent += 1  # released by the impairment stage (a failed send is also a send error)
                 try:
                     sock.sendto(sbuf, peer)
-                    sent += 1
-                    if dup[seq]:
-                        pk.encode_into(sbuf, side, seq, (t0 + offset + seq * period) // 1000, own[seq], pk.FLAG_DUPLICATE)
-                        sock.sendto(sbuf, peer)
-                        duplicated += 1
                 except OSError:  # peer gone (ICMP port unreachable) or buffer full: keep ticking
                     send_errors += 1
+                if dup[seq]:
+                    duplicated += 1
+                    pk.encode_into(sbuf, side, seq, (t0 + offset + seq * period) // 1000, own[seq], pk.FLAG_DUPLICATE)
+                    try:
+                        sock.sendto(sbuf, peer)
+                    except OSError:
+                        send_errors += 1
             # 2. drain the socket
             while True:
                 try:
                     nbytes = sock.recv_into(rbuf)
                 except (BlockingIOError, InterruptedError):
                     break
-                except OSError:  # e.g. ECONNREFUSED from an earlier send
-                    send_errors += 1
+                except OSError:  # e.g. ECONNREFUSED from an earlier send: an error, not a packet
+                    recv_errors += 1
                     break
                 status, seq, _, flags = pk.decode_into(rbuf, nbytes, peer_side, feat)
                 if status != pk.OK:
@@ -237,7 +241,7 @@ def run_endpoint(cfg: dict[str, Any], ready_out=sys.stdout, go_in=sys.stdin) -> 
         "role": cfg.get("role", side), "side": side, "method": sp.name, "ticks": ticks_run, "rows": rows,
         "stopped_by_signal": signal.Signals(stop.signal).name if stop.signal else None,
         "packets": {"scheduled": int(n), "sent": sent, "duplicated": duplicated,
-                    "dropped_by_impairment": int(n - (starts[-1] if starts.size else 0)), "send_errors": send_errors,
+                    "dropped_by_impairment": int(n - (starts[-1] if starts.size else 0)), "send_errors": send_errors, "recv_errors": recv_errors,
                     **stats.to_json()},
         "rows_received": int(received_rows[:rows].sum()), "rows_lost": int(rows - received_rows[:rows].sum()),
         "rows_concealed": int(rows - arrived[:rows].sum()), "longest_silence_ticks": int(longest_silence),
