@@ -4,8 +4,9 @@ Prints, per dataset, the samples, the wall time of ``lefo.simulate`` (best of --
 a warm-up call that compiles the jitted loop or loads it from numba's cache, reported
 separately), and simulated seconds per wall-clock second; then the total for all nine
 (goal: under 10 s on a 2-core machine). As a baseline measured in the same run, the same
-loop runs as plain Python (numba's ``py_func``) on the first second of one dataset, and the
-speed-up of the compiled loop over it is printed.
+loop body runs interpreted by Python (numba's ``py_func``; the proxy and deadband helpers it
+calls stay compiled) on the first second of one dataset, and the speed-up of the fully
+compiled loop over it is printed.
 
     .venv/bin/python benchmarks/bench_simulator.py [--repeat 3] [--seed 0]
 """
@@ -105,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     closed_loop.py_func(*_fresh_outputs(loop_args))
     py_s = time.perf_counter() - t0
     print()
-    print(f"baseline, 1 s of {name}, loop only: plain Python {py_s:.3f} s, numba {jit_s * 1e3:.2f} ms "
+    print(f"baseline, 1 s of {name}, loop only: Python loop body {py_s:.3f} s, numba {jit_s * 1e3:.2f} ms "
           f"-> speed-up x{py_s / jit_s:.0f}")
     return 0
 
