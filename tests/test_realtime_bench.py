@@ -18,7 +18,7 @@ def test_time_calls_counts_every_call():
 
 def test_bench_paths_and_agreement():
     result = run_bench(repeats=100, seed=1)
-    paths = {"stream tick", "lean predict", "lean forward", "numpy", "onnxruntime", "torch eager", "call floor"}
+    paths = {"stream tick", "prepared commit", "lean predict", "lean forward", "numpy", "onnxruntime", "torch eager", "call floor"}
     for side in ("human", "robot"):
         rows = {r.path: r for r in result.rows if r.side == side}
         assert set(rows) == paths

@@ -6,6 +6,9 @@ Paths timed per side (each call timed alone with ``perf_counter_ns``; median and
 * ``stream tick``: the full :class:`StreamingPredictor` row with a missing remote sample
   (``push_own`` + ``push_remote(None)`` + ``commit``: ring write, window gather,
   normalisation, network, de-normalisation) — what a 1 kHz loop pays to conceal;
+* ``prepared commit``: the same row when the endpoint prepared the concealment before the
+  deadline (``push_own`` + ``prepare`` untimed; ``push_remote(None)`` + ``commit`` timed):
+  what the 1 kHz loop pays on its critical path;
 * ``lean predict``: :func:`~lefo.realtime.lean.predict_ring` (gather + pre/post + network);
 * ``lean forward``: the bare network kernel :func:`~lefo.realtime.lean.mlp_forward`;
 * ``numpy``: preallocated buffers, bias folded into an augmented matrix (one ``np.dot`` and
@@ -240,6 +243,20 @@ def run_bench(checkpoint: str | None = None, repeats: int = 20000, seed: int = 0
             sp.push_remote(None)
             return sp.commit()
 
+        def prepared_commit() -> np.ndarray:
+            out = np.empty(repeats, dtype=np.int64)
+            clock = time.perf_counter_ns
+            for k in range(repeats):
+                i = state["i"] % own_rows.shape[0]
+                state["i"] += 1
+                sp.push_own(own_rows[i])
+                sp.prepare()
+                t0 = clock()
+                sp.push_remote(None)
+                sp.commit()
+                out[k] = clock() - t0
+            return out
+
         cfg = np.array([w, 4 * w, int(side == "human"), int(predictor.spec.sees_own_next), int(lean.residual)], dtype=np.int64)
         own_ring, rem_ring = own_rows.copy(), rem_rows.copy()
         pred = np.zeros(N_FEATURES)
@@ -254,6 +271,7 @@ def run_bench(checkpoint: str | None = None, repeats: int = 20000, seed: int = 0
         ort_call()
         timings = {
             "stream tick": (time_calls(tick, repeats), np.nan),
+            "prepared commit": (prepared_commit(), np.nan),
             "lean predict": (time_calls(lean_predict, repeats), np.nan),
             "lean forward": (time_calls(lambda: mlp_forward(lean.params, lean.dims, lean.offsets, z1, wk, idx, y), repeats),
                              float(np.abs(y.astype(np.float64) - ref).max())),
