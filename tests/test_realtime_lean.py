@@ -123,3 +123,20 @@ def test_windows_of_the_wrong_shape_are_refused():
     bad[0, 3, 4] = np.nan
     with pytest.raises(DataError, match="non-finite"):
         lean.predict_batch(bad, np.zeros((1, 10, 9)))
+
+
+def test_targets_constant_in_training_are_held_like_the_model_does():
+    tr = smooth_trace(seed=4)
+    robot = tr.robot.copy()
+    robot[:, 8] = 0.0  # force z constant (free air)
+    tr = Trace(tr.time, tr.human, robot, name="free-air")
+    spec = WindowSpec("human")
+    train = tr.split()[0]
+    norm = Normaliser.fit(spec.build(train.human, train.robot), spec)
+    assert norm.out_constant[8]
+    torch.manual_seed(2)
+    p = LefoPredictor(spec, build_network(spec.input_dim, 9, 2).eval(), norm)
+    win = spec.build(tr.human, tr.robot)
+    lean = LeanModel.from_predictor(p).predict_batch(win.human[:50], win.robot[:50])
+    assert np.array_equal(lean[:, 8], p.predict_batch(win.human[:50], win.robot[:50])[:, 8])
+    assert np.all(lean[:, 8] == norm.out_mean[8])
