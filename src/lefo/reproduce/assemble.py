@@ -97,6 +97,13 @@ def assemble(plan: Plan, run: GridRun, *, command: str, wall_s: float, machine: 
     trains = [r for _, r in _done(run, plan.trains)]
     train_s = [r.meta.get("wall_s", 0.0) for r in trains]
     all_notes = list(notes or [])
+    constant = sorted({(m["dataset"], side, f) for m, r in evals + base
+                       for side, feats in r.get("constant_features", {}).items() for f in feats})
+    if constant:
+        listed = ", ".join(f"{d} {side} side: {f}" for d, side, f in constant)
+        all_notes.append(f"constant on the test part (zero scale): {listed}. There every accuracy is the fraction of "
+                         "exactly matched samples (lefo.metrics' zero-scale limit): holding the last sample scores "
+                         "100 %, a model that is off by any rounding error 0 %; the per-row means include them.")
     if train_s:
         all_notes.append(f"training: {len(train_s)} pairs, {np.mean(train_s):.1f} s each on average "
                          f"(one thread), {sum(train_s) / 60:.1f} min of compute in all (cached ones included).")

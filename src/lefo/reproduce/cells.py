@@ -18,11 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from ..features import SIDES
+from ..features import FEATURES, OTHER_SIDE, SIDES
 from ..trace import Trace
 
 __all__ = ["dataset_cell", "train_cell", "evaluate_cell", "baseline_cell", "inference_cell",
-           "load_trace", "test_metrics", "REPORTED_METRICS"]
+           "load_trace", "score_test_part", "constant_features", "REPORTED_METRICS"]
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +83,22 @@ def train_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str,
             "iterations": len(hist.get("L", [])) if isinstance(hist.get("L"), list) else None}
 
 
-def test_metrics(predictors: dict[str, Any], trace: Trace, horizon: int = 1) -> dict[str, dict[str, list]]:
+def constant_features(trace: Trace) -> dict[str, list[str]]:
+    """Per predicting side, the target features that are constant over the test part.
+
+    There every accuracy has zero scale and :mod:`lefo.metrics` scores the fraction of exactly
+    matched samples (hold scores 1, any model that is off by a rounding error 0): the report
+    names them.
+    """
+    _, b = trace.split_indices()
+    out = {}
+    for side in SIDES:
+        true = trace.side(OTHER_SIDE[side])[b:]
+        out[side] = [FEATURES[j] for j in np.flatnonzero(np.ptp(true, axis=0) == 0)]
+    return out
+
+
+def score_test_part(predictors: dict[str, Any], trace: Trace, horizon: int = 1) -> dict[str, dict[str, list]]:
     """Per side, every reported metric (nine per-feature values) on the chronological test part.
 
     Predictions run over the whole trace (a prediction only uses samples before its row, or
@@ -111,7 +126,8 @@ def evaluate_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[s
     model = inputs["model"]
     predictors = {side: load_checkpoint(model.dir / side) for side in SIDES}
     return {"method": model.result["method"], "seed": model.result["seed"],
-            "metrics": test_metrics(predictors, trace, params.get("horizon", 1))}
+            "metrics": score_test_part(predictors, trace, params.get("horizon", 1)),
+            "constant_features": constant_features(trace)}
 
 
 def baseline_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
@@ -124,7 +140,8 @@ def baseline_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[s
     predictors = {}
     for side in SIDES:
         predictors[side] = BASELINES[params["method"]](WindowSpec(side)).fit(train, val)
-    return {"method": params["method"], "metrics": test_metrics(predictors, trace, params.get("horizon", 1))}
+    return {"method": params["method"], "metrics": score_test_part(predictors, trace, params.get("horizon", 1)),
+            "constant_features": constant_features(trace)}
 
 
 def inference_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:

@@ -151,13 +151,13 @@ class Cell:
 def collect(cells: Iterable[Cell]) -> dict[str, Cell]:
     """Every cell and its transitive dependencies, once each, keyed by :attr:`Cell.key`."""
     found: dict[str, Cell] = {}
-    stack = list(cells)
+    stack = list(cells)[::-1]  # depth first, in the given order (the runner keeps it among ready cells)
     while stack:
         cell = stack.pop()
         if cell.key in found:
             continue
         found[cell.key] = cell
-        stack.extend(cell.deps.values())
+        stack.extend(list(cell.deps.values())[::-1])
     return found
 
 

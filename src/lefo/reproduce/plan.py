@@ -32,8 +32,8 @@ _A = "lefo.reproduce.analysis"
 KINDS = {
     "dataset": Kind("dataset", f"{_C}:dataset_cell", version=1, cost_s=1.0),
     "train": Kind("train", f"{_C}:train_cell", version=1, cost_s=20.0),
-    "evaluate": Kind("evaluate", f"{_C}:evaluate_cell", version=1, cost_s=2.0),
-    "baseline": Kind("baseline", f"{_C}:baseline_cell", version=1, cost_s=2.0),
+    "evaluate": Kind("evaluate", f"{_C}:evaluate_cell", version=2, cost_s=2.0),
+    "baseline": Kind("baseline", f"{_C}:baseline_cell", version=2, cost_s=2.0),
     "inference": Kind("inference", f"{_C}:inference_cell", version=1, cost_s=3.0),
     "bound": Kind("bound", f"{_A}:bound_cell", version=1, cost_s=15.0),
     "bound_sweep": Kind("bound_sweep", f"{_A}:sweep_cell", version=1, cost_s=10.0),
