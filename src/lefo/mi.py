@@ -269,7 +269,10 @@ def _choose(algorithm: str, n: int, dims: int) -> str:
         return algorithm
     if not _HAVE_NUMBA:
         return "kdtree"
-    if dims >= 8 or n <= 3000 or (dims >= 4 and n <= 20000):
+    # CPU seconds at n = 10 000 (benchmarks/bench_ksg.py): 9 + 9 dims brute 0.38, tree 0.34-3.0
+    # (data-dependent); 3 × (3 + 3) dims brute 0.49-0.55, tree 0.27-0.50; n <= 3000: brute
+    # several times faster in any dimension.
+    if dims >= 8 or n <= 3000:
         return "brute"
     return "kdtree"
 
