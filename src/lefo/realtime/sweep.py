@@ -80,6 +80,37 @@ class SweepTable:
             out.append("")
         return "\n".join(out)
 
+    def to_markdown_summary(self, metric: str = "accuracy_concealed", higher_is_better: bool = True,
+                            scale: float = 1.0, label: str = "LeFo accuracy of the concealed rows") -> str:
+        """Per receiver: the mean over datasets per (loss, burst), and each method's wins (cells where it is best)."""
+        out = []
+        for side in SIDES:
+            wins = {m: 0 for m in self.methods}
+            for ds in self.datasets:
+                for rate in self.rates:
+                    for burst in self.bursts:
+                        vals = {m: self.value(ds, side, m, rate, burst, metric) for m in self.methods}
+                        finite = {m: v for m, v in vals.items() if np.isfinite(v)}
+                        if finite:
+                            best = (max if higher_is_better else min)(finite.values())
+                            for m, v in finite.items():
+                                wins[m] += int(v == best)
+            cells = len(self.datasets) * len(self.rates) * len(self.bursts)
+            out.append(f"**{side} side** (receives the {'robot' if side == 'human' else 'human'}'s samples), {label}: mean over "
+                       f"{len(self.datasets)} datasets; best of {cells} cells: "
+                       + ", ".join(f"{m} {wins[m]}" for m in self.methods) + "\n")
+            out.append("| loss | burst | " + " | ".join(self.methods) + " |")
+            out.append("|---|---|" + "---|" * len(self.methods))
+            for rate in self.rates:
+                for burst in self.bursts:
+                    vals = [scale * float(np.nanmean([self.value(ds, side, m, rate, burst, metric) for ds in self.datasets]))
+                            for m in self.methods]
+                    best = max(vals) if higher_is_better else min(vals)
+                    out.append(f"| {rate:.0%} | {burst:g} | " + " | ".join(
+                        ("**%.4f**" % v) if v == best else "%.4f" % v for v in vals) + " |")
+            out.append("")
+        return "\n".join(out)
+
     def plot(self, path: str | os.PathLike, metric: str = "accuracy_concealed",
              label: str = "LeFo accuracy, concealed rows (mean over datasets)") -> Path:
         """PNG: one panel per (receiver, mean burst); x = loss rate, a line per method."""
@@ -116,7 +147,10 @@ class SweepTable:
         """``sweep.json``, ``sweep.md`` and ``sweep.png`` in ``folder`` (created)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        md = ("# Concealment sweep\n\n" + self.to_markdown() + "\n"
+        md = ("# Concealment sweep\n\n## Summary\n\n" + self.to_markdown_summary() + "\n"
+              + self.to_markdown_summary("rmse_position_concealed", False, 1e3, "position RMSE of the concealed rows (mm)")
+              + "\n## Per dataset\n\n"
+              + self.to_markdown() + "\n"
               + self.to_markdown("rmse_position_concealed", higher_is_better=False, scale=1e3,
                                  label="position RMSE of the concealed rows (mm)"))
         return {"json": write_json(folder / "sweep.json", self.to_json()),
