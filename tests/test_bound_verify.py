@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -94,4 +96,4 @@ def test_tiny_network_steps_are_finite_and_fraction_matches(side):
     assert np.all(res.second_order <= res.bound + 1e-6 * np.abs(res.bound) + 1e-15)
     assert res.spectrum["1"]["lambda_min"]["value"] <= res.spectrum["1"]["lambda_max"]["value"]
     back = BoundResult.from_json(res.to_json())
-    assert back.summary() == res.summary()
+    assert json.dumps(back.summary()) == json.dumps(res.summary())  # NaN-safe comparison
