@@ -63,3 +63,9 @@ def test_nan_is_named_by_side_feature_and_row():
 def test_require_length_names_purpose():
     with pytest.raises(DataError, match="training needs at least 500"):
         make(100).require_length(500, "training")
+
+
+def test_callers_arrays_stay_writable():
+    h = np.zeros((5, 9))
+    Trace(np.arange(5) / 1000.0, h, np.zeros((5, 9)))
+    h[0, 0] = 1.0  # the trace holds its own copy

@@ -44,13 +44,13 @@ class Trace:
 
     def __post_init__(self) -> None:
         where = f"trace {self.name!r}"
-        time = np.ascontiguousarray(self.time, dtype=np.float64)
+        time = np.array(self.time, dtype=np.float64, copy=True, order="C")  # own copy: never freeze the caller's array
         if time.ndim != 1:
             raise DataError(f"{where}: time must have shape (n,); got {time.shape}")
         n = time.shape[0]
         arrays = {}
         for side in SIDES:
-            a = np.ascontiguousarray(getattr(self, side), dtype=np.float64)
+            a = np.array(getattr(self, side), dtype=np.float64, copy=True, order="C")
             if a.ndim != 2 or a.shape[1] != N_FEATURES:
                 raise DataError(
                     f"{where}: {side} must have shape (n, {N_FEATURES}) with columns "
