@@ -86,6 +86,9 @@ def test_short_session_counts_and_malformed_packets(tmp_path):
     for name in malformed_datagrams():
         assert rem["packets"]["malformed"][name] == 1, name
     assert rem["packets"]["stale"] >= 1
+    # the seeded jitter sends some packets after later ones: counted, and used while still in the window
+    assert op["packets"]["reordered"] > 0 and rem["packets"]["reordered"] > 0
+    assert op["packets"]["late"] > 0
     for e, peer in ((op, rem), (rem, op)):
         p = e["packets"]
         assert p["sent"] + p["dropped_by_impairment"] == p["scheduled"] == 1500
