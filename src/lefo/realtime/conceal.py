@@ -266,6 +266,9 @@ def conceal_trace(trace: Trace, predictors: Mapping[str, Mapping[str, StreamingP
         for method, sp in predictors[side].items():
             if sp.side != side:
                 raise ConfigError(f"the {method} predictor given for the {side} receiver belongs to the {sp.side} side")
+            if sp.spec.window > config.warmup:
+                raise ConfigError(f"the {method} predictor's window ({sp.spec.window}) is longer than the "
+                                  f"{config.warmup} warm-up rows; raise ConcealConfig.warmup")
             used, arrived = conceal_stream(sp, own, remote, arrival, config.lag)
             if arrived_ref is None:
                 arrived_ref = arrived
