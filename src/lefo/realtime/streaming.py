@@ -10,7 +10,10 @@ concealed). Rows are numbered by the sender's sequence number t. Per row:
 3. ``commit()``: the remote value the receiver uses for row t — the real sample if it has
    arrived, else the prediction (concealment) — and advance to row t + 1.
 
-``step(own, remote_or_None)`` does all three for the common case.
+``step(own, remote_or_None)`` does all three for the common case. A 1 kHz loop may call
+``prepare()`` between 1 and 2 (before the tick's deadline, when every input of row t is
+known): the concealment is then computed ahead and ``commit`` reuses it unless a late
+sample or a new own sample changed the windows in between.
 
 The windows mirror :class:`lefo.windows.WindowSpec` exactly: predicting remote row t, the
 human side (leader) sees its own rows t−w+1 … t (its own next move) and the robot's rows
@@ -336,7 +339,7 @@ class StreamingPredictor:
         self._engine.predict(self._own, self._rem, row, out)
 
     def _resync(self) -> None:
-        """Recompute the predictions of rows after a late real sample (Sec. 'resynchronise')."""
+        """Recompute the predictions of the rows after a late real sample (resynchronisation)."""
         first = self._dirty
         if first < 0:
             return
