@@ -1,5 +1,5 @@
 """Algorithm 1: history, stopping on tolerance, choosing the step on validation, and that
-the leader (which sees its own next move) learns a delayed response better than hold."""
+the leader uses what only it sees (its own next move)."""
 
 import math
 
@@ -9,7 +9,7 @@ import pytest
 from lefo.model.train import TrainConfig, train_pair
 from lefo.trace import Trace
 
-TINY = dict(window=4, human_depth=2, robot_depth=2, width=16, eval_samples=300)
+TINY = dict(window=4, human_depth=2, robot_depth=2, width=16, eval_samples=300, grad_clip=10.0)
 
 
 def delayed_trace(n=3000, delay=2, seed=0):
@@ -20,7 +20,7 @@ def delayed_trace(n=3000, delay=2, seed=0):
     for d in range(6):
         for f in rng.uniform(0.5, 4.0, 3):
             human[:, d] += rng.uniform(0.5, 1.0) * np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
-    robot = np.vstack([np.repeat(human[:1], delay, 0), human[:-delay]])
+    robot = np.vstack([np.repeat(human[:1], delay, 0), human[:n - delay]])
     return Trace(t, human, robot, name="delayed", seed=seed)
 
 
@@ -60,12 +60,23 @@ def test_seeds_reproduce_and_differ():
     assert not np.allclose(pa[4:], pc[4:])
 
 
-def test_leader_beats_hold_on_a_delayed_response():
-    trace = delayed_trace(4000, delay=2)
-    res = train_pair(trace, TrainConfig(max_iterations=4, tolerance=0.0, **TINY), seed=0)
+def random_walk_trace(n=3000, seed=0):
+    """Unpredictable increments, and a robot that follows the human at once: R(t) = H(t)."""
+    rng = np.random.default_rng(seed)
+    human = np.cumsum(rng.standard_normal((n, 9)), axis=0)
+    return Trace(np.arange(n) / 1000.0, human, human.copy(), name="walk")
+
+
+@pytest.mark.parametrize("sees_next", [True, False])
+def test_the_leader_uses_its_own_next_move(sees_next):
+    # Only the leader's own H(t) tells R(t) here: without it nothing beats hold (i.i.d.
+    # increments); with it the leader learns the increment it has just made.
+    trace = random_walk_trace()
+    res = train_pair(trace, TrainConfig(max_iterations=3, tolerance=0.0, leader_sees_next=sees_next, **TINY), seed=0)
     _, _, test = trace.split()
-    pred = res.human.predict_series(test)[10:, :6]
-    true = test.robot[10:, :6]
-    hold = test.robot[9:-1, :6]
-    # R(t) = H(t−2) is inside the leader's window: it must do far better than hold
-    assert np.mean(np.abs(pred - true)) < 0.5 * np.mean(np.abs(hold - true))
+    err = np.mean(np.abs(res.human.predict_series(test)[10:] - test.robot[10:]))
+    hold = np.mean(np.abs(test.robot[9:-1] - test.robot[10:]))
+    if sees_next:
+        assert err < 0.85 * hold
+    else:
+        assert err > 0.95 * hold

@@ -98,8 +98,9 @@ def test_constant_force_is_held_and_trains():
 def test_fit_through_the_predictor_interface():
     trace = random_trace(300, seed=2)
     train, val, _ = trace.split()
-    cfg = TrainConfig(window=W, human_depth=2, robot_depth=2, width=8, max_iterations=1, eval_samples=100)
+    cfg = TrainConfig(window=7, human_depth=2, robot_depth=2, width=8, max_iterations=1, eval_samples=100)
     pred = LefoPredictor(WindowSpec("robot", W), config=cfg.to_json(), seed=3).fit(train, val)
+    assert pred.spec.window == W and pred.config["window"] == W  # the spec wins
     assert pred.network is not None and pred.history["best_iteration"] == 1
     std = pred.predict_std(*(lambda w: (w.human, w.robot))(pred.spec.build(trace.human, trace.robot)))
     assert std.shape == (len(trace) - W, 9) and np.all(std >= 0)

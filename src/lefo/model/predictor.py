@@ -118,10 +118,13 @@ class LefoPredictor(Predictor):
     def fit(self, train: Trace, val: Trace | None = None) -> "LefoPredictor":
         """Train this side alone with its own utility (KL for the robot side, MI for the
         human side; the players' utilities are separable, so this equals its part of the game)."""
+        import dataclasses
+
         from .train import TrainConfig, train_side
 
-        config = TrainConfig.from_json(self.config) if self.config else TrainConfig(window=self.spec.window,
-                                                                                     leader_sees_next=self.spec.leader_sees_next)
+        config = TrainConfig.from_json(self.config) if self.config else TrainConfig()
+        # the predictor's own window spec wins over the config's
+        config = dataclasses.replace(config, window=self.spec.window, leader_sees_next=self.spec.leader_sees_next)
         fitted = train_side(self.side, train, val, config, seed=self.seed or 0, method=self.method)
         self.network, self.normaliser = fitted.network, fitted.normaliser
         self.config, self.history = fitted.config, fitted.history
