@@ -158,3 +158,13 @@ def test_bad_arguments(tmp_path):
         run_grid([], tmp_path, jobs=0)
     with pytest.raises(ConfigError, match="module:function"):
         Kind("x", "nofunc")
+
+
+def test_progress_bars_on_stderr_and_quiet(tmp_path, capsys):
+    walks, stats = _grid(seeds=(0, 1))
+    run_grid(stats, tmp_path / "a", progress=True)
+    err = capsys.readouterr().err
+    assert "grid 4/4 cells" in err and "100%" in err
+    assert "walk 0" in err  # the current cell's bar names it
+    run_grid(stats, tmp_path / "b", progress=False)
+    assert capsys.readouterr().err == ""

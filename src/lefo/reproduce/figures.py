@@ -172,10 +172,13 @@ def conceal_stretch(stretch: dict[str, Any]) -> bytes | None:
     edges = np.flatnonzero(np.diff(np.concatenate([[0], lost.astype(int), [0]])))
     for a, b in zip(edges[::2], edges[1::2]):
         ax.axvspan(t[a] - 0.0005, t[min(b, len(t)) - 1] + 0.0005, color="#f4a6a6", alpha=0.45, lw=0)
-    ax.plot(t, truth, color=METHOD_COLOURS["truth"], lw=2.2, label="truth")
+    ax.plot(t, truth, color="#9aa3ad", lw=3.0, label="truth", zorder=1)
+    # each method's output only where it concealed (plus the samples either side of each gap):
+    # where a sample arrived, every method passes the true value through
+    near = lost | np.concatenate([lost[1:], [False]]) | np.concatenate([[False], lost[:-1]])
     for name, vals in stretch["methods"].items():
-        v = np.asarray(vals, dtype=float)
-        ax.plot(t, v, lw=1.1, color=METHOD_COLOURS.get(name), label=name, alpha=0.9)
+        v = np.where(near, np.asarray(vals, dtype=float), np.nan)
+        ax.plot(t, v, lw=1.4, color=METHOD_COLOURS.get(name), label=name, marker=".", ms=3, zorder=2)
     ax.plot([], [], color="#f4a6a6", lw=6, alpha=0.6, label="lost samples")
     ax.set_xlabel("time (s)")
     ax.set_ylabel(stretch.get("unit_label", stretch.get("feature", "")))

@@ -48,8 +48,9 @@ FIGURES = {
                                 "coloured by the measured L.",
     "conceal_sweep.png": "Loss concealment sweep: accuracy on the lost samples against the loss rate, per mean "
                          "burst length (mean over datasets and sides).",
-    "conceal_stretch.png": "A stretch of one received signal: the truth, the lost samples (shaded) and each "
-                           "method's concealment drawn over it.",
+    "conceal_stretch.png": "A stretch of one received signal: the truth (grey), the lost samples (shaded) and each "
+                           "method's concealment drawn over it (where a sample arrived every method uses it, so "
+                           "methods are drawn only across the gaps).",
 }
 
 CSS = """
@@ -129,7 +130,8 @@ def _summary_rows(data: dict[str, Any]) -> list[tuple[str, str]]:
         ("mode", "quick (short trainings)" if s.get("quick") else "full"),
         ("wall-clock time", "–" if wall is None else f"{wall:.1f} s ({wall / 60:.1f} min)"),
         ("cells", f"{cells.get('total', 0)} in all: {cells.get('computed', 0)} computed in this run, "
-                  f"{cells.get('cached', 0)} from the cache, {cells.get('failed', 0)} failed"),
+                  f"{cells.get('cached', 0)} from the cache, {cells.get('failed', 0)} failed; "
+                  f"{cells.get('compute_s', 0.0) / 60:.1f} min of compute summed over cells (one thread each)"),
         ("machine", ", ".join(f"{k} {v}" for k, v in m.items())),
         ("created", s.get("created", "")),
     ]

@@ -140,9 +140,11 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
                 best = int(np.nanargmax(means) if higher else np.nanargmin(means))
                 bold.add((len(body), 2 + best))
                 wins += methods[best] == "lefo"
-            fmt = (lambda v, s: _pct(v, s)) if higher else (lambda v, s: "–" if v is None else f"{v:.4g} ± {s:.2g}")
+            fmt = (lambda v, s: _pct(v, s)) if higher else (lambda v, s: "–" if v is None else f"{v:.4f} ± {s:.4f}")
             body.append([title(ds), side] + [fmt(v, s) for v, s in vals])
-    scope = "" if feature_group is None else f" ({feats[0].split('_')[0]})"
+    group = feats[0].split("_")[0]
+    units = {"position": "m", "velocity": "m/s", "force": "N"}
+    scope = "" if feature_group is None else f" of the {group} features ({units.get(group, '')})"
     note = (f"mean over {'features' if feature_group is None else 'the ' + feats[0].split('_')[0] + ' features'}"
             f" of mean ± std over runs; best in each row in bold; LeFo is best in {wins} of {len(body)} rows.")
     return Table(f"{name}{scope}: LeFo against the baselines", ["dataset", "side"] +
