@@ -5,8 +5,9 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
-from lefo.model.train import TrainConfig, train_pair
+from lefo.model.train import TrainConfig, prepare_side, train_pair
 from lefo.trace import Trace
 
 TINY = dict(window=4, human_depth=2, robot_depth=2, width=16, eval_samples=300, grad_clip=10.0)
@@ -25,14 +26,27 @@ def delayed_trace(n=3000, delay=2, seed=0):
 
 
 def test_history_is_recorded_and_best_step_kept():
-    res = train_pair(delayed_trace(1500), TrainConfig(max_iterations=3, tolerance=0.0, **TINY), seed=0)
+    trace = delayed_trace(1500)
+    res = train_pair(trace, TrainConfig(max_iterations=3, tolerance=0.0, **TINY), seed=0)
     h = res.history
     assert h["stopped"] == "max_iterations" and h["iteration"] == [1, 2, 3]
     for key in ("L", "I", "KL", "L_train", "I_train", "KL_train", "mse_human", "mse_robot", "lr"):
         assert len(h[key]) == 3 and all(math.isfinite(v) for v in h[key]), key
     np.testing.assert_allclose(h["L"], np.array(h["I"]) - np.array(h["KL"]))  # Eq. 9
     assert all(kl >= 0 for kl in h["KL"]) and h["lr"][1] < h["lr"][0]
-    assert h["best_iteration"] == int(np.argmax(h["L"])) + 1 and h["best_value"] == max(h["L"])
+    # each player keeps its own best step: the pair with the highest L among the recorded states
+    assert h["best_iteration_human"] == int(np.argmax(h["I"])) + 1
+    assert h["best_iteration_robot"] == int(np.argmin(h["KL"])) + 1
+    assert h["best_iteration"] == max(h["best_iteration_human"], h["best_iteration_robot"])
+    assert h["best_value"] == pytest.approx(max(h["I"]) - min(h["KL"])) and h["best_value"] >= max(h["L"])
+    # the returned networks are those states: their validation MSE is the recorded one
+    _, val, _ = trace.split()
+    for side in ("human", "robot"):
+        p = getattr(res, side)
+        x, y = prepare_side(val, p.spec, p.normaliser)
+        with torch.no_grad():
+            mse = float(torch.mean((p.network.eval()(x)[:, :9] - y) ** 2))
+        assert mse == pytest.approx(h[f"mse_{side}"][h[f"best_iteration_{side}"] - 1], rel=1e-5)
     assert res.human.history == h and res.human.seed == 0
 
 

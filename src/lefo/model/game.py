@@ -11,15 +11,19 @@ with I = Σ_g I_KSG(S_R^g; Ŝ_R^g) over the groups position / velocity / force (
 summed over the 9 dimensions and averaged over samples, both in nats and in the normalised
 target space of the networks (with ``target="residual"`` that is the increment over the
 last sample: MI of absolute samples at 1 kHz is dominated by the sample both share).
-The game stops when |L_i − L_{i−1}| < tolerance or at max_iterations; the iteration with the
-best L is kept (the number of LeFo steps chosen on the validation part).
+The game stops when |L_i − L_{i−1}| < tolerance or at max_iterations. The number of LeFo
+steps is chosen on the validation part, per player: the leader keeps its state of the
+iteration with the highest I, the follower its state with the lowest KL. Because L is the
+sum of the two players' terms, that pair of states is the one with the highest L among all
+recorded ones (``best_value`` = max I − min KL); picking one joint iteration instead would
+let one player's overfitting roll the other back.
 
 The two utilities are separable (each player's loss depends only on its own network), so
 the alternation is a schedule rather than a coupling; the leader's advantage comes from the
 information it sees (its own next sample, windows.py), as in the paper's U_H(S_H(n+1), S_R(n)).
 
-``method="mse"`` trains the same networks with MSE (the ablation); its criterion is the
-negated summed validation MSE, and its KL is that of a Gaussian with the mean prediction and
+``method="mse"`` trains the same networks with MSE (the ablation); each player keeps its
+state of lowest validation MSE, and its KL is that of a Gaussian with the mean prediction and
 the constant variance σ₀² + training MSE per dimension (the best a point predictor can claim).
 """
 
@@ -93,13 +97,17 @@ def run_game(trainers: dict[str, SideTrainer], config: "TrainConfig", method: st
 
     Returns the history: per iteration ``iteration, lr, loss_human, loss_robot, L, I, KL``
     (validation) and ``L_train, I_train, KL_train``, ``mse_human, mse_robot`` (validation,
-    normalised units), plus ``best_iteration``, ``best_value``, ``stopped`` and ``criterion``.
+    normalised units), plus ``best_iteration_human`` / ``best_iteration_robot`` (each player's
+    chosen step), ``best_iteration`` (the later of them: the number of game steps used),
+    ``best_value`` (L of the chosen pair for LeFo, −Σ validation MSE for the ablation),
+    ``stopped`` and ``criterion`` (per iteration: L, or −Σ validation MSE).
     The players are left in their best state.
     """
     keys = ("iteration", "lr", "loss_human", "loss_robot", "L", "I", "KL", "L_train", "I_train",
             "KL_train", "mse_human", "mse_robot", "criterion")
     history: dict[str, Any] = {k: [] for k in keys}
-    best_value, best_iter, previous, stopped = -math.inf, 0, None, "max_iterations"
+    best = {side: (-math.inf, 0) for side in trainers}  # side -> (own utility, iteration)
+    previous, stopped = None, "max_iterations"
     for it in range(1, config.max_iterations + 1):
         lr = config.lr * config.lr_decay ** (it - 1)
         rec: dict[str, Any] = {"iteration": it, "lr": lr}
@@ -120,9 +128,11 @@ def run_game(trainers: dict[str, SideTrainer], config: "TrainConfig", method: st
         log.debug("game iteration %d: %s", it, rec)
         if progress is not None:
             progress(rec)
-        if value > best_value:
-            best_value, best_iter = value, it
-            for t in trainers.values():
+        for side, t in trainers.items():
+            # Each player's own utility on the validation part: I (leader), −KL (follower), −MSE (ablation).
+            own = (rec["I"] if side == "human" else -rec["KL"]) if method == "lefo" else -rec[f"mse_{side}"]
+            if own > best[side][0]:
+                best[side] = (own, it)
                 t.keep_best()
         if previous is not None and abs(value - previous) < config.tolerance:
             stopped = "tolerance"
@@ -130,6 +140,9 @@ def run_game(trainers: dict[str, SideTrainer], config: "TrainConfig", method: st
         previous = value
     for t in trainers.values():
         t.restore_best()
-    history.update(best_iteration=best_iter, best_value=best_value, stopped=stopped,
+    for side in trainers:
+        history[f"best_iteration_{side}"] = best[side][1]
+    history.update(best_iteration=max(it for _, it in best.values()),
+                   best_value=sum(u for u, _ in best.values()), stopped=stopped,
                    method=method, has_validation=all(t.has_val for t in trainers.values()))
     return history
