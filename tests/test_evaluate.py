@@ -59,6 +59,10 @@ def test_evaluate_cli_and_json(runs, capsys):
     lefo = data["scores"]["human"]["lefo"]["accuracy"]
     assert lefo["runs"] == 2 and len(lefo["mean"]) == 9 and all(0 <= v <= 1 for v in lefo["mean"])
     assert data["scores"]["robot"]["hold"]["rmse"]["std"] == [0.0] * 9
+    rmse = {m: data["scores"]["human"][m]["rmse"]["mean"] for m in data["methods"]}
+    for f, best in enumerate(data["best"]["human"]["rmse"]):
+        top = min(v[f] for v in rmse.values())
+        assert best == [m for m in data["methods"] if rmse[m][f] == top]
 
 
 def test_evaluate_library_matches_hold_by_hand(runs):

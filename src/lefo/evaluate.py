@@ -51,11 +51,11 @@ class EvaluationResult:
     scores: dict[str, dict[str, dict[str, dict[str, Any]]]]
     sources: dict[str, Any] = field(default_factory=dict)
 
-    def best(self, side: str, metric: str, feature: int) -> str:
-        """The method with the best mean on one row (ties: the first in table order)."""
-        vals = [(self.scores[side][m][metric]["mean"][feature], m) for m in self.methods]
-        key = (lambda v: -v[0]) if HIGHER_IS_BETTER[metric] else (lambda v: v[0])
-        return min(vals, key=key)[1]
+    def best(self, side: str, metric: str, feature: int) -> list[str]:
+        """The methods with the best mean on one row (all of them on a tie), in table order."""
+        vals = [self.scores[side][m][metric]["mean"][feature] for m in self.methods]
+        top = max(vals) if HIGHER_IS_BETTER[metric] else min(vals)
+        return [m for m, v in zip(self.methods, vals) if v == top]
 
     def to_json(self) -> dict[str, Any]:
         return {"dataset": self.dataset, "horizon": self.horizon, "test_samples": self.test_samples,
@@ -76,7 +76,7 @@ class EvaluationResult:
         from .metrics import LABELS
 
         lines = [f"# {self.dataset}: test part ({self.test_samples} samples), horizon {self.horizon}", "",
-                 "mean ± std over runs; **bold** = best in the row. Accuracies in %, RMSE in m, m/s, N.", ""]
+                 "mean ± std over runs; **bold** = best in the row (all on a tie). Accuracies in %, RMSE in m, m/s, N.", ""]
         for side in self.scores:
             for metric in REPORTED:
                 pct = metric != "rmse"
@@ -91,7 +91,7 @@ class EvaluationResult:
                         sc = self.scores[side][m][metric]
                         mean, std = sc["mean"][f], sc["std"][f]
                         cell = f"{100 * mean:.2f} ± {100 * std:.2f}" if pct else f"{mean:.3g} ± {std:.2g}"
-                        cells.append(f"**{cell}**" if m == best else cell)
+                        cells.append(f"**{cell}**" if m in best else cell)
                     lines.append(f"| {name} | " + " | ".join(cells) + " |")
                 lines.append("")
         return "\n".join(lines)
