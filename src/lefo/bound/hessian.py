@@ -31,6 +31,7 @@ from typing import Iterator
 import numpy as np
 import torch
 from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigsh
+from threadpoolctl import threadpool_limits
 
 from ..errors import ConfigError
 
@@ -195,10 +196,16 @@ def _eigsh_extreme(op: LinearOperator, which: str, v0: np.ndarray | None, tol: f
         i = -1 if which == "LA" else 0
         lam, vec, converged, steps = float(w[i]), vecs[:, i], True, n
     else:
-        ncv = ncv if ncv is not None else min(n - 1, 20)
+        # Krylov basis size: the top of a network Hessian is well separated, so 10 vectors per
+        # restart converge in about 12–22 HVPs (20 always costs ≥ 21); λ_min sits next to the
+        # bulk of the spectrum and gets 20.
+        ncv = ncv if ncv is not None else min(n - 1, 10 if which == "LA" else 20)
         counted = _CountingOperator(op)
         try:
-            w, vecs = eigsh(counted, k=1, which=which, v0=start, tol=tol, maxiter=maxiter, ncv=ncv)
+            # ARPACK's vector work is tiny (p × ncv); a multi-threaded BLAS only spins against the
+            # HVPs on a small machine (measured: 0.94 s → 0.08 s of pure ARPACK time), so one thread.
+            with threadpool_limits(limits=1, user_api="blas"):
+                w, vecs = eigsh(counted, k=1, which=which, v0=start, tol=tol, maxiter=maxiter, ncv=ncv)
             lam, vec, converged = float(w[0]), vecs[:, 0], True
         except ArpackNoConvergence as exc:
             if len(exc.eigenvalues):
