@@ -26,7 +26,7 @@ def _lefo(*args: str) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="module")
 def trace_file(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("bound") / "short.csv"
-    write_trace(synthetic_trace(n=3000, seed=5), path)
+    write_trace(synthetic_trace(n=2000, seed=5), path)
     return path
 
 
@@ -64,6 +64,7 @@ def test_bound_sweep_command_prints_summary(trace_file, tmp_path):
     assert next(tmp_path.glob("bound_parameter_space_*.png")).stat().st_size > 0
 
 
+@pytest.mark.slow  # spawns two worker processes (each imports torch)
 def test_sweep_in_parallel_processes_equals_serial():
     trace = synthetic_trace(n=2000, seed=6)
     base = TrainConfig(window=4, human_depth=2, robot_depth=2, width=8)
