@@ -212,7 +212,8 @@ def verify_online(updater: OnlineUpdater, trace: Trace, max_segments: int | None
             # reported with its residual and converged flag.
             low = lambda_min(op, tol=tol, maxiter=_SPECTRUM_RESTARTS)
             power = power_lambda_max(op, v0=None, tol=max(tol, 1e-6), maxiter=_POWER_STEPS, seed=i)
-            spectrum[str(i)] = {"lambda_max": top.summary(), "lambda_min": low.summary(), "power": power.summary()}
+            spectrum[str(i)] = {"lambda_max": top.summary(), "lambda_min": low.summary(), "power": power.summary(),
+                                "largest_magnitude": max(top.value, low.value, key=abs)}
             diagnostic_hvp = low.n_hvp + power.n_hvp
         theta_prev = flat_parameters(list(net.parameters()))
         data = updater.prepare(segment)
