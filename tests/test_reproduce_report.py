@@ -110,7 +110,7 @@ def test_tables_mark_the_best_and_agree_with_the_data(report):
         cells = [c.strip() for c in line.strip("|").split("|")]
         vals = [float(c.strip("*").split("±")[0]) for c in cells[2:]]
         bold = [i for i, c in enumerate(cells[2:]) if c.startswith("**")]
-        assert bold == [int(np.argmax(vals))]
+        assert bold and all(vals[i] == max(vals) for i in bold)  # the best (ties all marked)
     # the per-row mean in the table is the mean over features of the run means in results.json
     ds, side = DATASETS[0], "human"
     rows = [r for r in data["accuracy"] if (r["dataset"], r["side"], r["method"], r["metric"]) ==
@@ -155,6 +155,15 @@ def test_report_sections_have_real_content(report):
     truth, lost = np.asarray(st["truth"]), np.asarray(st["lost"])
     for vals in st["methods"].values():
         np.testing.assert_allclose(np.asarray(vals)[~lost], truth[~lost])
+
+
+def test_best_marks_ties_and_not_all_equal_rows():
+    from lefo.reproduce.tables import best_of
+
+    assert best_of([0.5, 0.9, None, 0.9]) == [1, 3]
+    assert best_of([3.0, 1.0, 2.0], higher=False) == [1]
+    assert best_of([0.0, 0.0, 0.0], higher=False) == []  # nothing to mark when every method ties
+    assert best_of([None, None]) == [] and best_of([0.7]) == [0]
 
 
 def test_accuracy_rows_aggregate_runs():

@@ -100,10 +100,14 @@ def assemble(plan: Plan, run: GridRun, *, command: str, wall_s: float, machine: 
     constant = sorted({(m["dataset"], side, f) for m, r in evals + base
                        for side, feats in r.get("constant_features", {}).items() for f in feats})
     if constant:
-        listed = ", ".join(f"{d} {side} side: {f}" for d, side, f in constant)
-        all_notes.append(f"constant on the test part (zero scale): {listed}. There every accuracy is the fraction of "
-                         "exactly matched samples (lefo.metrics' zero-scale limit): holding the last sample scores "
-                         "100 %, a model that is off by any rounding error 0 %; the per-row means include them.")
+        groups: dict[tuple[str, str], list[str]] = {}
+        for d, side, f in constant:
+            groups.setdefault((d, side), []).append(f)
+        listed = "; ".join(f"{d} ({side} side's target): {', '.join(fs)}" for (d, side), fs in groups.items())
+        all_notes.append(f"Features constant over the test part: {listed}. Their scale is zero, so every accuracy "
+                         "there is the fraction of exactly matched samples (lefo.metrics' zero-scale limit): holding "
+                         "the last sample scores 100 %, a prediction off by any rounding error 0 %. The per-row means "
+                         "include them.")
     if train_s:
         all_notes.append(f"training: {len(train_s)} pairs, {np.mean(train_s):.1f} s each on average "
                          f"(one thread), {sum(train_s) / 60:.1f} min of compute in all (cached ones included).")
@@ -121,6 +125,7 @@ def assemble(plan: Plan, run: GridRun, *, command: str, wall_s: float, machine: 
                       "failed": len(run.failed), "skipped": len(run.skipped),
                       "compute_s": float(sum(r.meta.get("wall_s", 0.0) for r in run.results.values()))},
             "created": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "notes": all_notes,
+            "constant_features": [list(c) for c in constant],
             "settings": {"train": s.train, "bound": s.bound, "sweep_segment": s.sweep_segment,
                          "conceal_losses": list(s.conceal_losses), "conceal_bursts": list(s.conceal_bursts)},
         },

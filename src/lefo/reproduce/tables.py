@@ -47,6 +47,17 @@ def _pct(v: float | None, std: float | None = None, digits: int = 2) -> str:
     return s
 
 
+def best_of(vals, higher: bool = True) -> list[int]:
+    """Indices of the best finite values (all of them when tied); none when every value ties."""
+    a = np.asarray([np.nan if v is None else v for v in vals], dtype=float)
+    ok = np.isfinite(a)
+    if not ok.any():
+        return []
+    best = np.nanmax(a) if higher else np.nanmin(a)
+    tied = np.flatnonzero(ok & (np.abs(a - best) <= 1e-12 * max(1.0, abs(best))))
+    return [] if tied.size == ok.sum() and ok.sum() > 1 else tied.tolist()
+
+
 def ordered_methods(names) -> list[str]:
     names = set(names)
     return [m for m in METHOD_ORDER if m in names] + sorted(names - set(METHOD_ORDER))
@@ -103,8 +114,7 @@ def inference_detail(inference: list[dict[str, Any]], datasets: list[str]) -> Ta
                 r = idx.get((ds, side, p))
                 row.append(f"{r['median_us']:.1f} / {r['p99_us']:.1f}" if r else "–")
                 vals.append(r["median_us"] if r else np.inf)
-            if np.isfinite(min(vals)):
-                bold.add((len(body), 2 + int(np.argmin(vals))))
+            bold.update((len(body), 2 + j) for j in best_of([v if np.isfinite(v) else None for v in vals], False))
             body.append(row)
     return Table("inference per prediction: median / p99 (µs), batch 1, one thread",
                  ["dataset", "side", *paths], body, bold)
@@ -123,7 +133,7 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
     feats = FEATURES[feature_group] if feature_group is not None else FEATURES
     name, higher = METRICS[metric]
     body, bold = [], set()
-    wins = 0
+    wins = ties = 0
     for ds in datasets:
         for side in ("human", "robot"):
             vals = []
@@ -135,18 +145,18 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
                     continue
                 stds = [c["std"] or 0.0 for c in ok]
                 vals.append((float(np.mean([c["mean"] for c in ok])), float(np.mean(stds))))
-            means = np.array([v[0] if v[0] is not None else np.nan for v in vals])
-            if np.isfinite(means).any():
-                best = int(np.nanargmax(means) if higher else np.nanargmin(means))
-                bold.add((len(body), 2 + best))
-                wins += methods[best] == "lefo"
+            best = best_of([v[0] for v in vals], higher)
+            bold.update((len(body), 2 + j) for j in best)
+            wins += [methods[j] for j in best] == ["lefo"]
+            ties += not best
             fmt = (lambda v, s: _pct(v, s)) if higher else (lambda v, s: "–" if v is None else f"{v:.4f} ± {s:.4f}")
             body.append([title(ds), side] + [fmt(v, s) for v, s in vals])
     group = feats[0].split("_")[0]
     units = {"position": "m", "velocity": "m/s", "force": "N"}
     scope = "" if feature_group is None else f" of the {group} features ({units.get(group, '')})"
     note = (f"mean over {'features' if feature_group is None else 'the ' + feats[0].split('_')[0] + ' features'}"
-            f" of mean ± std over runs; best in each row in bold; LeFo is best in {wins} of {len(body)} rows.")
+            f" of mean ± std over runs; best in each row in bold (ties all bold); LeFo alone is best in {wins} of "
+            f"{len(body)} rows" + (f"; every method ties in {ties}." if ties else "."))
     return Table(f"{name}{scope}: LeFo against the baselines", ["dataset", "side"] +
                  [METHOD_TITLES.get(m, m) for m in methods], body, bold, note)
 
@@ -193,8 +203,7 @@ def conceal_table(rows: list[dict[str, Any]], metric: str = "accuracy_concealed"
     for loss, burst in settings:
         vals = [np.mean([r[metric] for r in rows if (r["loss"], r["burst"], r["method"]) == (loss, burst, m)] or [np.nan])
                 for m in methods]
-        if np.isfinite(vals).any():
-            bold.add((len(body), 2 + int(np.nanargmax(vals))))
+        bold.update((len(body), 2 + j) for j in best_of(vals))
         body.append([f"{100 * loss:g} %", f"{burst:g}"] + [_pct(v) for v in vals])
     return Table("loss concealment: LeFo accuracy on the lost samples (%), mean over datasets and sides",
                  ["loss", "mean burst", *[METHOD_TITLES.get(m, m) for m in methods]], body, bold,
@@ -215,20 +224,30 @@ def conceal_dataset_table(rows: list[dict[str, Any]], datasets: list[str], loss:
             vals = [idx.get((ds, side, m), np.nan) for m in methods]
             if not np.isfinite(vals).any():
                 continue
-            bold.add((len(body), 2 + int(np.nanargmax(vals))))
+            bold.update((len(body), 2 + j) for j in best_of(vals))
             body.append([title(ds), side] + [_pct(v) for v in vals])
     return Table(f"loss concealment per dataset at {100 * loss:g} % loss, mean burst {burst:g}: accuracy on the "
                  "lost samples (%)", ["dataset", "side", *[METHOD_TITLES.get(m, m) for m in methods]], body, bold)
 
 
-def published_table(rows: list[dict[str, Any]], inference: list[dict[str, Any]]) -> Table:
-    """The paper's published figures beside ours (different data: recorded vs simulated)."""
+def published_table(rows: list[dict[str, Any]], inference: list[dict[str, Any]],
+                    constant: list | None = None) -> Table:
+    """The paper's published figures beside ours (different data: recorded vs simulated).
+
+    ``constant``: ``(dataset, side, feature)`` whose test signal is constant; our range is
+    given with and without them (their accuracy is an exact-match fraction).
+    """
+    skip = {tuple(c) for c in constant or []}
     body = []
     for side in ("human", "robot"):
-        vals = [r["mean"] for r in rows if r["metric"] == "lefo_accuracy" and r["method"] == "lefo"
-                and r["side"] == side and r["mean"] is not None]
+        sel = [r for r in rows if r["metric"] == "lefo_accuracy" and r["method"] == "lefo"
+               and r["side"] == side and r["mean"] is not None]
+        vals = [r["mean"] for r in sel]
+        kept = [r["mean"] for r in sel if (r["dataset"], side, r["feature"]) not in skip]
         lo, hi = FIG2_RANGE_PERCENT[side]
         ours = f"{100 * min(vals):.2f}–{100 * max(vals):.2f} %" if vals else "–"
+        if kept and len(kept) < len(vals):
+            ours += f" ({100 * min(kept):.2f}–{100 * max(kept):.2f} % without constant features)"
         body.append([f"LeFo accuracy, {side} side (Fig. 2, all datasets and features)", f"{lo}–{hi} %", ours])
     allms = [v for row in TABLE1_MS.values() for v in row]
     lean = [r["median_us"] for r in inference if r.get("path", "lean") == "lean"]
