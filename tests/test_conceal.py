@@ -167,3 +167,17 @@ def test_deadband_sends_fewer_packets_and_hold_is_its_zero_order_hold():
     used, arrived = conceal_stream(hold("human"), tr.human, tr.robot, arrival)
     held, fresh, _ = receive_zoh(tr.robot, sent, arrival)
     assert np.array_equal(arrived, sent) and np.array_equal(used, held)
+
+
+def test_envelope_is_the_training_range_widened():
+    from lefo.realtime.methods import envelope
+
+    tr = smooth_trace(500)
+    robot = tr.robot.copy()
+    robot[:, 8] = 0.25  # constant in training: the envelope pins it
+    tr = Trace(tr.time, tr.human, robot)
+    lo, hi = envelope(tr, "human", margin=0.5)  # the human side receives the robot's signal
+    width = robot.max(axis=0) - robot.min(axis=0)
+    np.testing.assert_allclose(lo, robot.min(axis=0) - 0.5 * width)
+    np.testing.assert_allclose(hi, robot.max(axis=0) + 0.5 * width)
+    assert lo[8] == hi[8] == 0.25

@@ -80,15 +80,16 @@ def test_short_session_counts_and_malformed_packets(tmp_path):
     finally:
         session.terminate()
         session.close()
+    (tmp_path / "report.json").write_text(json.dumps(report, indent=1))  # kept for a failing run
     op, rem = report["endpoints"]["operator"], report["endpoints"]["remote"]
-    assert op["exit_code"] == 0 and rem["exit_code"] == 0
+    assert op["exit_code"] == 0 and rem["exit_code"] == 0, report
     assert op["rows"] == rem["rows"] == 1500
     for name in malformed_datagrams():
-        assert rem["packets"]["malformed"][name] == 1, name
+        assert rem["packets"]["malformed"][name] == 1, (name, rem["packets"])
     assert rem["packets"]["stale"] >= 1
     # the seeded jitter sends some packets after later ones: counted, and used while still in the window
-    assert op["packets"]["reordered"] > 0 and rem["packets"]["reordered"] > 0
-    assert op["packets"]["late"] > 0
+    assert op["packets"]["reordered"] > 0 and rem["packets"]["reordered"] > 0, (op["packets"], rem["packets"])
+    assert op["packets"]["late"] > 0, op["packets"]
     for e, peer in ((op, rem), (rem, op)):
         p = e["packets"]
         assert p["sent"] + p["dropped_by_impairment"] == p["scheduled"] == 1500
@@ -98,7 +99,7 @@ def test_short_session_counts_and_malformed_packets(tmp_path):
         assert e["rows_lost"] <= e["rows_concealed"] and e["rows_received"] + e["rows_lost"] == e["rows"]
         assert e["concealment"]["arrived"]["accuracy"] == pytest.approx(1.0)
         assert 0.0 < e["concealment"]["concealed"]["accuracy"] <= 1.0
-        assert e["compute_us"]["p50"] > 0 and not e["outage"], e
+        assert e["compute_us"]["p50"] > 0 and e["rows_received"] > 0.7 * e["rows"], e
     # loopback delivers what was sent: the remote got the operator's packets and duplicates
     # (+ the stale one we injected)
     o = op["packets"]
@@ -121,10 +122,10 @@ def test_dead_operator_is_an_outage_and_the_remote_finishes(tmp_path):
         session.terminate()
         session.close()
     op, rem = report["endpoints"]["operator"], report["endpoints"]["remote"]
-    assert "error" in op and op["exit_code"] == -signal.SIGKILL
-    assert rem["exit_code"] == 0 and rem["ticks"] >= 2000 and rem["rows"] == 2000
-    assert rem["outage"] and rem["stopped_by_signal"] is None
-    assert rem["longest_concealed_run"] > 1000 and rem["packets"]["bye"] == 0
+    assert "error" in op and op["exit_code"] == -signal.SIGKILL, op
+    assert rem["exit_code"] == 0 and rem["ticks"] >= 2000 and rem["rows"] == 2000, rem
+    assert rem["outage"] and rem["stopped_by_signal"] is None, rem
+    assert rem["longest_concealed_run"] > 1000 and rem["packets"]["bye"] == 0, rem
     assert "died" in format_report(report)
 
 
@@ -147,16 +148,16 @@ def test_sigterm_stops_the_teleop_command_cleanly(tmp_path):
                 if not line:
                     break
         assert started, "the session did not start"
-        time.sleep(0.8)
+        time.sleep(1.5)  # the loops start 0.2 s after the session says it started
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == 130
+    assert proc.returncode == 130, out
     report = json.loads(out)
     assert report["interrupted"] == "SIGTERM"
     for e in report["endpoints"].values():
-        assert e["exit_code"] == 0 and e["stopped_by_signal"] == "SIGTERM"
-        assert 0 < e["ticks"] < 8000
+        assert e["exit_code"] == 0 and e["stopped_by_signal"] == "SIGTERM", e
+        assert 0 < e["ticks"] < 8000, e

@@ -29,6 +29,13 @@ def _add_loss(p: argparse.ArgumentParser, loss_default: float) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
+def _add_guard(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--guard", type=float, default=0.5,
+                   help="clip every method's concealment to the training range widened by this fraction of its "
+                        "width (default 0.5)")
+    p.add_argument("--no-guard", dest="guard", action="store_const", const=None, help="no envelope guard")
+
+
 def _trace(args: argparse.Namespace, checkpoint: str | None) -> Any:
     from ..errors import ConfigError
     from ..realtime.methods import runs_trace
@@ -62,10 +69,10 @@ def _conceal(args: argparse.Namespace) -> int:
     if lean is None and "lefo" in methods:
         methods = tuple(m for m in methods if m != "lefo")
         print("lefo conceal: no --checkpoint, so LeFo is left out", file=sys.stderr)
-    predictors = streaming_predictors(methods, trace, lean, max_lag=config.max_lag)
+    predictors = streaming_predictors(methods, trace, lean, max_lag=config.max_lag, guard=args.guard)
     result = conceal_trace(trace.split()[2], predictors, config)
     if args.json:
-        print(json.dumps(result.to_json(), indent=2))
+        print(json.dumps({**result.to_json(), "guard": args.guard}, indent=2))
     else:
         print(result.to_markdown())
         for side, c in result.channel.items():
@@ -86,7 +93,7 @@ def _sweep(args: argparse.Namespace) -> int:
             raise ConfigError(f"{folder}: not a runs folder with a kept trace (make it with lefo train --out)")
         items.append((trace, folder))
     table = concealment_sweep(items, rates=args.rates, bursts=args.bursts, seed=args.seed,
-                              methods=tuple(args.methods.split(",")),
+                              methods=tuple(args.methods.split(",")), guard=args.guard,
                               progress=None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True)))
     paths = table.write(args.out)
     if args.json:
@@ -109,7 +116,8 @@ def _teleop(args: argparse.Namespace) -> int:
             start = max(0, len(trace) - int(args.session * 1000))
     config = TeleopConfig(duration_s=args.session, start_row=start, loss_rate=args.loss,
                           burst_mean=args.burst, delay_ms=args.delay, jitter_ms=args.jitter,
-                          duplicate=args.duplicate, seed=args.seed, method=args.method, bind=args.bind)
+                          duplicate=args.duplicate, seed=args.seed, method=args.method, bind=args.bind,
+                          guard=args.guard)
     models = lean_models(args.checkpoint) if args.checkpoint else {}
     report = run_teleop(trace, models, config)
     print(json.dumps(report, indent=2) if args.json else format_report(report))
@@ -135,6 +143,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--playout", type=float, default=None, help="receiver deadline after sending, ms (default: --delay)")
     p.add_argument("--deadband", type=float, default=None, help="Weber deadband fraction per feature group (default: off)")
     p.add_argument("--methods", default="lefo,hold,extrapolation,kalman", help="comma-separated (default all)")
+    _add_guard(p)
     p.set_defaults(func=_conceal)
 
     p = sub.add_parser("conceal-sweep", help="concealment over loss rates x mean bursts x datasets: table + plot")
@@ -146,6 +155,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
+    _add_guard(p)
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("teleop", help="a live 1 kHz session: operator and remote processes over UDP",
@@ -159,4 +169,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duplicate", type=float, default=0.0, help="probability a packet is sent twice (default 0)")
     p.add_argument("--method", default="lefo", help="lefo, hold or extrapolation (default lefo)")
     p.add_argument("--bind", default="127.0.0.1", help="address both endpoints bind (default loopback)")
+    _add_guard(p)
     p.set_defaults(func=_teleop)

@@ -64,7 +64,9 @@ class _Stop:
 
 
 def _predictor(cfg: dict[str, Any]) -> StreamingPredictor:
-    kwargs = {"max_lag": int(cfg.get("max_lag", 32)), "max_early": int(cfg.get("max_early", 32))}
+    bounds = cfg.get("bounds")
+    kwargs = {"max_lag": int(cfg.get("max_lag", 32)), "max_early": int(cfg.get("max_early", 32)),
+              "bounds": None if bounds is None else (np.asarray(bounds[0]), np.asarray(bounds[1]))}
     method = cfg.get("method", "lefo")
     if method == "lefo":
         sp = StreamingPredictor.from_checkpoint(cfg["model"], **kwargs)

@@ -17,15 +17,17 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import CheckpointError, ConfigError
-from ..features import SIDES
+from ..features import OTHER_SIDE, SIDES
 from ..trace import Trace
 from ..windows import WindowSpec
 from .lean import LeanModel
 from .streaming import StreamingPredictor
 
 __all__ = ["METHODS", "BASELINES", "side_folders", "runs_trace", "baseline_predictor", "lean_models",
-           "streaming_predictors"]
+           "streaming_predictors", "envelope"]
 
 log = logging.getLogger(__name__)
 
@@ -84,24 +86,45 @@ def baseline_predictor(name: str, side: str, train: Trace | None, val: Trace | N
     return predictor
 
 
+def envelope(train: Trace, side: str, margin: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The guard of a receiver (``side``) of the other side's signal: (lo, hi) (9,) each.
+
+    The per-feature range that signal took in the training part, widened by ``margin`` ×
+    its width on each side (a feature constant in training stays at that constant). A
+    concealment outside it — a rollout running away over a long burst — is clipped into it.
+    """
+    if margin < 0:
+        raise ConfigError(f"the envelope margin must be >= 0; got {margin!r}")
+    sig = train.side(OTHER_SIDE[side])
+    lo, hi = sig.min(axis=0), sig.max(axis=0)
+    width = hi - lo
+    return lo - margin * width, hi + margin * width
+
+
 def lean_models(checkpoint: str | os.PathLike) -> dict[str, LeanModel]:
     """side → LeanModel of a checkpoint (exported once; PyTorch is needed only here)."""
     return {side: LeanModel.from_checkpoint(folder) for side, folder in side_folders(checkpoint).items()}
 
 
 def streaming_predictors(methods: tuple[str, ...] | list[str], trace: Trace, lean: dict[str, LeanModel] | None = None,
-                         max_lag: int = 32, max_early: int = 32) -> dict[str, dict[str, StreamingPredictor]]:
-    """side → method → StreamingPredictor, baselines fitted on ``trace``'s training part."""
+                         max_lag: int = 32, max_early: int = 32,
+                         guard: float | None = 0.5) -> dict[str, dict[str, StreamingPredictor]]:
+    """side → method → StreamingPredictor, baselines fitted on ``trace``'s training part.
+
+    ``guard``: the :func:`envelope` margin every method's concealment is clipped to (the
+    same for all methods); None: unguarded.
+    """
     train, val, _ = trace.split()
     out: dict[str, dict[str, StreamingPredictor]] = {s: {} for s in SIDES}
     for method in methods:
         for side in SIDES:
+            kw: dict[str, Any] = {"max_lag": max_lag, "max_early": max_early,
+                                  "bounds": None if guard is None else envelope(train, side, guard)}
             if method == "lefo":
                 if lean is None or side not in lean:
                     raise ConfigError("method 'lefo' needs a checkpoint (--checkpoint DIR)")
-                sp = StreamingPredictor.from_lean(lean[side], name="lefo", max_lag=max_lag, max_early=max_early)
+                sp = StreamingPredictor.from_lean(lean[side], name="lefo", **kw)
             else:
-                sp = StreamingPredictor.from_predictor(baseline_predictor(method, side, train, val), name=method,
-                                                       max_lag=max_lag, max_early=max_early)
+                sp = StreamingPredictor.from_predictor(baseline_predictor(method, side, train, val), name=method, **kw)
             out[side][method] = sp
     return out

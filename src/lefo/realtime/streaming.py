@@ -59,19 +59,21 @@ ACCEPTED, LATE, EARLY, DUPLICATE, STALE, TOO_EARLY, MISSING = range(7)
 
 
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
-def _lean_row(own, rem, row, cfg, norm, params, dims, offsets, xbuf, work, idx, out):  # pragma: no cover
-    """The prediction of one row, or the warm-up hold (rows before a full window)."""
+def _lean_row(own, rem, row, cfg, norm, params, dims, offsets, xbuf, work, idx, env, out):  # pragma: no cover
+    """The prediction of one row (or the warm-up hold), kept inside the envelope env = [lo; hi] (2, 9)."""
     if row < cfg[0]:
         ring = cfg[1]
         for f in range(out.shape[0]):
             out[f] = rem[(row - 1) % ring, f] if row > 0 else 0.0
     else:
         predict_ring(own, rem, row, cfg, norm, params, dims, offsets, xbuf, work, idx, out)
+    for f in range(out.shape[0]):
+        out[f] = min(max(out[f], env[0, f]), env[1, f])
 
 
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
 def _lean_commit(own, rem, real, row_of, t, dirty, max_lag, cfg, norm, params, dims, offsets, xbuf, work, idx,
-                 pred, used, prepared):  # pragma: no cover - compiled
+                 env, pred, used, prepared):  # pragma: no cover - compiled
     """StreamingPredictor.commit for the lean engine in one compiled call (same rules as the
     Python path: resynchronise the rows after a late sample, then conceal row t if missing;
     ``prepared``: ``pred`` already holds row t's prediction from unchanged windows).
@@ -87,12 +89,12 @@ def _lean_commit(own, rem, real, row_of, t, dirty, max_lag, cfg, norm, params, d
             for j in range(first, t):
                 sj = j % ring
                 if (not real[sj]) and row_of[sj] == j:
-                    _lean_row(own, rem, j, cfg, norm, params, dims, offsets, xbuf, work, idx, pred)
+                    _lean_row(own, rem, j, cfg, norm, params, dims, offsets, xbuf, work, idx, env, pred)
                     for f in range(pred.shape[0]):
                         rem[sj, f] = pred[f]
             dirty = -1
         if not prepared:
-            _lean_row(own, rem, t, cfg, norm, params, dims, offsets, xbuf, work, idx, pred)
+            _lean_row(own, rem, t, cfg, norm, params, dims, offsets, xbuf, work, idx, env, pred)
         for f in range(pred.shape[0]):
             rem[s, f] = pred[f]
         real[s] = False
@@ -120,8 +122,8 @@ class _LeanEngine:
     def commit(self, sp: "StreamingPredictor", t: int) -> tuple[int, int]:
         m = self.model
         return _lean_commit(sp._own, sp._rem, sp._real, sp._row_of, t, sp._dirty, sp.max_lag, self.cfg, m.norm,
-                            m.params, m.dims, m.offsets, self.xbuf, self.work, self.idx, sp._pred, sp._used,
-                            sp._prepared == t)
+                            m.params, m.dims, m.offsets, self.xbuf, self.work, self.idx, sp._env, sp._pred,
+                            sp._used, int(sp._prepared == t))
 
 
 class _PredictorEngine:
@@ -153,9 +155,14 @@ class StreamingPredictor:
         name: the method's short name (``lefo``, ``hold`` …).
         max_lag: rows a late sample may trail the current row and still be used (≥ 1).
         max_early: rows an early sample may lead the current row and be kept (≥ 0).
+        bounds: optional (lo, hi) per-feature envelope (9,) each, physical units: every
+            concealed value is clipped into it (a guard against a rollout that runs away over
+            a long burst; :func:`lefo.realtime.methods.envelope` gives the training range).
+            Applied the same way to every engine; None: no guard.
     """
 
-    def __init__(self, spec: WindowSpec, make_engine: Any, name: str, max_lag: int = 32, max_early: int = 32) -> None:
+    def __init__(self, spec: WindowSpec, make_engine: Any, name: str, max_lag: int = 32, max_early: int = 32,
+                 bounds: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         for label, value, low in (("max_lag", max_lag, 1), ("max_early", max_early, 0)):
             if not isinstance(value, (int, np.integer)) or value < low:
                 raise ConfigError(f"{label} must be an integer >= {low}; got {value!r}")
@@ -165,6 +172,16 @@ class StreamingPredictor:
         self.max_early = int(max_early)
         self.ring = spec.window + self.max_lag + self.max_early + 2
         self._engine = make_engine(self.ring)
+        # lo and hi travel as one (2, 9) array: with them apart, the 20-argument commit kernel
+        # leaked ~400 B per call under numba 0.68 (seen with tracemalloc)
+        self._env = np.vstack([np.full(N_FEATURES, -np.inf), np.full(N_FEATURES, np.inf)])
+        self._lo, self._hi = self._env[0], self._env[1]
+        if bounds is not None:
+            lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
+            if lo.shape != (N_FEATURES,) or hi.shape != (N_FEATURES,) or not (lo <= hi).all():
+                raise ConfigError(f"bounds must be two ({N_FEATURES},) arrays with lo <= hi; got {lo!r}, {hi!r}")
+            self._lo[:], self._hi[:] = lo, hi
+        self.guarded = bounds is not None
         self._fast = self._engine if isinstance(self._engine, _LeanEngine) else None
         self._needs_own = spec.sees_own_next
         self._own = np.zeros((self.ring, N_FEATURES))
@@ -330,6 +347,7 @@ class StreamingPredictor:
     def _predict(self, row: int, out: np.ndarray) -> None:
         if row < self.spec.window:  # warm-up: hold the newest remote value
             out[:] = self._rem[(row - 1) % self.ring] if row > 0 else 0.0
+            np.clip(out, self._lo, self._hi, out=out)
             return
         if self.spec.sees_own_next and self._own_row < row:
             raise ConfigError(
@@ -337,6 +355,7 @@ class StreamingPredictor:
                 f"call push_own(sample) for row {row} first"
             )
         self._engine.predict(self._own, self._rem, row, out)
+        np.clip(out, self._lo, self._hi, out=out)
 
     def _resync(self) -> None:
         """Recompute the predictions of the rows after a late real sample (resynchronisation)."""

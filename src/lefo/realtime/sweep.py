@@ -43,10 +43,11 @@ class SweepTable:
     bursts: tuple[float, ...]
     methods: tuple[str, ...]
     seed: int
+    guard: float | None = 0.5
 
     def to_json(self) -> dict[str, Any]:
         return {"rates": list(self.rates), "bursts": list(self.bursts), "methods": list(self.methods),
-                "seed": self.seed, "rows": self.rows}
+                "seed": self.seed, "guard": self.guard, "rows": self.rows}
 
     def value(self, dataset: str, receiver: str, method: str, rate: float, burst: float,
               metric: str = "accuracy_concealed") -> float:
@@ -147,7 +148,9 @@ class SweepTable:
         """``sweep.json``, ``sweep.md`` and ``sweep.png`` in ``folder`` (created)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        md = ("# Concealment sweep\n\n## Summary\n\n" + self.to_markdown_summary() + "\n"
+        guard = ("every method's concealment clipped to the training range widened by "
+                 f"{self.guard:g}× its width" if self.guard is not None else "no envelope guard")
+        md = (f"# Concealment sweep\n\nSeed {self.seed}; {guard}.\n\n## Summary\n\n" + self.to_markdown_summary() + "\n"
               + self.to_markdown_summary("rmse_position_concealed", False, 1e3, "position RMSE of the concealed rows (mm)")
               + "\n## Per dataset\n\n"
               + self.to_markdown() + "\n"
@@ -180,12 +183,13 @@ def _cell_rows(dataset: str, config: ConcealConfig, result: Any) -> list[dict[st
 def concealment_sweep(items: Sequence[tuple[Trace, Any]], rates: Sequence[float] = DEFAULT_RATES,
                       bursts: Sequence[float] = DEFAULT_BURSTS, seed: int = 0,
                       methods: Sequence[str] = METHODS, delay_ms: float = 0.0, jitter_ms: float = 0.0,
-                      progress: Callable[[str], None] | None = None) -> SweepTable:
+                      progress: Callable[[str], None] | None = None, guard: float | None = 0.5) -> SweepTable:
     """Run the sweep over ``items`` = (trace, checkpoint) pairs.
 
     ``trace`` is the whole trace (its test part is concealed, its training part fits the
     baselines); ``checkpoint`` a path accepted by :func:`lefo.realtime.methods.side_folders`
     or a dict side → :class:`LeanModel` (None when ``lefo`` is not among the methods).
+    ``guard``: envelope margin clipping every method's concealment (None: unguarded).
     """
     if not items:
         raise ConfigError("the sweep needs at least one (trace, checkpoint) pair")
@@ -198,7 +202,7 @@ def concealment_sweep(items: Sequence[tuple[Trace, Any]], rates: Sequence[float]
             lean = checkpoint
         else:
             lean = lean_models(checkpoint)
-        predictors = streaming_predictors(tuple(methods), trace, lean)
+        predictors = streaming_predictors(tuple(methods), trace, lean, guard=guard)
         test = trace.split()[2]
         name = str(trace.name)
         for rate in rates:
@@ -210,4 +214,4 @@ def concealment_sweep(items: Sequence[tuple[Trace, Any]], rates: Sequence[float]
                 if progress is not None:
                     progress(f"{name}: loss {rate:.0%}, burst {burst:g}")
     return SweepTable(rows=rows, rates=tuple(float(r) for r in rates), bursts=tuple(float(b) for b in bursts),
-                      methods=tuple(methods), seed=seed)
+                      methods=tuple(methods), seed=seed, guard=guard)

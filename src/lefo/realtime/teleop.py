@@ -54,6 +54,8 @@ class TeleopConfig:
     duplicate: probability a packet is sent twice.
     method: ``lefo`` (the checkpoint's lean networks) or a baseline name.
     bind: address both endpoints bind (loopback unless told otherwise).
+    guard: envelope margin (see :func:`lefo.realtime.methods.envelope`, from the trace's
+        training part) both receivers clip their concealment to; None: unguarded.
     """
 
     duration_s: float = 2.0
@@ -69,6 +71,7 @@ class TeleopConfig:
     period_us: int = 1000
     startup_timeout_s: float = 120.0
     max_lag: int = 32
+    guard: float | None = 0.5
 
     def __post_init__(self) -> None:
         if not (0 < self.duration_s <= 3600):
@@ -123,7 +126,7 @@ class TeleopSession:
                     "offset_us": 0 if side == "human" else cfg.period_us // 2, "period_us": cfg.period_us,
                     "bind": cfg.bind, "out": str(self.workdir), "max_lag": cfg.max_lag,
                     "max_early": cfg.max_lag, "drain_ticks": int(2 * cfg.jitter_ms * 1000 / cfg.period_us) + 2,
-                    "ready_timeout_s": cfg.startup_timeout_s}
+                    "ready_timeout_s": cfg.startup_timeout_s, "bounds": self._bounds(side)}
             path = self.workdir / f"{side}_config.json"
             write_json(path, ecfg)
             env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
@@ -141,6 +144,14 @@ class TeleopSession:
             proc.stdin.write(f"GO {cfg.bind} {ports[OTHER_SIDE[side]]} {self.t0_ns}\n")
             proc.stdin.flush()
         log.info("session started: %d rows, ports %s", n, ports)
+
+    def _bounds(self, side: str) -> list[list[float]] | None:
+        if self.config.guard is None:
+            return None
+        from .methods import envelope
+
+        lo, hi = envelope(self.trace.split()[0], side, self.config.guard)
+        return [lo.tolist(), hi.tolist()]
 
     def _await_ready(self, side: str, proc: subprocess.Popen, deadline: float) -> int:
         assert proc.stdout is not None
