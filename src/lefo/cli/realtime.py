@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from typing import Any
 
@@ -95,7 +96,10 @@ def _sweep(args: argparse.Namespace) -> int:
     table = concealment_sweep(items, rates=args.rates, bursts=args.bursts, seed=args.seed,
                               methods=tuple(args.methods.split(",")), guard=args.guard,
                               progress=None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True)))
-    paths = table.write(args.out)
+    parts = ["lefo", "conceal-sweep", "--checkpoints", *args.checkpoints, "--out", args.out,
+             "--rates", *map(str, args.rates), "--bursts", *map(str, args.bursts), "--methods", args.methods,
+             "--seed", str(args.seed), *(["--no-guard"] if args.guard is None else ["--guard", str(args.guard)])]
+    paths = table.write(args.out, note="Made by `" + " ".join(shlex.quote(p) for p in parts) + "`.")
     if args.json:
         print(json.dumps(table.to_json(), indent=2))
     else:

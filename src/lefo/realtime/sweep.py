@@ -144,13 +144,14 @@ class SweepTable:
         plt.close(fig)
         return write_bytes(path, buf.getvalue())
 
-    def write(self, folder: str | os.PathLike) -> dict[str, Path]:
-        """``sweep.json``, ``sweep.md`` and ``sweep.png`` in ``folder`` (created)."""
+    def write(self, folder: str | os.PathLike, note: str = "") -> dict[str, Path]:
+        """``sweep.json``, ``sweep.md`` and ``sweep.png`` in ``folder`` (created); ``note``
+        (e.g. the command that made it) heads the Markdown."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         guard = ("every method's concealment clipped to the training range widened by "
                  f"{self.guard:g}× its width" if self.guard is not None else "no envelope guard")
-        md = (f"# Concealment sweep\n\nSeed {self.seed}; {guard}.\n\n## Summary\n\n" + self.to_markdown_summary() + "\n"
+        md = (f"# Concealment sweep\n\n{note + chr(10) + chr(10) if note else ''}Seed {self.seed}; {guard}.\n\n## Summary\n\n" + self.to_markdown_summary() + "\n"
               + self.to_markdown_summary("rmse_position_concealed", False, 1e3, "position RMSE of the concealed rows (mm)")
               + "\n## Per dataset\n\n"
               + self.to_markdown() + "\n"
