@@ -89,3 +89,20 @@ def test_mean_and_std_over_runs():
 def test_bad_folder(tmp_path, capsys):
     assert main(["evaluate", str(tmp_path)]) == 2
     assert "manifest.json is missing" in capsys.readouterr().err
+
+
+def test_a_failing_baseline_is_reported_not_dropped(runs, monkeypatch):
+    from lefo.predictors import baselines
+    from lefo.predictors.baselines import HoldLast
+
+    class Broken(HoldLast):
+        name = "broken"
+
+        def fit(self, train, val=None):
+            raise ValueError("singular matrix")
+
+    monkeypatch.setitem(baselines.BASELINES, "broken", Broken)
+    res = evaluate_runs(runs / "lefo", siblings=False)
+    assert "broken" not in res.methods and "hold" in res.methods
+    assert res.failed["human"]["broken"] == "ValueError: singular matrix"
+    assert "broken could not be fitted for the human side" in res.to_markdown()

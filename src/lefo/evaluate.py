@@ -22,7 +22,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from .errors import ConfigError, DataError
+from .errors import ConfigError, DataError, LefoError
 from .features import FEATURES, SIDES
 from .runs import RunSet, find_siblings, read_runs, trace_fingerprint
 
@@ -50,6 +50,7 @@ class EvaluationResult:
     methods: tuple[str, ...]
     scores: dict[str, dict[str, dict[str, dict[str, Any]]]]
     sources: dict[str, Any] = field(default_factory=dict)
+    failed: dict[str, dict[str, str]] = field(default_factory=dict)  # side -> {baseline: why it failed}
 
     def best(self, side: str, metric: str, feature: int) -> list[str]:
         """The methods with the best mean on one row (all of them on a tie), in table order."""
@@ -61,6 +62,7 @@ class EvaluationResult:
         return {"dataset": self.dataset, "horizon": self.horizon, "test_samples": self.test_samples,
                 "features": list(FEATURES), "methods": list(self.methods), "metrics": list(REPORTED),
                 "higher_is_better": HIGHER_IS_BETTER, "scores": self.scores, "sources": self.sources,
+                "failed": self.failed,
                 "best": {s: {m: [self.best(s, m, f) for f in range(len(FEATURES))] for m in REPORTED}
                          for s in self.scores}}
 
@@ -77,6 +79,9 @@ class EvaluationResult:
 
         lines = [f"# {self.dataset}: test part ({self.test_samples} samples), horizon {self.horizon}", "",
                  "mean ± std over runs; **bold** = best in the row (all on a tie). Accuracies in %, RMSE in m, m/s, N.", ""]
+        for side, why in self.failed.items():
+            for name, msg in why.items():
+                lines += [f"- {name} could not be fitted for the {side} side and is left out: {msg}", ""]
         for side in self.scores:
             for metric in REPORTED:
                 pct = metric != "rmse"
@@ -157,6 +162,7 @@ def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon
     context = trace.slice(start, len(trace), name=f"{trace.name}[test+history]")
     methods = tuple(trained) + tuple(BASELINES)
     scores: dict[str, dict[str, dict[str, dict[str, Any]]]] = {}
+    failed: dict[str, dict[str, str]] = {}
     for side in SIDES:
         true = test.side("robot" if side == "human" else "human")
         scores[side] = {}
@@ -166,9 +172,16 @@ def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon
         spec0 = next(iter(trained.values()))[0][1 if side == "human" else 2].spec
         for name, cls in BASELINES.items():
             spec = WindowSpec(side, spec0.window, spec0.leader_sees_next)
-            pred = cls(spec).fit(train, val).predict_series(context, horizon)[-n_test:]
+            try:
+                pred = cls(spec).fit(train, val).predict_series(context, horizon)[-n_test:]
+            except (LefoError, ValueError) as exc:  # numpy's LinAlgError is a ValueError
+                # A baseline that cannot be fitted on this trace is reported as such, not dropped silently.
+                failed.setdefault(side, {})[name] = f"{type(exc).__name__}: {exc}"
+                log.warning("baseline %s (%s side) failed on %s: %s", name, side, trace.name, exc)
+                continue
             scores[side][name] = evaluate_predictions([pred], true)
         log.info("evaluated the %s side of %s on %d test samples", side, trace.name, n_test)
     sources = {s.method: {"folder": str(s.folder), "seeds": [r[0] for r in s.runs], "source": s.manifest["source"]}
                for s in sets}
-    return EvaluationResult(trace.name, int(horizon), n_test, methods, scores, sources)
+    methods = tuple(m for m in methods if all(m in scores[side] for side in SIDES))
+    return EvaluationResult(trace.name, int(horizon), n_test, methods, scores, sources, failed)
