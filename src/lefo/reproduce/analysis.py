@@ -33,8 +33,10 @@ def bound_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str,
     trace = load_trace(inputs)
     side = params.get("side", "human")
     predictor = load_checkpoint(inputs["model"].dir / side)
-    online = OnlineConfig(segment_len=int(params["segment"]), update_steps=int(params["updates"]),
-                          seed=int(params["seed"]))
+    # a short trace (e.g. a 1 s recording) gets shorter segments: at least 3 in the untrained 30 %
+    untrained_from = trace.split_indices()[0]
+    segment = min(int(params["segment"]), max(predictor.spec.window + 2, (len(trace) - untrained_from) // 3))
+    online = OnlineConfig(segment_len=segment, update_steps=int(params["updates"]), seed=int(params["seed"]))
     res = verify_bound(trace, predictor=predictor, side=side, online=online, max_segments=None if params["steps"] is None else int(params["steps"]),
                        progress=lambda i, n: ctx.progress(i, n, "update step"))
     a = res.arrays
@@ -48,7 +50,7 @@ def bound_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str,
     why = ("held at every step" if not failed else
            "; ".join(f"{v} step(s): {k} terms carry the excess" for k, v in failed.items()))
     return {"side": side, "steps": steps, "fraction_held": res.fraction_held, "why": why, "summary": summary,
-            "spectrum": res.spectrum, "n_params": res.n_params}
+            "spectrum": res.spectrum, "n_params": res.n_params, "segment": segment}
 
 
 def sweep_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
@@ -58,13 +60,16 @@ def sweep_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str,
 
     trace = load_trace(inputs)
     setting = SweepSetting(**params["setting"])
+    train_rows = trace.split_indices()[0]
+    segment = min(int(params["segment"]), train_rows // 2)  # two segments must fit in the training part
     res = run_sweep(trace, settings=[setting], jobs=1, side=params.get("side", "human"),
-                    segment_len=int(params["segment"]), base=TrainConfig(**params.get("base", {})),
+                    segment_len=segment, base=TrainConfig(**params.get("base", {})),
                     seed=int(params["seed"]))
     p = res.points[0]
     return {"setting": setting.name, "lambda_max": p["lambda_max"], "dtheta_sq": p["step_sq"], "L": p["actual"],
             "bound": p["bound"], "first_order": p["first_order"], "second_order": p["second_order"],
-            "held": bool(p["holds"]), "lambda_converged": bool(p["lambda_converged"]), "n_hvp": p["n_hvp"]}
+            "held": bool(p["holds"]), "lambda_converged": bool(p["lambda_converged"]), "n_hvp": p["n_hvp"],
+            "segment": segment}
 
 
 def stretch_window(concealed: np.ndarray, rows: int = STRETCH_ROWS) -> slice:

@@ -113,7 +113,8 @@ def _sections(data: dict[str, Any]) -> list[tuple[str, list[Any]]]:
     sections.append(("Loss concealment", [tables.conceal_table(conceal), "conceal_sweep.png",
                                           tables.conceal_dataset_table(conceal, datasets, *mid) if mid else None,
                                           "conceal_stretch.png"]))
-    sections.append(("Published numbers beside ours", [tables.published_table(acc, inf, s.get("constant_features")), tables.later_work_table()]))
+    sections.append(("Published numbers beside ours", [tables.published_table(acc, inf, s.get("constant_features"),
+                                                                   s.get("data_source", "").startswith("simulated")), tables.later_work_table()]))
     return [(h, [x for x in items if x is not None]) for h, items in sections]
 
 

@@ -231,7 +231,7 @@ def conceal_dataset_table(rows: list[dict[str, Any]], datasets: list[str], loss:
 
 
 def published_table(rows: list[dict[str, Any]], inference: list[dict[str, Any]],
-                    constant: list | None = None) -> Table:
+                    constant: list | None = None, simulated: bool = True) -> Table:
     """The paper's published figures beside ours (different data: recorded vs simulated).
 
     ``constant``: ``(dataset, side, feature)`` whose test signal is constant; our range is
@@ -253,10 +253,14 @@ def published_table(rows: list[dict[str, Any]], inference: list[dict[str, Any]],
     lean = [r["median_us"] for r in inference if r.get("path", "lean") == "lean"]
     body.append(["inference time per prediction (Table 1)", f"{min(allms)}–{max(allms)} ms per feature (GPU)",
                  f"{min(lean):.1f}–{max(lean):.1f} µs for all 9 features (CPU, 1 thread)" if lean else "–"])
+    if simulated:
+        note = ("Measured on different data: the paper on the authors' recorded Falcon/Chai3D traces, ours on "
+                "lefo's physics simulation of the same scenarios. Not a like-for-like comparison.")
+    else:
+        note = ("Ours on the traces given with --data; the paper's on the authors' recordings, on a GPU, with its "
+                "own (unpublished) split and training.")
     return Table("the paper's published numbers beside ours", ["quantity", "paper (recorded traces)",
-                 "ours (simulated traces)"], body,
-                 note="Measured on different data: the paper on the authors' recorded Falcon/Chai3D traces, ours on "
-                      "lefo's physics simulation of the same scenarios. Not a like-for-like comparison.")
+                 "ours (simulated traces)" if simulated else "ours (--data traces)"], body, note=note)
 
 
 def later_work_table() -> Table:
