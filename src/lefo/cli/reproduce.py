@@ -100,7 +100,8 @@ def _run(args: argparse.Namespace) -> int:
         for kind, (todo, cached) in sorted(kinds.items()):
             print(f"{kind:12s} {todo + cached:5d} cells, {cached:5d} cached")
         est = sum(c.kind.cost_s for c in grid.values() if not cache.is_done(c)) / max(1, args.jobs)
-        print(f"{len(grid)} cells, {done} cached; about {est / 60:.0f} min with --jobs {args.jobs} (quick-cell costs)")
+        print(f"{len(grid)} cells, {done} cached; about {est / 60:.0f} min with --jobs {args.jobs} "
+              "(cell costs measured on a 2-core machine; a loaded machine takes longer)")
         return 0
     # the bars own stderr: the console shows warnings only; everything goes to OUT/reproduce.log
     if not args.verbose:

@@ -28,18 +28,20 @@ __all__ = ["Settings", "Plan", "KINDS", "build_plan", "quick_settings", "full_se
 
 _C = "lefo.reproduce.cells"
 _A = "lefo.reproduce.analysis"
-#: Every kind of cell; ``cost_s`` is the measured single-core wall time of a quick cell.
+#: Every kind of cell; ``cost_s``: single-thread seconds of one --quick cell as measured on the
+#: 2-core development machine (the progress bar's and --dry-run's time estimates; not in the key).
 KINDS = {
-    "dataset": Kind("dataset", f"{_C}:dataset_cell", version=1, cost_s=1.0),
-    "train": Kind("train", f"{_C}:train_cell", version=1, cost_s=20.0),
-    "evaluate": Kind("evaluate", f"{_C}:evaluate_cell", version=2, cost_s=2.0),
-    "baseline": Kind("baseline", f"{_C}:baseline_cell", version=2, cost_s=2.0),
+    "dataset": Kind("dataset", f"{_C}:dataset_cell", version=1, cost_s=2.0),
+    "train": Kind("train", f"{_C}:train_cell", version=1, cost_s=6.0),
+    "evaluate": Kind("evaluate", f"{_C}:evaluate_cell", version=2, cost_s=0.5),
+    "baseline": Kind("baseline", f"{_C}:baseline_cell", version=2, cost_s=4.0),
     "inference": Kind("inference", f"{_C}:inference_cell", version=1, cost_s=3.0),
     "bound": Kind("bound", f"{_A}:bound_cell", version=1, cost_s=15.0),
-    "bound_sweep": Kind("bound_sweep", f"{_A}:sweep_cell", version=1, cost_s=10.0),
+    "bound_sweep": Kind("bound_sweep", f"{_A}:sweep_cell", version=1, cost_s=8.0),
     "conceal": Kind("conceal", f"{_A}:conceal_cell", version=1, cost_s=15.0),
 }
 
+FULL_TRAIN_COST_S = 30.0
 SWEEP_DATASET = "drag_max_stiffness_y"
 BASELINES = ("hold", "extrapolation", "kalman", "var")
 #: Fig. 4 points of --quick (each factor still varied: dropout, decay, learning rate, batch).
@@ -146,7 +148,9 @@ class Plan:
 
 def build_plan(settings: Settings, sources: dict[str, dict[str, Any]]) -> Plan:
     """The grid for ``settings``; ``sources`` maps dataset name to its ``dataset`` cell parameters."""
-    k = KINDS
+    k = dict(KINDS)
+    if not settings.quick:  # a full training (TrainConfig defaults) measured about 30 s per pair here
+        k["train"] = dataclasses.replace(KINDS["train"], cost_s=FULL_TRAIN_COST_S)
     plan = Plan(settings)
     s = settings
     for name in s.datasets:
