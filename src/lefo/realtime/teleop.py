@@ -80,6 +80,9 @@ class TeleopConfig:
             raise ConfigError(f"loss rate must be in [0, 1) and burst >= 1; got {self.loss_rate!r}, {self.burst_mean!r}")
         if self.period_us < 100:
             raise ConfigError(f"period must be >= 100 µs; got {self.period_us}")
+        if self.method not in ("lefo", "hold", "extrapolation"):
+            raise ConfigError(f"--method must be lefo, hold or extrapolation (the ones an endpoint can run "
+                              f"without fitting); got {self.method!r}")
 
     def channel(self, direction: int) -> dict[str, Any]:
         loss = "none" if self.loss_rate == 0 else ("bernoulli" if self.burst_mean == 1 else "gilbert_elliott")
