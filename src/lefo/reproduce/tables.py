@@ -97,7 +97,8 @@ def table1(inference: list[dict[str, Any]], datasets: list[str]) -> Table:
             cell = f"{r['median_us']:.1f}" if r else "–"
             body.append(["", f"ours, {side} side, µs"] + [cell] * len(FEATURES))
     note = ("Paper: ms per prediction of one feature on an RTX A6000 GPU. Ours: µs per prediction, median, "
-            "batch 1, one CPU thread, lean NumPy forward pass; our networks predict all nine features in one "
+            "batch 1, one CPU thread: one full row of the streaming predictor (window, normalisation, the lean "
+            "compiled forward pass; lefo bench's 'stream tick'). Our networks predict all nine features in one "
             "pass, so the same figure stands in every feature column (per feature it is at most that).")
     return Table("Table 1: inference time per dataset and feature", ["dataset", "source", *FEATURES], body, note=note)
 
