@@ -208,8 +208,9 @@ def conceal_table(rows: list[dict[str, Any]], metric: str = "accuracy_concealed"
         body.append([f"{100 * loss:g} %", f"{burst:g}"] + [_pct(v) for v in vals])
     return Table("loss concealment: LeFo accuracy on the lost samples (%), mean over datasets and sides",
                  ["loss", "mean burst", *[METHOD_TITLES.get(m, m) for m in methods]], body, bold,
-                 note="each side's received stream through a Gilbert–Elliott channel; every method conceals the "
-                      "lost samples through the same streaming interface; best per row in bold.")
+                 note="each side's received stream on the chronological test part through a lossy channel (Bernoulli "
+                      "loss at mean burst 1, Gilbert–Elliott above, same seeded losses for every method); every "
+                      "method conceals through the same streaming interface; best per row in bold.")
 
 
 def conceal_dataset_table(rows: list[dict[str, Any]], datasets: list[str], loss: float, burst: float,
