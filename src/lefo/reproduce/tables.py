@@ -253,7 +253,9 @@ def published_table(rows: list[dict[str, Any]], inference: list[dict[str, Any]],
         body.append([f"LeFo accuracy, {side} side (Fig. 2, all datasets and features)", f"{lo}–{hi} %", ours])
     allms = [v for row in TABLE1_MS.values() for v in row]
     lean = [r["median_us"] for r in inference if r.get("path", "lean") == "lean"]
-    body.append(["inference time per prediction (Table 1)", f"{min(allms)}–{max(allms)} ms per feature (GPU)",
+    body.append(["inference time per prediction (Table 1)",
+                 f"{min(allms)}–{max(allms)} ms per feature (GPU; the text says 6.5–22.1, Table 1's smallest "
+                 f"entry is {min(allms)})",
                  f"{min(lean):.1f}–{max(lean):.1f} µs for all 9 features (CPU, 1 thread)" if lean else "–"])
     if simulated:
         note = ("Measured on different data: the paper on the authors' recorded Falcon/Chai3D traces, ours on "
