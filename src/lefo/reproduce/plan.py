@@ -107,6 +107,13 @@ class Settings:
         return dataclasses.replace(self, **changes)
 
 
+def _quick_sweep() -> tuple[dict[str, Any], ...]:
+    """The named quick points of the bound part's list (its first eight if it renamed them)."""
+    every = _default_sweep()
+    picked = tuple(p for p in every if p["name"] in QUICK_SWEEP)
+    return picked if len(picked) == len(QUICK_SWEEP) else every[:len(QUICK_SWEEP)]
+
+
 def full_settings(**changes: Any) -> Settings:
     """The paper's run: 10 runs, the default training of :class:`~lefo.model.train.TrainConfig`."""
     return Settings(**changes)
@@ -118,7 +125,7 @@ def quick_settings(**changes: Any) -> Settings:
         runs=3, quick=True,
         train={"max_iterations": 3, "max_steps_per_epoch": 120, "eval_samples": 1500},
         bound={"segment": 250, "steps": 3, "steps_fig3": 8, "updates": 10},
-        sweep=tuple(p for p in _default_sweep() if p["name"] in QUICK_SWEEP),
+        sweep=_quick_sweep(),
         sweep_segment=1000,
         inference_repeats=2000,
     )
