@@ -49,7 +49,7 @@ class TrainConfig:
     momentum: float = 0.9  # SGD momentum (paper: 0.9)
     batch_size: int = 32  # minibatch (paper: 32); also the batch of the Gaussian MI estimate
     lr_decay: float = 0.7  # learning rate × lr_decay after every game iteration (step schedule)
-    grad_clip: float = 10.0  # max gradient L2 norm per step (guards against SGD+momentum spikes; 1.0 slows the MI loss)
+    grad_clip: float = 1.0  # max gradient L2 norm per step (SGD+momentum spikes in deep ReLU stacks)
     max_iterations: int = 8  # game iterations of Algorithm 1 at most
     tolerance: float = 0.001  # stop when the validation criterion (L, nats) changes by less than this
     follower_epochs: int = 1  # epochs of the follower's best response per iteration
