@@ -268,3 +268,15 @@ def test_no_input_from_beyond_what_the_side_may_see(name: str, side: str) -> Non
         human = human.copy()  # Trace made the array read-only
         human[t0] += 1.0
         assert not np.array_equal(pred.predict_series(make_trace(human, robot))[t0], base[t0])
+
+
+def test_var_order_selection_survives_columns_constant_only_on_the_recent_stretch():
+    # Robot z of a long drag is constant late in the training part but not early on.
+    import lefo
+    from lefo.predictors import VARPredictor
+
+    tr = lefo.simulate("drag_max_stiffness_y", seed=0, duration=30)
+    train, val, test = tr.split()
+    p = VARPredictor(WindowSpec("human", 4), max_order=3).fit(train, val)
+    assert 1 <= p.order_ <= 3
+    assert np.isfinite(p.predict_series(test)[10:]).all()

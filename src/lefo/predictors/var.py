@@ -123,7 +123,13 @@ class VARPredictor(Predictor):
             order = self.order
         else:
             recent = data[-max(self.select_samples, n_min):]
-            order = int(VAR(recent).select_order(maxlags=p_max, trend=self.trend).aic)
+            # A column can be constant on the recent stretch only (e.g. a contact axis held
+            # still late in a drag): compare the orders on the columns that move there.
+            moving = np.ptp(recent, axis=0) > 0
+            if moving.any():
+                order = int(VAR(recent[:, moving]).select_order(maxlags=p_max, trend=self.trend).aic)
+            else:
+                order = 1
         res = VAR(data).fit(order, trend=self.trend)
         p = int(res.k_ar)
         b = np.asarray(res.coefs, dtype=np.float64).reshape(p, indep.size, indep.size)  # (p, r, r)
