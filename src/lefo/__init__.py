@@ -9,7 +9,11 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from . import _numba_cache
+
 __version__ = "0.1.0"
+
+_numba_cache.configure()  # before any kernel compiles: see _numba_cache for why
 
 _EXPORTS = {
     "Trace": "lefo.trace",
