@@ -26,14 +26,9 @@ from lefo.realtime.sweep import concealment_sweep
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
+from _traces import smooth_trace
+
 torch.set_num_threads(1)
-
-
-def smooth_trace(n: int = 3000, seed: int = 0) -> Trace:
-    rng = np.random.default_rng(seed)
-    human = np.cumsum(np.cumsum(rng.normal(scale=1e-5, size=(n, 9)), axis=0), axis=0)
-    robot = np.roll(human, 3, axis=0) * 0.9 + rng.normal(scale=1e-6, size=(n, 9))
-    return Trace(np.arange(n) / 1000.0, human, robot, name="smooth")
 
 
 def lean_pair(trace: Trace) -> dict[str, LeanModel]:

@@ -29,14 +29,9 @@ from lefo.realtime.teleop import TeleopConfig, TeleopSession, format_report
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
+from _traces import smooth_trace
+
 torch.set_num_threads(1)
-
-
-def smooth_trace(n: int = 4000, seed: int = 0) -> Trace:
-    rng = np.random.default_rng(seed)
-    human = np.cumsum(np.cumsum(rng.normal(scale=1e-5, size=(n, 9)), axis=0), axis=0)
-    robot = np.roll(human, 3, axis=0) * 0.9 + rng.normal(scale=1e-6, size=(n, 9))
-    return Trace(np.arange(n) / 1000.0, human, robot, name="smooth")
 
 
 def lean_pair(trace: Trace) -> dict[str, LeanModel]:
@@ -65,7 +60,7 @@ def malformed_datagrams() -> dict[str, bytes]:
 
 
 def test_short_session_counts_and_malformed_packets(tmp_path):
-    tr = smooth_trace()
+    tr = smooth_trace(4000)
     config = TeleopConfig(duration_s=1.5, start_row=1000, loss_rate=0.1, burst_mean=5.0, jitter_ms=1.0,
                           duplicate=0.05, seed=4)
     session = TeleopSession(tr, config, lean_pair(tr), tmp_path)
