@@ -68,13 +68,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _load(args: argparse.Namespace):
-    if args.dataset:
-        from ..sim import simulate
+    from ..runs import load_source
 
-        return simulate(args.dataset, seed=args.data_seed, duration=args.duration)
-    from ..io import read_trace
-
-    return read_trace(args.trace)
+    trace, _ = load_source(args.dataset, args.trace, sim_seed=args.data_seed, duration_s=args.duration)
+    return trace
 
 
 def _train_config(args: argparse.Namespace):
