@@ -1,0 +1,115 @@
+"""The concealer protocol: one compiled form of every concealment method, used by the
+closed-loop simulator, the replay with an information boundary, and the streaming receiver.
+
+A receiver keeps two ring buffers of ``RING`` rows × 9 features, indexed by ``row % RING``:
+
+- ``own``: its own side's rows (always local; in replay some features may be hidden during a
+  loss run, see :mod:`lefo.conceal.replay`);
+- ``rem``: the remote side's rows as the receiver has them: the real sample where it
+  arrived, else the value the receiver concealed with.
+
+A method is a :class:`ConcealKernel`: an integer ``kind`` plus six flat arrays —
+``ip`` (int64) and ``fp`` (float64) and ``wp`` (float32) parameters, fixed after fitting;
+``st`` (float64) state, ``sw`` (float32) and ``si`` (int64) scratch, mutable. Three compiled
+calls act on it, dispatched on ``kind`` (one branch per kind, each kind's code in its own
+module):
+
+- :func:`k_reset` — back to the initial state (a new stream);
+- :func:`k_observe` — a real remote row ``j`` has just been stored in ``rem``; own rows up to
+  ``o`` are stored (online models update here; stateless kinds do nothing);
+- :func:`k_predict` — write into ``out`` (9,) the concealment of remote row ``r`` (> ``j``),
+  given real remote rows up to ``j`` (the newest real one is ``j``) and own rows up to ``o``.
+  The horizon is ``r − j``. Nothing here allocates.
+
+Callers guarantee ``r − j < RING − window`` (a longer outage is concealed by holding the
+receiver's previous concealment; see :data:`MAX_HORIZON`). Kinds are the integer constants
+below; :data:`KIND_NAMES` names them. ``fp`` of every kind starts with the 18 values of the
+envelope (lo (9,), hi (9,)) the concealment is clipped to (−inf/inf where unguarded).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from ..features import N_FEATURES
+
+__all__ = ["RING", "MAX_HORIZON", "HOLD", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
+           "hold_kernel", "ENVELOPE"]
+
+#: Rows each ring buffer keeps (a power of two).
+RING = 512
+#: The longest horizon a kernel is asked for; beyond it the receiver holds its last concealment.
+MAX_HORIZON = 256
+#: Length of the envelope prefix of every kernel's ``fp``: lo (9,), hi (9,).
+ENVELOPE = 2 * N_FEATURES
+
+# ---- kinds (one per compiled implementation) -----------------------------------------------
+HOLD = 0
+
+KIND_NAMES: dict[int, str] = {HOLD: "hold"}
+
+
+@dataclass(frozen=True, eq=False)
+class ConcealKernel:
+    """One fitted concealer in its compiled form (see the module docstring)."""
+
+    name: str
+    side: str
+    kind: int
+    window: int                 # remote/own rows of history it reads behind j / o
+    ip: np.ndarray = field(repr=False)
+    fp: np.ndarray = field(repr=False)
+    wp: np.ndarray = field(repr=False)
+    st0: np.ndarray = field(repr=False)   # initial state (copied into st by a receiver)
+    sw_size: int = 0
+    si_size: int = 0
+
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Fresh (st, sw, si) for one receiver."""
+        return (self.st0.copy(), np.zeros(max(self.sw_size, 1), dtype=np.float32),
+                np.zeros(max(self.si_size, 1), dtype=np.int64))
+
+
+def envelope_prefix(lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> np.ndarray:
+    """(18,) float64: the clip envelope (unguarded where None)."""
+    out = np.empty(ENVELOPE)
+    out[:N_FEATURES] = -np.inf if lo is None else np.asarray(lo, dtype=np.float64)
+    out[N_FEATURES:] = np.inf if hi is None else np.asarray(hi, dtype=np.float64)
+    return out
+
+
+def hold_kernel(side: str, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
+    """Zero-order hold: the newest real remote row."""
+    return ConcealKernel(name="hold", side=side, kind=HOLD, window=1, ip=np.zeros(1, dtype=np.int64),
+                         fp=envelope_prefix(lo, hi), wp=np.zeros(1, dtype=np.float32), st0=np.zeros(1))
+
+
+# ---- the dispatch ----------------------------------------------------------------------------
+@nb.njit(cache=True, nogil=True)
+def _clip(fp, out):  # pragma: no cover - compiled
+    for f in range(out.shape[0]):
+        out[f] = min(max(out[f], fp[f]), fp[N_FEATURES + f])
+
+
+@nb.njit(cache=True, nogil=True)
+def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
+    """Initial state of ``kind`` (stateless kinds: nothing)."""
+    return
+
+
+@nb.njit(cache=True, nogil=True)
+def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover - compiled
+    """A real remote row ``j`` arrived (own rows ≤ ``o`` stored)."""
+    return
+
+
+@nb.njit(cache=True, nogil=True)
+def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: no cover - compiled
+    """The concealment of remote row ``r`` from real remote rows ≤ ``j`` and own rows ≤ ``o``."""
+    jj = j % RING
+    for f in range(out.shape[0]):  # HOLD, and the fallback of every kind
+        out[f] = rem[jj, f]
+    _clip(fp, out)
