@@ -25,7 +25,7 @@ from lefo.model.normalise import Normaliser
 from lefo.model.predictor import LefoPredictor
 from lefo.realtime import packet as pk
 from lefo.realtime.lean import LeanModel
-from lefo.realtime.teleop import TeleopConfig, TeleopSession, format_report
+from lefo.realtime.teleop import TeleopConfig, TeleopSession, format_report, problems
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
@@ -48,15 +48,17 @@ def lean_pair(trace: Trace) -> dict[str, LeanModel]:
     return out
 
 
-def malformed_datagrams() -> dict[str, bytes]:
+def malformed_datagrams(session: int, key: bytes) -> dict[str, bytes]:
+    """Damaged datagrams; the last two authentic (the session's key), so they reach the side and value checks."""
     good = pk.encode("human", 5, 5000, np.zeros(9))
     bad = bytearray(good)
     bad[4] = 9  # unknown version (checked before the checksum)
     flipped = bytearray(good)
     flipped[33] ^= 0x10
     return {"truncated": good[:30], "bad_magic": b"XXXX" + good[4:], "bad_version": bytes(bad),
-            "bad_crc": bytes(flipped), "bad_side": pk.encode("robot", 5, 5000, np.zeros(9)),
-            "bad_value": pk.encode("human", 5, 5000, np.full(9, np.inf))}
+            "bad_crc": bytes(flipped),
+            "bad_side": pk.encode("robot", 5, 5000, np.zeros(9), session=session, counter=10**6, key=key),
+            "bad_value": pk.encode("human", 5, 5000, np.full(9, np.inf), session=session, counter=10**6 + 1, key=key)}
 
 
 def test_short_session_counts_and_malformed_packets(tmp_path):
@@ -67,10 +69,10 @@ def test_short_session_counts_and_malformed_packets(tmp_path):
     try:
         session.start()
         time.sleep(0.7)  # the loop is running (t0 is 0.2 s after start)
+        key = pk.read_key(session.key_path)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            for data in malformed_datagrams().values():
+            for data in malformed_datagrams(session.session_id, key).values():
                 s.sendto(data, ("127.0.0.1", session.ports["robot"]))
-            s.sendto(pk.encode("human", 3, 0, tr.human[1003]), ("127.0.0.1", session.ports["robot"]))  # stale
         report = session.wait(timeout_s=60)
     finally:
         session.terminate()
@@ -79,9 +81,10 @@ def test_short_session_counts_and_malformed_packets(tmp_path):
     op, rem = report["endpoints"]["operator"], report["endpoints"]["remote"]
     assert op["exit_code"] == 0 and rem["exit_code"] == 0, report
     assert op["rows"] == rem["rows"] == 1500
-    for name in malformed_datagrams():
+    for name in malformed_datagrams(0, bytes(32)):
         assert rem["packets"]["malformed"][name] == 1, (name, rem["packets"])
-    assert rem["packets"]["stale"] >= 1
+    assert rem["authenticated"] and op["authenticated"]
+    assert op["packets"]["rejected_total"] == rem["packets"]["rejected_total"] == 0
     # the seeded jitter sends some packets after later ones: counted, and used while still in the window
     assert op["packets"]["reordered"] > 0 and rem["packets"]["reordered"] > 0, (op["packets"], rem["packets"])
     assert op["packets"]["late"] > 0, op["packets"]
@@ -96,9 +99,8 @@ def test_short_session_counts_and_malformed_packets(tmp_path):
         assert 0.0 < e["concealment"]["concealed"]["accuracy"] <= 1.0
         assert e["compute_us"]["p50"] > 0 and e["rows_received"] > 0.7 * e["rows"], e
     # loopback delivers what was sent: the remote got the operator's packets and duplicates
-    # (+ the stale one we injected)
     o = op["packets"]
-    assert rem["packets"]["received"] == o["sent"] + o["duplicated"] - o["send_errors"] + 1 + rem["packets"]["bye"], (o, rem)
+    assert rem["packets"]["received"] == o["sent"] + o["duplicated"] - o["send_errors"] + rem["packets"]["bye"], (o, rem)
     text = format_report(report)
     assert "malformed 6" in text and "compute per tick" in text
     json.dumps(report, allow_nan=False)
@@ -122,6 +124,7 @@ def test_dead_operator_is_an_outage_and_the_remote_finishes(tmp_path):
     assert rem["outage"] and rem["stopped_by_signal"] is None, rem
     assert rem["longest_concealed_run"] > 1000 and rem["packets"]["bye"] == 0, rem
     assert "died" in format_report(report)
+    assert problems(report) == ["the operator endpoint died before writing its report (exit code -9)"]
 
 
 def test_sigterm_stops_the_teleop_command_cleanly(tmp_path):

@@ -121,11 +121,16 @@ def _teleop(args: argparse.Namespace) -> int:
     config = TeleopConfig(duration_s=args.session, start_row=start, loss_rate=args.loss,
                           burst_mean=args.burst, delay_ms=args.delay, jitter_ms=args.jitter,
                           duplicate=args.duplicate, seed=args.seed, method=args.method, bind=args.bind,
-                          guard=args.guard)
+                          guard=args.guard, key_file=args.key_file, authenticate=not args.no_auth)
     models = lean_models(args.checkpoint) if args.checkpoint else {}
     report = run_teleop(trace, models, config)
     print(json.dumps(report, indent=2) if args.json else format_report(report))
-    return 130 if report.get("interrupted") else 0
+    if report.get("interrupted"):
+        return 130
+    if not report["complete"]:
+        print("lefo teleop: the session did not complete: " + "; ".join(report["problems"]), file=sys.stderr)
+        return 1
+    return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -173,5 +178,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duplicate", type=float, default=0.0, help="probability a packet is sent twice (default 0)")
     p.add_argument("--method", default="lefo", help="lefo, hold or extrapolation (default lefo)")
     p.add_argument("--bind", default="127.0.0.1", help="address both endpoints bind (default loopback)")
+    p.add_argument("--key-file", default=None,
+                   help="session key, hex (default: $LEFO_SESSION_KEY, else a fresh random key per session)")
+    p.add_argument("--no-auth", action="store_true",
+                   help="send untagged datagrams (loopback only; every datagram is HMAC-SHA-256 tagged by default)")
     _add_guard(p)
     p.set_defaults(func=_teleop)

@@ -12,10 +12,18 @@ The endpoints are started with ``subprocess`` (``python -m lefo.realtime.endpoin
 pickling), talk to the session over their standard streams, write their outputs to a
 temporary folder, and the session scores them against the trace. Every wait has a timeout;
 SIGINT / SIGTERM to the session are passed on to both endpoints, which stop cleanly.
+
+Every session has its own random id and, unless told otherwise, its own random 256-bit key
+(written, mode 0600, into the session's temporary folder and handed to both endpoints by
+path): every datagram is authenticated with HMAC-SHA-256 (see :mod:`lefo.realtime.packet`).
+A key can also be given (``key_file``, or ``$LEFO_SESSION_KEY``) so that endpoints on two
+hosts share it. A session without authentication binds only loopback. The report says
+whether the session completed (both endpoints exited 0 and committed every row).
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import select
@@ -32,11 +40,16 @@ import numpy as np
 
 from ..errors import ConfigError, LefoError
 from ..features import OTHER_SIDE, SIDES
+from ..metrics import evaluate_all
+from ..network import ChannelConfig
 from ..trace import Trace
+from . import packet as pk
 from ._files import read_npy, write_json, write_npy
 from .conceal import run_lengths
+from .endpoint import EndpointConfig, is_loopback
+from .methods import envelope
 
-__all__ = ["TeleopConfig", "TeleopSession", "run_teleop", "format_report"]
+__all__ = ["TeleopConfig", "TeleopSession", "run_teleop", "problems", "format_report"]
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +69,9 @@ class TeleopConfig:
     bind: address both endpoints bind (loopback unless told otherwise).
     guard: envelope margin (see :func:`lefo.realtime.methods.envelope`, from the trace's
         training part) both receivers clip their concealment to; None: unguarded.
+    key_file: a file holding the session key as hex (both hosts use the same); None: the key
+        in ``$LEFO_SESSION_KEY``, else a fresh random one for this session.
+    authenticate: False sends untagged datagrams (loopback only; for measurements).
     """
 
     duration_s: float = 2.0
@@ -72,6 +88,8 @@ class TeleopConfig:
     startup_timeout_s: float = 120.0
     max_lag: int = 32
     guard: float | None = 0.5
+    key_file: str | None = None
+    authenticate: bool = True
 
     def __post_init__(self) -> None:
         if not (0 < self.duration_s <= 3600):
@@ -83,11 +101,16 @@ class TeleopConfig:
         if self.method not in ("lefo", "hold", "extrapolation"):
             raise ConfigError(f"--method must be lefo, hold or extrapolation (the ones an endpoint can run "
                               f"without fitting); got {self.method!r}")
+        if not self.authenticate and not is_loopback(self.bind):
+            raise ConfigError(f"refusing to bind {self.bind!r} without authentication: any host that reaches the ports "
+                              f"could inject samples. Bind 127.0.0.1, or keep authentication on (the default)")
+        if self.key_file is not None and not self.authenticate:
+            raise ConfigError("a key file was given with authentication off: drop one of them")
 
-    def channel(self, direction: int) -> dict[str, Any]:
+    def channel(self, direction: int) -> ChannelConfig:
         loss = "none" if self.loss_rate == 0 else ("bernoulli" if self.burst_mean == 1 else "gilbert_elliott")
-        return {"delay_ms": self.delay_ms, "jitter_ms": self.jitter_ms, "loss": loss, "loss_rate": self.loss_rate,
-                "burst_mean": self.burst_mean, "duplicate": self.duplicate, "seed": self.seed + direction}
+        return ChannelConfig(delay_ms=self.delay_ms, jitter_ms=self.jitter_ms, loss=loss, loss_rate=self.loss_rate,
+                             burst_mean=self.burst_mean, duplicate=self.duplicate, seed=self.seed + direction)
 
 
 @dataclass
@@ -103,6 +126,18 @@ class TeleopSession:
     t0_ns: int = 0
     n_rows: int = 0
     ports: dict[str, int] = field(default_factory=dict)  # side → UDP port its endpoint bound
+    session_id: int = 0
+    key_path: Path | None = None  # the session key's file (None: unauthenticated)
+
+    def _key(self) -> Path | None:
+        cfg = self.config
+        if not cfg.authenticate:
+            return None
+        if cfg.key_file is not None:
+            pk.read_key(cfg.key_file)  # a clear error now rather than in both endpoints
+            return Path(cfg.key_file).resolve()
+        key = pk.read_key(None) or pk.new_key()
+        return pk.write_key(self.workdir / "session.key", key)
 
     def start(self) -> None:
         cfg = self.config
@@ -112,32 +147,18 @@ class TeleopSession:
             raise ConfigError(f"trace {self.trace.name!r} has {len(self.trace)} rows; a {cfg.duration_s:g} s session "
                               f"from row {cfg.start_row} needs {stop} (shorten --duration)")
         self.n_rows = n
-        extra = int(round(cfg.delay_ms * 1000 / cfg.period_us))
-        ports: dict[str, int] = {}
+        self.session_id = pk.new_session_id()
+        self.key_path = self._key()
         for direction, side in ((1, "human"), (0, "robot")):
-            own = self.trace.side(side)[cfg.start_row:stop]
-            write_npy(self.workdir / f"{side}_own.npy", own)
-            model_path = None
-            if cfg.method == "lefo":
-                model = self.models.get(side)
-                if model is None:
-                    raise ConfigError(f"method 'lefo' needs the {side}-side network (give --checkpoint)")
-                model_path = str(model.save(self.workdir / f"{side}_lean.safetensors"))
-            ecfg = {"role": _ROLE[side], "side": side, "own": str(self.workdir / f"{side}_own.npy"),
-                    "method": cfg.method, "model": model_path,
-                    "channel": cfg.channel(direction), "lag": (1 if side == "human" else 0) + extra,
-                    "offset_us": 0 if side == "human" else cfg.period_us // 2, "period_us": cfg.period_us,
-                    "bind": cfg.bind, "out": str(self.workdir), "max_lag": cfg.max_lag,
-                    "max_early": cfg.max_lag, "drain_ticks": int(2 * cfg.jitter_ms * 1000 / cfg.period_us) + 2,
-                    "ready_timeout_s": cfg.startup_timeout_s, "bounds": self._bounds(side)}
             path = self.workdir / f"{side}_config.json"
-            write_json(path, ecfg)
+            write_json(path, self._endpoint_config(side, direction, stop).to_json())
             env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
             self.logs[side] = open(self.workdir / f"{side}_stderr.txt", "wb")
             self.procs[side] = subprocess.Popen(
                 [sys.executable, "-m", "lefo.realtime.endpoint", str(path)], stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE, stderr=self.logs[side], text=True, env=env)
         deadline = time.monotonic() + cfg.startup_timeout_s
+        ports: dict[str, int] = {}
         for side, proc in self.procs.items():
             ports[side] = self._await_ready(side, proc, deadline)
         self.ports = dict(ports)
@@ -148,13 +169,31 @@ class TeleopSession:
             proc.stdin.flush()
         log.info("session started: %d rows, ports %s", n, ports)
 
-    def _bounds(self, side: str) -> list[list[float]] | None:
+    def _endpoint_config(self, side: str, direction: int, stop: int) -> EndpointConfig:
+        cfg = self.config
+        own = self.trace.side(side)[cfg.start_row:stop]
+        write_npy(self.workdir / f"{side}_own.npy", own)
+        model_path = None
+        if cfg.method == "lefo":
+            model = self.models.get(side)
+            if model is None:
+                raise ConfigError(f"method 'lefo' needs the {side}-side network (give --checkpoint)")
+            model_path = str(model.save(self.workdir / f"{side}_lean.safetensors"))
+        extra = int(round(cfg.delay_ms * 1000 / cfg.period_us))
+        return EndpointConfig(
+            role=_ROLE[side], side=side, own=str(self.workdir / f"{side}_own.npy"), out=str(self.workdir),
+            lag=(1 if side == "human" else 0) + extra, method=cfg.method, model=model_path,
+            channel=cfg.channel(direction), offset_us=0 if side == "human" else cfg.period_us // 2,
+            period_us=cfg.period_us, bind=cfg.bind, max_lag=cfg.max_lag, max_early=cfg.max_lag,
+            drain_ticks=int(2 * cfg.jitter_ms * 1000 / cfg.period_us) + 2, ready_timeout_s=cfg.startup_timeout_s,
+            bounds=self._bounds(side), session_id=self.session_id,
+            key_file=None if self.key_path is None else str(self.key_path))
+
+    def _bounds(self, side: str) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
         if self.config.guard is None:
             return None
-        from .methods import envelope
-
         lo, hi = envelope(self.trace.split()[0], side, self.config.guard)
-        return [lo.tolist(), hi.tolist()]
+        return tuple(lo.tolist()), tuple(hi.tolist())
 
     def _await_ready(self, side: str, proc: subprocess.Popen, deadline: float) -> int:
         assert proc.stdout is not None
@@ -209,8 +248,6 @@ class TeleopSession:
             fh.close()
 
     def _report(self, status: dict[str, Any]) -> dict[str, Any]:
-        from ..metrics import evaluate_all
-
         cfg = self.config
         out: dict[str, Any] = {"trace": self.trace.name, "rows": self.n_rows, "config": cfg.__dict__.copy(), "endpoints": {}}
         for side in SIDES:
@@ -220,8 +257,6 @@ class TeleopSession:
                 entry["error"] = "the endpoint died before writing its report"
                 out["endpoints"][_ROLE[side]] = entry
                 continue
-            import json
-
             rep = json.loads(path.read_text())
             used = read_npy(self.workdir / f"{side}_used.npy")
             arrived = read_npy(self.workdir / f"{side}_arrived.npy")
@@ -275,7 +310,24 @@ def run_teleop(trace: Trace, models: dict[str, Any], config: TeleopConfig) -> di
             for s, handler in previous.items():
                 signal.signal(s, handler)
         report["interrupted"] = signal.Signals(stopped[0]).name if stopped else None
+        report["problems"] = problems(report)
+        report["complete"] = not report["problems"]
         return report
+
+
+def problems(report: dict[str, Any]) -> list[str]:
+    """Why a session did not complete (empty when both endpoints ran every row and exited 0)."""
+    out = [f"interrupted by {report['interrupted']}"] if report.get("interrupted") else []
+    for role, e in report["endpoints"].items():
+        if "error" in e:
+            out.append(f"the {role} endpoint {e['error'][len('the endpoint '):]} (exit code {e['exit_code']})")
+            continue
+        if e["exit_code"] != 0:
+            out.append(f"the {role} endpoint exited with code {e['exit_code']}")
+        if e["rows"] < report["rows"]:
+            out.append(f"the {role} endpoint committed {e['rows']} of {report['rows']} rows"
+                       + (f" (stopped by {e['stopped_by_signal']})" if e.get("stopped_by_signal") else ""))
+    return out
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -284,8 +336,8 @@ def format_report(report: dict[str, Any]) -> str:
     lines = [f"lefo teleop: {report['trace']}, {report['rows']} rows ({c['duration_s']:g} s), method {c['method']}, "
              f"loss {c['loss_rate']:.0%} (mean burst {c['burst_mean']:g}), delay {c['delay_ms']:g} ms, "
              f"jitter {c['jitter_ms']:g} ms, duplicate {c['duplicate']:.0%}"]
-    if report.get("interrupted"):
-        lines.append(f"interrupted by {report['interrupted']}")
+    if report.get("problems"):
+        lines.append("INCOMPLETE SESSION: " + "; ".join(report["problems"]))
     for role, e in report["endpoints"].items():
         if "error" in e:
             lines.append(f"[{role}] {e['error']} (exit code {e['exit_code']})")
