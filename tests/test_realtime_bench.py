@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from lefo.cli import main
-from lefo.realtime.bench import run_bench, time_calls
+from lefo.realtime.bench import packet_costs, run_bench, time_calls
 
 
 def test_time_calls_counts_every_call():
@@ -29,7 +29,8 @@ def test_bench_paths_and_agreement():
     assert result.floors["human"]["dense_macs"] == 180 * 100 + 11 * 100 * 100 + 100 * 9
     assert result.floors["robot"]["dense_macs"] == 180 * 100 + 7 * 100 * 100 + 100 * 9
     assert "freshly initialised" in result.source and result.gemm_gflops > 0
-    assert "flop floor" in result.to_text()
+    assert "flop floor" in result.to_text() and "HMAC-SHA-256 tagged" in result.to_text()
+    assert set(result.packets) == {"crc_only", "hmac_sha256", "ratio"}
     assert np.isfinite(json.dumps(result.to_json(), allow_nan=True).count("median_us"))
 
 
@@ -37,3 +38,10 @@ def test_bench_command_json(capsys):
     assert main(["bench", "--repeats", "50", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert {r["side"] for r in out["rows"]} == {"human", "robot"}
+
+
+def test_packet_costs_time_both_forms():
+    costs = packet_costs(200)
+    for name in ("crc_only", "hmac_sha256"):
+        assert 0 < costs[name]["median_us"] <= costs[name]["p99_us"]
+    assert costs["ratio"] == costs["hmac_sha256"]["median_us"] / costs["crc_only"]["median_us"]

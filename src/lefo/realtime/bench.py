@@ -17,6 +17,11 @@ Paths timed per side (each call timed alone with ``perf_counter_ns``; median and
   inputs and outputs bound once (I/O binding);
 * ``torch eager``: the ``nn.Sequential`` in eval mode under ``no_grad`` (the reference).
 
+Datagram cost (``packets``): one :func:`~lefo.realtime.packet.encode_into` +
+:func:`~lefo.realtime.packet.decode_into` round trip (what a sender and a receiver pay per
+datagram, without the socket), untagged (CRC only) and with the session's HMAC-SHA-256 tag,
+timed in the same run; ``ratio`` is tagged / untagged.
+
 Floors: ``call floor`` is an empty numba call taking the same arguments as ``lean forward``
 (the Python → compiled dispatch cost); ``flop floor`` is the network's dense multiply-adds
 at the machine's measured single-thread float32 GEMM rate (the time if every cycle did
@@ -35,9 +40,10 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
+from . import packet as pk
 from .lean import LeanModel, mlp_forward, predict_ring
 
-__all__ = ["BenchRow", "BenchResult", "run_bench", "time_calls"]
+__all__ = ["BenchRow", "BenchResult", "run_bench", "time_calls", "packet_costs"]
 
 log = logging.getLogger(__name__)
 
@@ -77,10 +83,11 @@ class BenchResult:
     floors: dict[str, dict[str, float]]  # side → call_floor_us, flop_floor_us, dense_macs, kernel_gflops
     gemm_gflops: float
     repeats: int
+    packets: dict[str, Any]     # datagram encode + decode: crc_only / hmac_sha256 (median_us, p99_us), ratio
 
     def to_json(self) -> dict[str, Any]:
         return {"source": self.source, "repeats": self.repeats, "gemm_gflops_1thread": self.gemm_gflops,
-                "floors": self.floors, "rows": [r.__dict__ for r in self.rows]}
+                "floors": self.floors, "rows": [r.__dict__ for r in self.rows], "packets": self.packets}
 
     def to_text(self) -> str:
         lines = [f"lefo bench: batch 1, one thread, {self.repeats} calls per path; networks: {self.source}",
@@ -94,7 +101,34 @@ class BenchResult:
             lines.append(f"{side}: {f['dense_macs'] / 1e3:.0f} k dense MACs; call floor {f['call_floor_us']:.2f} µs, "
                          f"flop floor {f['flop_floor_us']:.2f} µs; lean forward runs at {f['kernel_gflops']:.1f} "
                          f"dense-equivalent GFLOP/s ({f['forward_over_floor']:.1f}× the flop floor + call floor)")
+        c, h = self.packets["crc_only"], self.packets["hmac_sha256"]
+        lines.append(f"datagram encode + decode: CRC only {c['median_us']:.2f} µs (p99 {c['p99_us']:.2f}), "
+                     f"HMAC-SHA-256 tagged {h['median_us']:.2f} µs (p99 {h['p99_us']:.2f}): "
+                     f"{self.packets['ratio']:.2f}× the untagged cost")
         return "\n".join(lines)
+
+
+def packet_costs(repeats: int, seed: int = 0) -> dict[str, Any]:
+    """Median / p99 µs of one datagram's encode + decode, untagged and tagged (same run)."""
+    key = np.random.default_rng(seed).bytes(pk.KEY_SIZE)
+    features = np.linspace(-1.0, 1.0, N_FEATURES)
+    buf, out = bytearray(pk.PACKET_SIZE), np.zeros(N_FEATURES)
+    state = {"c": 0}
+
+    def round_trip(k: bytes | None) -> Callable[[], Any]:
+        def call() -> Any:
+            state["c"] += 1
+            pk.encode_into(buf, "human", state["c"], state["c"], features, session=7, counter=state["c"], key=k)
+            status = pk.decode_into(buf, pk.PACKET_SIZE, "human", out, session=7, key=k)[0]
+            assert status == pk.OK
+        return call
+
+    result: dict[str, Any] = {}
+    for name, k in (("crc_only", None), ("hmac_sha256", key)):
+        ns = time_calls(round_trip(k), repeats)
+        result[name] = {"median_us": float(np.median(ns)) / 1e3, "p99_us": float(np.percentile(ns, 99)) / 1e3}
+    result["ratio"] = result["hmac_sha256"]["median_us"] / result["crc_only"]["median_us"]
+    return result
 
 
 def _gemm_gflops(size: int = 512, repeats: int = 5) -> float:
@@ -291,4 +325,5 @@ def run_bench(checkpoint: str | None = None, repeats: int = 20000, seed: int = 0
                         "kernel_gflops": 2.0 * lean.macs / max(fwd - call, 1.0),
                         "forward_over_floor": fwd / (flop_floor + call)}
         log.debug("bench %s done", side)
-    return BenchResult(rows=rows, source=source, floors=floors, gemm_gflops=gflops, repeats=repeats)
+    return BenchResult(rows=rows, source=source, floors=floors, gemm_gflops=gflops, repeats=repeats,
+                       packets=packet_costs(repeats, seed))
