@@ -58,11 +58,32 @@ def _command_line(args: argparse.Namespace) -> str:
     return " ".join(parts)
 
 
+def _dry_run(cells: list, args: argparse.Namespace) -> int:
+    """Print the grid: per kind, cells cached / to compute; then every recompute that is not a first run, and why."""
+    from ..reproduce.cache import Cache
+    from ..reproduce.grid import collect
+    from ..reproduce.runner import cache_status
+
+    grid = collect(cells)
+    status = cache_status(grid, Cache(os.path.join(args.out, "cache")))
+    kinds: dict[str, list[int]] = {}
+    for key, c in grid.items():
+        kinds.setdefault(c.kind.name, [0, 0])[status[key] is None] += 1
+    for kind, (todo, cached) in sorted(kinds.items()):
+        print(f"{kind:12s} {todo + cached:5d} cells, {cached:5d} cached")
+    redo = [(grid[k], r) for k, r in status.items() if r is not None and r != "not computed yet"]
+    for cell, reason in redo:
+        print(f"would recompute {cell.kind.name}/{cell.key} ({cell.label}): {reason}")
+    done = sum(r is None for r in status.values())
+    est = sum(grid[k].kind.cost_s for k, r in status.items() if r is not None) / max(1, args.jobs)
+    print(f"{len(grid)} cells, {done} cached, {len(redo)} to recompute; about {est / 60:.0f} min with --jobs "
+          f"{args.jobs} (cell costs measured on a 2-core machine; a loaded machine takes longer)")
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
     from ..reproduce.assemble import assemble, machine_info
-    from ..reproduce.cache import Cache
-    from ..reproduce.grid import collect
     from ..reproduce.plan import build_plan, full_settings, quick_settings
     from ..reproduce.report import write_report
     from ..reproduce.runner import run_grid
@@ -91,18 +112,7 @@ def _run(args: argparse.Namespace) -> int:
     plan = build_plan(settings, sources)
     cells = plan.cells()
     if args.dry_run:
-        grid = collect(cells)
-        cache = Cache(os.path.join(args.out, "cache"))
-        done = sum(cache.is_done(c) for c in grid.values())
-        kinds: dict[str, list[int]] = {}
-        for c in grid.values():
-            kinds.setdefault(c.kind.name, [0, 0])[cache.is_done(c)] += 1
-        for kind, (todo, cached) in sorted(kinds.items()):
-            print(f"{kind:12s} {todo + cached:5d} cells, {cached:5d} cached")
-        est = sum(c.kind.cost_s for c in grid.values() if not cache.is_done(c)) / max(1, args.jobs)
-        print(f"{len(grid)} cells, {done} cached; about {est / 60:.0f} min with --jobs {args.jobs} "
-              "(cell costs measured on a 2-core machine; a loaded machine takes longer)")
-        return 0
+        return _dry_run(cells, args)
     # the bars own stderr: the console shows warnings only; everything goes to OUT/reproduce.log
     if not args.verbose:
         for h in logging.getLogger().handlers:

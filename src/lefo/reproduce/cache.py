@@ -2,15 +2,21 @@
 
 A finished cell's folder holds ``cell.json`` (its configuration: what the key hashes),
 ``result.json`` (what the computation returned), ``meta.json`` (wall time, host, when) and
-any files the computation wrote (checkpoints, arrays), and last of all an empty ``done``
-marker. The computation runs in a temporary sibling folder ``.tmp-<key>-…`` that is renamed
-into place only once everything, ``done`` included, is written: an interrupted run leaves no
-half result behind, and the next run (which removes stale temporaries) recomputes exactly
-the cells that have no ``done``.
+any files the computation wrote (checkpoints, arrays), and last of all the ``done`` marker:
+the SHA-256 of every other file of the folder, written atomically once they all are. The
+computation runs in a temporary sibling folder ``.tmp-<key>-…`` that is renamed into place
+only once everything, ``done`` included, is written: an interrupted run leaves no half
+result behind, and the next run (which removes stale temporaries) recomputes exactly the
+cells that have no ``done``.
+
+:meth:`Cache.check` recomputes the digests: a cell whose files were edited, truncated,
+removed, or whose ``done`` is not a digest list is not served (the runner warns, discards
+the folder and recomputes it, and everything that depends on it).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -23,13 +29,16 @@ from typing import Any
 from ..errors import DataError
 from .grid import Cell
 
-__all__ = ["Cache", "CellResult", "to_jsonable", "atomic_write_text", "atomic_write_bytes", "read_json"]
+__all__ = ["Cache", "CellResult", "to_jsonable", "atomic_write_text", "atomic_write_bytes", "read_json",
+           "folder_digests"]
 
 DONE = "done"
 RESULT = "result.json"
 META = "meta.json"
 CONFIG = "cell.json"
 TMP_PREFIX = ".tmp-"
+DIGEST_FORMAT = "lefo-cell-digest"
+DIGEST_VERSION = 1
 
 
 def to_jsonable(value: Any) -> Any:
@@ -89,6 +98,41 @@ def read_json(path: Path) -> Any:
         raise DataError(f"{path}: not valid JSON ({exc}); delete its folder to recompute") from exc
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def folder_digests(folder: Path) -> dict[str, str]:
+    """SHA-256 of every file under ``folder`` except ``done``, by relative path."""
+    return {p.relative_to(folder).as_posix(): _sha256(p)
+            for p in sorted(Path(folder).rglob("*")) if p.is_file() and p.name != DONE}
+
+
+def _check_folder(folder: Path) -> str | None:
+    """Why the finished folder cannot be served, or None when every digest matches."""
+    try:
+        marker = json.loads((folder / DONE).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        marker = None
+    if not isinstance(marker, dict) or marker.get("format") != DIGEST_FORMAT or not isinstance(marker.get("sha256"), dict):
+        return "its done marker holds no digest list (written by an older lefo, or damaged)"
+    expected: dict[str, str] = marker["sha256"]
+    for name in (CONFIG, META, RESULT):
+        if name not in expected:
+            return f"its digest list does not cover {name}"
+    for rel, digest in sorted(expected.items()):
+        path = folder / rel
+        if not path.is_file():
+            return f"{rel} is missing"
+        if _sha256(path) != digest:
+            return f"{rel} does not match its digest (edited, truncated or damaged)"
+    return None
+
+
 @dataclass(frozen=True)
 class CellResult:
     """A finished cell: what it returned, where its files are, and how long it took."""
@@ -117,7 +161,25 @@ class Cache:
         return self.root / cell.kind.name / cell.key
 
     def is_done(self, cell: Cell) -> bool:
+        """A ``done`` marker is present (see :meth:`check` for whether it may be served)."""
         return (self.dir(cell) / DONE).is_file()
+
+    def check(self, cell: Cell) -> str | None:
+        """None when the cell is finished and every file matches its digest; else why not."""
+        folder = self.dir(cell)
+        if not (folder / DONE).is_file():
+            return "not computed yet"
+        problem = _check_folder(folder)
+        return None if problem is None else f"cached copy is corrupt: {problem}"
+
+    def discard(self, cell: Cell) -> None:
+        """Remove a cell's folder (renamed to a temporary name first, so it is never half there)."""
+        folder = self.dir(cell)
+        if folder.exists():
+            doomed = folder.with_name(f"{TMP_PREFIX}{cell.key}-discarded")
+            shutil.rmtree(doomed, ignore_errors=True)
+            os.replace(folder, doomed)
+            shutil.rmtree(doomed, ignore_errors=True)
 
     def load(self, cell: Cell) -> CellResult:
         folder = self.dir(cell)
@@ -133,12 +195,13 @@ class Cache:
         return Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{cell.key}-", dir=parent))
 
     def commit(self, cell: Cell, workdir: Path, result: dict[str, Any], meta: dict[str, Any]) -> CellResult:
-        """Write result, meta, config and ``done`` (last) into ``workdir``; rename it into place."""
+        """Write result, meta, config and ``done`` (the digests, last) into ``workdir``; rename it into place."""
         workdir = Path(workdir)
         write_json(workdir / CONFIG, cell.config)
         write_json(workdir / META, meta)
         write_json(workdir / RESULT, result)
-        atomic_write_bytes(workdir / DONE, b"")
+        write_json(workdir / DONE, {"format": DIGEST_FORMAT, "version": DIGEST_VERSION,
+                                    "sha256": folder_digests(workdir)})
         final = self.dir(cell)
         if final.exists():
             if (final / DONE).is_file():  # finished meanwhile (same config): keep the first

@@ -3,13 +3,15 @@
 A :class:`Cell` is one unit of work of ``lefo reproduce``: a :class:`Kind` (what to compute,
 with a code version) and a JSON-serialisable parameter dict, plus named dependencies on other
 cells (a concealment cell needs the trained-checkpoint cell). Its :attr:`Cell.key` is the
-SHA-256 of the canonical JSON of the kind's name and code version, the parameters, the lefo
-version and the dependencies' keys, so
+SHA-256 of the canonical JSON of the kind's name and code version, the hash of the sources
+its computation can reach (:func:`lefo.reproduce.code.source_digest`), the parameters, the
+lefo version and the dependencies' keys, so
 
 - the same configuration always maps to the same cache folder (a rerun recomputes nothing);
 - a changed setting changes the key of that cell and of every cell that depends on it, and of
   no other cell (selective recompute);
-- bumping a kind's ``version`` (its code changed) invalidates exactly that kind's results.
+- an edit to any source a cell's computation imports recomputes it and its dependents (and
+  bumping a kind's ``version`` still invalidates exactly that kind's results).
 """
 
 from __future__ import annotations
@@ -23,7 +25,9 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
+from .. import __version__
 from ..errors import ConfigError
+from .code import source_digest
 
 __all__ = ["Kind", "Cell", "canonical_json", "collect", "topological_order"]
 
@@ -129,11 +133,10 @@ class Cell:
     @cached_property
     def config(self) -> dict[str, Any]:
         """Everything the key is made of (also written beside the result as ``cell.json``)."""
-        from .. import __version__
-
         return {
             "kind": self.kind.name,
             "kind_version": self.kind.version,
+            "code": source_digest(self.kind.func.partition(":")[0]),
             "lefo_version": __version__,
             "params": self.params,
             "deps": {name: dep.key for name, dep in sorted(self.deps.items())},

@@ -1,8 +1,9 @@
 """Run a grid of cells: cached, resumable, in parallel over local processes or on Ray.
 
 :func:`run_grid` takes the cells the report needs (their dependencies are found by itself),
-skips every cell whose result is already in ``OUT/cache`` (``done`` marker present), and
-runs the rest as soon as their dependencies are finished:
+skips every cell whose result is already in ``OUT/cache`` and matches its digests
+(:func:`cache_status`: a corrupt cell is recomputed with a warning, and so is every cell that
+depends on one), and runs the rest as soon as their dependencies are finished:
 
 - ``backend="local"``, ``jobs=1``: one after the other in this process;
 - ``backend="local"``, ``jobs=N``: a ``ProcessPoolExecutor`` of N spawned workers, each with
@@ -37,7 +38,7 @@ from .execute import init_worker, make_task, ray_payload, run_local_task, run_ra
 from .grid import Cell, collect, topological_order
 from .progress import GridProgress
 
-__all__ = ["GridRun", "run_grid", "BACKENDS"]
+__all__ = ["GridRun", "run_grid", "cache_status", "BACKENDS"]
 
 log = logging.getLogger(__name__)
 
@@ -246,6 +247,24 @@ def _run_ray(s: _Scheduler, address: str | None) -> None:
             ray.shutdown()
 
 
+def cache_status(grid: dict[str, Cell], cache: Cache) -> dict[str, str | None]:
+    """For every cell (by key), why it must be computed, or None when its cached copy is served.
+
+    Reasons: not computed yet; its cached copy is corrupt (which file, see
+    :meth:`Cache.check`); or a cell it depends on is recomputed (its inputs may change).
+    """
+    status: dict[str, str | None] = {}
+    for key in topological_order(grid):
+        cell = grid[key]
+        reason = cache.check(cell)
+        if reason is None:
+            redo = [dep for dep in cell.deps.values() if status[dep.key] is not None]
+            if redo:
+                reason = f"depends on {redo[0].label}, which is recomputed"
+        status[key] = reason
+    return status
+
+
 def run_grid(cells: Iterable[Cell], out: str | os.PathLike, *, jobs: int = 1, backend: str = "local",
              address: str | None = None, progress: bool = True) -> GridRun:
     """Run every cell (and its dependencies) not yet in ``OUT/cache``; returns the outcome.
@@ -271,10 +290,14 @@ def run_grid(cells: Iterable[Cell], out: str | os.PathLike, *, jobs: int = 1, ba
         removed = cache.clean_temporaries()
         if removed:
             log.info("removed %d unfinished cell folder(s) of an interrupted run", removed)
-        for key, cell in grid.items():
-            if cache.is_done(cell):
+        for key, reason in cache_status(grid, cache).items():
+            cell = grid[key]
+            if reason is None:
                 run.results[key] = cache.load(cell)
                 run.cached.append(key)
+            elif cache.is_done(cell):  # finished once, but not to be served: corrupt or stale inputs
+                log.warning("cell %s (%s/%s) is recomputed: %s", cell.label, cell.kind.name, key, reason)
+                cache.discard(cell)
         todo = [c for k, c in grid.items() if k not in run.results]
         log.info("grid: %d cells, %d cached, %d to compute (backend %s, jobs %d)",
                  len(grid), len(run.cached), len(todo), backend, jobs)
