@@ -98,3 +98,50 @@ def test_shape_mismatch_names_the_tensor(pair, tmp_path):
 def test_missing_folder(tmp_path):
     with pytest.raises(CheckpointError, match="not a lefo checkpoint folder"):
         load_checkpoint(tmp_path / "nothing")
+
+
+def _rewrite(folder, tensors):
+    """Save ``tensors`` as the weights and record their size and SHA-256 (a consistent, hostile file)."""
+    import hashlib
+
+    from safetensors.torch import save
+
+    data = save(tensors)
+    (folder / WEIGHTS).write_bytes(data)
+    meta = json.loads((folder / META).read_text())
+    meta["weights_bytes"], meta["weights_sha256"] = len(data), hashlib.sha256(data).hexdigest()
+    (folder / META).write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize("name,value", [("0.weight", float("nan")), ("norm.out_std", float("inf")),
+                                        ("norm.in_mean", float("-inf"))])
+def test_non_finite_weights_or_normaliser_are_refused(pair, tmp_path, name, value):
+    from safetensors.torch import load
+
+    folder = _saved(pair, tmp_path)
+    tensors = load((folder / WEIGHTS).read_bytes())
+    tensors[name] = tensors[name].clone()
+    tensors[name].view(-1)[0] = value
+    _rewrite(folder, tensors)
+    with pytest.raises(CheckpointError, match=f"tensor '{name}' holds 1 NaN or infinite"):
+        load_checkpoint(folder)
+
+
+@pytest.mark.parametrize("field,value", [("depth", 10**7), ("width", 10**6), ("depth", 0), ("width", "100"),
+                                         ("output_dim", 10**9)])
+def test_architecture_beyond_the_limits_is_refused_before_building(pair, tmp_path, field, value):
+    folder = _saved(pair, tmp_path)
+    meta = json.loads((folder / META).read_text())
+    meta["architecture"][field] = value
+    (folder / META).write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match=f"{field} is {value!r}"):  # from the JSON, before building
+        load_checkpoint(folder)
+
+
+def test_a_huge_window_is_refused(pair, tmp_path):
+    folder = _saved(pair, tmp_path)
+    meta = json.loads((folder / META).read_text())
+    meta["window"] = 10**8
+    (folder / META).write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="window is 100000000"):
+        load_checkpoint(folder)

@@ -140,3 +140,43 @@ def test_targets_constant_in_training_are_held_like_the_model_does():
     lean = LeanModel.from_predictor(p).predict_batch(win.human[:50], win.robot[:50])
     assert np.array_equal(lean[:, 8], p.predict_batch(win.human[:50], win.robot[:50])[:, 8])
     assert np.all(lean[:, 8] == norm.out_mean[8])
+
+
+def test_a_lean_export_with_nan_weights_is_refused(tmp_path):
+    from safetensors.numpy import load_file, save_file
+    from safetensors import safe_open
+
+    path = LeanModel.from_predictor(make_predictor("robot", 2)).save(tmp_path / "lean.safetensors")
+    with safe_open(str(path), framework="numpy") as fh:
+        meta = fh.metadata()
+    tensors = load_file(str(path))
+    tensors["params"][5] = np.nan
+    save_file(tensors, str(path), metadata=meta)
+    with pytest.raises(CheckpointError, match="weights hold 1 NaN or infinite"):
+        LeanModel.load(path)
+
+
+def test_teleop_refuses_a_checkpoint_with_nan_weights(tmp_path, capsys):
+    import hashlib
+    import json
+
+    from safetensors.torch import load, save
+
+    from lefo.cli import main
+    from lefo.io import write_trace
+
+    for side, depth in (("human", 2), ("robot", 2)):
+        save_checkpoint(make_predictor(side, depth), tmp_path / "ck" / side)
+    weights = tmp_path / "ck" / "robot" / "weights.safetensors"
+    tensors = load(weights.read_bytes())
+    tensors["0.weight"][0, 0] = float("nan")
+    data = save(tensors)
+    weights.write_bytes(data)
+    meta_path = tmp_path / "ck" / "robot" / "checkpoint.json"
+    meta = json.loads(meta_path.read_text())
+    meta["weights_bytes"], meta["weights_sha256"] = len(data), hashlib.sha256(data).hexdigest()
+    meta_path.write_text(json.dumps(meta))
+    write_trace(smooth_trace(3000), tmp_path / "t.csv")
+    code = main(["teleop", "--checkpoint", str(tmp_path / "ck"), "--trace", str(tmp_path / "t.csv"), "--duration", "0.5"])
+    assert code == 2
+    assert "NaN or infinite" in capsys.readouterr().err

@@ -10,6 +10,11 @@ Folder layout (never a pickle):
   file's size and SHA-256 (so a truncated or altered weights file is caught).
 
 Both files are written atomically (temporary file in the same folder, then ``os.replace``).
+
+Loading checks, before anything is allocated: the architecture within :data:`LIMITS`
+(depth, width, window: a hostile ``checkpoint.json`` cannot make lefo build a huge network),
+the weights file's size and SHA-256; after reading: the tensors' shapes, and that every
+weight and normalisation value is finite (a NaN or infinite network is refused, never served).
 """
 
 from __future__ import annotations
@@ -33,13 +38,15 @@ from .nets import build_network, hidden_linears
 from .normalise import Normaliser
 from .predictor import LefoPredictor
 
-__all__ = ["save_checkpoint", "load_checkpoint", "FORMAT", "FORMAT_VERSION", "atomic_write_bytes"]
+__all__ = ["save_checkpoint", "load_checkpoint", "FORMAT", "FORMAT_VERSION", "atomic_write_bytes", "LIMITS"]
 
 FORMAT = "lefo-checkpoint"
 FORMAT_VERSION = 1
 WEIGHTS = "weights.safetensors"
 META = "checkpoint.json"
 _NORM = ("in_mean", "in_std", "out_mean", "out_std")
+#: The largest architecture a checkpoint may declare (far above the paper's depth 12, width 100).
+LIMITS = {"depth": 256, "width": 8192, "window": 10_000, "output_dim": 64}
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -124,7 +131,22 @@ def _read_meta(folder: Path) -> dict[str, Any]:
                            "shapes", "weights_sha256", "weights_bytes") if k not in meta]
     if missing:
         raise CheckpointError(f"{path} lacks the fields {missing}; it is incomplete")
+    arch = meta["architecture"]
+    if not isinstance(arch, dict):
+        raise CheckpointError(f"{path}: architecture must be an object; got {type(arch).__name__}")
+    for name, value in (("window", meta["window"]), *((k, arch.get(k)) for k in ("depth", "width", "output_dim"))):
+        if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= LIMITS[name]:
+            raise CheckpointError(f"{path}: {name} is {value!r}; a lefo checkpoint has an integer {name} in "
+                                  f"[1, {LIMITS[name]}] (the file is damaged or not lefo's)")
     return meta
+
+
+def _check_finite(tensors: dict[str, torch.Tensor], wpath: Path) -> None:
+    for name, t in sorted(tensors.items()):
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            bad = int((~torch.isfinite(t)).sum())
+            raise CheckpointError(f"{wpath}: tensor {name!r} holds {bad} NaN or infinite value(s); a network or "
+                                  f"normaliser that is not finite cannot predict (retrain: the training diverged)")
 
 
 def load_checkpoint(folder: str | os.PathLike) -> LefoPredictor:
@@ -136,6 +158,9 @@ def load_checkpoint(folder: str | os.PathLike) -> LefoPredictor:
     wpath = folder / WEIGHTS
     if not wpath.is_file():
         raise CheckpointError(f"{wpath} is missing (the checkpoint folder is incomplete)")
+    size = wpath.stat().st_size
+    if size != meta["weights_bytes"]:
+        raise CheckpointError(f"{wpath} is corrupt or truncated: {size} bytes, expected {meta['weights_bytes']}")
     data = wpath.read_bytes()
     if len(data) != meta["weights_bytes"] or hashlib.sha256(data).hexdigest() != meta["weights_sha256"]:
         raise CheckpointError(f"{wpath} is corrupt or truncated: {len(data)} bytes, expected "
@@ -144,6 +169,7 @@ def load_checkpoint(folder: str | os.PathLike) -> LefoPredictor:
         tensors = load(data)
     except Exception as exc:  # safetensors raises its own error types for malformed headers
         raise CheckpointError(f"{wpath} cannot be read as safetensors ({exc})") from None
+    _check_finite(tensors, wpath)
     try:
         spec = WindowSpec(meta["side"], int(meta["window"]), bool(meta["leader_sees_next"]))
         arch = meta["architecture"]

@@ -241,6 +241,11 @@ class LeanModel:
                 f"{N_FEATURES} outputs; the network has {int(self.dims[0])} → {int(self.dims[-1])} and "
                 f"the normalisation {self.norm.shape[0]} values (the export does not match its window)"
             )
+        for name, values in (("weights", self.params), ("normalisation", self.norm)):
+            if not np.isfinite(values).all():
+                raise DataError(f"lean model of the {self.side} side: its {name} hold "
+                                f"{int((~np.isfinite(values)).sum())} NaN or infinite value(s); a network that is "
+                                f"not finite cannot conceal (retrain: the training diverged)")
 
     # --- construction ------------------------------------------------------------------
     @classmethod
