@@ -203,5 +203,8 @@ def test_folder_with_unrelated_npy_and_an_archive_pair_reads_the_pair(tmp_path):
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(values=float_arrays(np.float64, (4, 18), elements=st.floats(allow_nan=False, allow_infinity=False)))
 def test_csv_round_trip_is_exact_for_any_finite_float(tmp_path, values):
+    from lefo.io import ReadOptions
+
     trace = Trace(np.arange(4) / 1000.0, values[:, :9], values[:, 9:], name="any")
-    assert_same(read_trace(write_trace(trace, tmp_path / "any.csv")), trace)
+    unchecked = ReadOptions(value_limits=None)  # the plausibility check is off: every float must come back
+    assert_same(read_trace(write_trace(trace, tmp_path / "any.csv"), options=unchecked), trace)

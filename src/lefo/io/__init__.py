@@ -27,16 +27,19 @@ from pathlib import Path
 from ..errors import ConfigError, DataError
 from ..trace import Trace
 from ._atomic import atomic_file, atomic_files
+from ._checks import MAX_GAP_SAMPLES, MAX_ROWS, VALUE_LIMITS, ReadOptions
 from .archive import CLIENT_SUFFIX, SERVER_SUFFIX, read_archive_pair, write_archive_recording
 from .archive_tree import (ARCHIVE_TASKS, ArchiveRecording, archive_task_name, dataset_name,
                            iter_archive, list_archive, read_archive)
 from .arrays import read_npy_trace, write_npy_trace
+from .gaps import split_at_gaps
 from .tabular import read_csv_trace, read_parquet_trace, write_csv_trace, write_parquet_trace
 
 __all__ = [
     "ARCHIVE_FIXTURE", "read_trace", "write_trace", "read_archive", "iter_archive", "list_archive",
     "read_archive_pair", "write_archive_recording", "ArchiveRecording", "ARCHIVE_TASKS",
     "dataset_name", "archive_task_name", "SUPPORTED", "atomic_file", "atomic_files",
+    "ReadOptions", "MAX_ROWS", "MAX_GAP_SAMPLES", "VALUE_LIMITS", "split_at_gaps",
 ]
 
 #: What :func:`read_trace` and :func:`write_trace` accept, for messages and ``--help``.
@@ -54,7 +57,7 @@ def _is_archive_name(path: Path) -> bool:
 
 
 def read_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
-               client_side: str = "human") -> Trace:
+               client_side: str = "human", options: ReadOptions | None = None) -> Trace:
     """Read a trace from any supported file or folder (see the module docstring).
 
     Args:
@@ -63,6 +66,8 @@ def read_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
             no ``time.npy``; the nominal rate of a plain CSV without lefo metadata.
         client_side: for archive recordings, the side of the Client file (``"human"``
             by default; ``"robot"`` swaps Client and Server).
+        options: what is checked (row limit, gaps, plausible values, the archive's
+            timestamp unit); :class:`ReadOptions` defaults when None.
     """
     if not (isinstance(sample_rate_hz, (int, float)) and math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
         raise ConfigError(f"sample_rate_hz must be a positive number of Hz; got {sample_rate_hz!r}")
@@ -74,9 +79,10 @@ def read_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
         npy = any((path / f"{side}.npy").is_file() or any(path.glob(f"*_{side}.npy"))
                   for side in ("human", "robot"))
         if npy:
-            return read_npy_trace(path, sample_rate_hz=sample_rate_hz)
+            return read_npy_trace(path, sample_rate_hz=sample_rate_hz, options=options)
         if len(clients) == 1:
-            return read_archive_pair(clients[0], client_side=client_side, sample_rate_hz=sample_rate_hz)
+            return read_archive_pair(clients[0], client_side=client_side, sample_rate_hz=sample_rate_hz,
+                                     options=options)
         if clients:
             raise DataError(f"{path}: holds {len(clients)} archive recordings; name one "
                             "*Client.csv, or read the whole tree with lefo.io.read_archive")
@@ -86,13 +92,13 @@ def read_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
         raise DataError(f"{path}: a folder without a trace; expected {SUPPORTED}")
     suffix = path.suffix.lower()
     if _is_archive_name(path):
-        return read_archive_pair(path, client_side=client_side, sample_rate_hz=sample_rate_hz)
+        return read_archive_pair(path, client_side=client_side, sample_rate_hz=sample_rate_hz, options=options)
     if suffix == ".csv":
-        return read_csv_trace(path, sample_rate_hz=sample_rate_hz)
+        return read_csv_trace(path, sample_rate_hz=sample_rate_hz, options=options)
     if suffix in _PARQUET:
-        return read_parquet_trace(path, sample_rate_hz=sample_rate_hz)
+        return read_parquet_trace(path, sample_rate_hz=sample_rate_hz, options=options)
     if suffix == ".npy" or suffix == "":
-        return read_npy_trace(path, sample_rate_hz=sample_rate_hz)
+        return read_npy_trace(path, sample_rate_hz=sample_rate_hz, options=options)
     if not path.exists():
         raise DataError(f"{path}: no such file (check the path)")
     raise DataError(f"{path}: unknown suffix {path.suffix!r}; expected {SUPPORTED}")

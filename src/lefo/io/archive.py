@@ -38,6 +38,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,9 @@ from ..errors import ConfigError, DataError
 from ..features import N_FEATURES, OTHER_SIDE, SIDES
 from ..trace import Trace
 from ._atomic import atomic_files
-from ._checks import check_finite, check_increasing, numeric_matrix
+from ._checks import (MAX_ROWS, TIME_UNITS, ReadOptions, check_finite, check_gaps, check_increasing,
+                      check_plausible, infer_time_unit, numeric_matrix)
+from ._csv import read_first_line, read_numeric_csv
 
 __all__ = ["CLIENT_SUFFIX", "SERVER_SUFFIX", "PACKET_RATE_NAMES", "ARCHIVE_HEADER",
            "archive_pair", "read_archive_side", "resample_sides", "read_archive_pair",
@@ -87,58 +90,106 @@ def archive_pair(path: str | os.PathLike) -> tuple[Path, Path]:
     return client, server
 
 
-def read_archive_side(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, str | None]:
-    """One archive CSV: ``(timestamps_us (n,) float64, values (n, 9), last column name or None)``.
+def _no_header(path: Path) -> None:
+    """The archive layout has a header row: a first line of numbers is refused (it would be lost)."""
+    first = read_first_line(path).strip()
+    cell = first.split(",", 1)[0].strip()
+    try:
+        float(cell)
+    except ValueError:
+        return
+    raise DataError(f"{path}: line 1 ({first[:60]!r}) holds numbers, not the header row the archive layout "
+                    f"starts with ({', '.join(ARCHIVE_HEADER[:3])}, …); add the header line "
+                    f"({','.join(ARCHIVE_HEADER)},PacketRate) so the first sample is not taken for it")
 
-    Timestamps are checked to be finite and strictly increasing, values finite.
+
+def _side_converter(path: Path) -> Callable[[pd.DataFrame, int], np.ndarray]:
+    """Checks and float conversion of one chunk of an archive CSV (columns by position)."""
+    first_data_line = 2  # header on line 1
+
+    def convert(frame: pd.DataFrame, row0: int) -> np.ndarray:
+        k = frame.shape[1]
+        names = [str(c).strip() for c in frame.columns]
+        if k < _N_COLS:
+            raise DataError(
+                f"{path}: has {k} column(s) ({', '.join(names)}); expected at least {_N_COLS} by "
+                "position: Timestamp (µs), position x y z, velocity x y z, force x y z, then "
+                "optionally PacketRate / ForcePacketRate"
+            )
+        extra = frame.iloc[:, _N_COLS + 1:]
+        if extra.shape[1] and extra.notna().to_numpy().any():
+            raise DataError(
+                f"{path}: has {k} columns; expected {_N_COLS} or {_N_COLS + 1} (Timestamp, 9 features, "
+                f"packet rate); column {_N_COLS + 1} ({names[_N_COLS + 1]!r}) onwards is not part "
+                "of the archive layout"
+            )
+        labels = [f"{j} ({names[j]!r})" for j in range(_N_COLS)]
+        values = numeric_matrix(frame.iloc[:, :_N_COLS], path, first_data_line, labels, row0=row0)
+        check_finite(values, labels, path, first_data_line, row0=row0)
+        return values
+
+    return convert
+
+
+def read_archive_side(path: str | os.PathLike, options: ReadOptions | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, str | None]:
+    """One archive CSV: ``(timestamps (n,) float64 as in the file, values (n, 9), last column name or None)``.
+
+    The header row is required; timestamps and values are checked to be finite (their unit,
+    order and gaps are checked by :func:`read_archive_pair` once the unit is known); at most
+    ``options.max_rows`` rows are read (in chunks).
     """
+    options = options or ReadOptions()
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: no such file (check the path)")
     if path.stat().st_size == 0:
         raise DataError(f"{path}: the file is empty; expected a header row (Timestamp, position, "
                         "velocity, force, PacketRate) and data rows")
-    try:
-        frame = pd.read_csv(path, header=0, encoding="utf-8-sig", skip_blank_lines=False)
-    except pd.errors.EmptyDataError:
-        raise DataError(f"{path}: the file is empty; expected a header row and data rows") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not a readable CSV ({str(exc).strip()})") from None
-    k = frame.shape[1]
-    names = [str(c).strip() for c in frame.columns]
-    if k < _N_COLS:
-        raise DataError(
-            f"{path}: has {k} column(s) ({', '.join(names)}); expected at least {_N_COLS} by "
-            "position: Timestamp (µs), position x y z, velocity x y z, force x y z, then "
-            "optionally PacketRate / ForcePacketRate"
-        )
-    extra = frame.iloc[:, _N_COLS + 1:]
-    if extra.shape[1] and extra.notna().to_numpy().any():
-        raise DataError(
-            f"{path}: has {k} columns; expected {_N_COLS} or {_N_COLS + 1} (Timestamp, 9 features, "
-            f"packet rate); column {_N_COLS + 1} ({names[_N_COLS + 1]!r}) onwards is not part "
-            "of the archive layout"
-        )
-    if len(frame) == 0:
+    _no_header(path)
+    names, values = read_numeric_csv(path, skiprows=0, header=0, max_rows=options.max_rows,
+                                     convert=_side_converter(path))
+    if values.shape[0] == 0:
         raise DataError(f"{path}: has a header but no data rows; expected at least one sample")
-    last = names[_N_COLS] if k > _N_COLS else None
+    last = names[_N_COLS] if len(names) > _N_COLS else None
     if last is not None and last not in PACKET_RATE_NAMES:
         log.debug("%s: last column %r is not one of %s; ignored", path, last, PACKET_RATE_NAMES)
-    labels = [f"{j} ({names[j]!r})" for j in range(_N_COLS)]
-    first_data_line = 2  # header on line 1
-    values = numeric_matrix(frame.iloc[:, :_N_COLS], path, first_data_line, labels)
-    check_finite(values, labels, path, first_data_line)
-    stamps = values[:, 0]
+    return values[:, 0], values[:, 1:], last
+
+
+def _stamps_us(path: Path, raw: np.ndarray, unit: str, options: ReadOptions) -> np.ndarray:
+    """Timestamps in µs, checked: exactly representable, increasing, no gap beyond ``options.max_gap_samples``."""
+    stamps = raw * TIME_UNITS[unit]
+    label = f"0 ({ARCHIVE_HEADER[0]!r})"
     if np.abs(stamps).max() >= 2.0 ** 53:
-        raise DataError(f"{path}: column {labels[0]}: timestamps beyond 2**53 µs cannot be "
-                        "represented exactly; expected microseconds")
-    check_increasing(stamps, labels[0], path, first_data_line, unit="µs")
-    return stamps, values[:, 1:], last
+        raise DataError(f"{path}: column {label} (read as {unit}): values beyond 2**53 µs cannot be "
+                        "represented exactly; expected a recording's clock")
+    check_increasing(stamps, label, path, 2, unit="µs")
+    period = float(np.median(np.diff(stamps))) if stamps.shape[0] > 1 else 0.0
+    check_gaps(stamps, period, options.max_gap_samples, label, path, 2, unit="µs")
+    return stamps
+
+
+def _units(client: Path, raw_c: np.ndarray, server: Path, raw_s: np.ndarray, options: ReadOptions) -> str:
+    """The timestamp unit of both files: given, or inferred from each file's spacing (they must agree)."""
+    if options.timestamp_unit is not None:
+        return options.timestamp_unit
+    (uc, dc), (us, ds) = infer_time_unit(raw_c, client), infer_time_unit(raw_s, server)
+    if uc != us:
+        raise DataError(f"{client.name} and {server.name} disagree on the timestamp unit: median steps "
+                        f"{dc:.6g} ({uc}) and {ds:.6g} ({us}); give timestamp_unit (s, ms, us or ns) to say "
+                        f"which, or fix the file whose clock is in another unit")
+    if uc != "us":
+        log.warning("%s / %s: timestamps read as %s (median step %.6g), not the archive's µs",
+                    client, server.name, uc, dc)
+    else:
+        log.info("%s / %s: timestamps read as µs (median step %.6g)", client, server.name, dc)
+    return uc
 
 
 def resample_sides(t_client_us: np.ndarray, v_client: np.ndarray, t_server_us: np.ndarray,
-                   v_server: np.ndarray, *, sample_rate_hz: float = 1000.0,
-                   server_offset_s: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   v_server: np.ndarray, *, sample_rate_hz: float = 1000.0, server_offset_s: float = 0.0,
+                   max_rows: int = MAX_ROWS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Align two sides by their starts and resample onto one grid over their overlap.
 
     Args:
@@ -146,6 +197,7 @@ def resample_sides(t_client_us: np.ndarray, v_client: np.ndarray, t_server_us: n
         v_client, v_server: (n, 9), (m, 9) samples.
         sample_rate_hz: grid rate (Hz).
         server_offset_s: seconds from the client's first sample to the server's.
+        max_rows: most grid rows (a longer overlap is a DataError before anything is allocated).
 
     Returns:
         ``(time_s (K,), client (K, 9), server (K, 9))`` with ``time_s = k / sample_rate_hz``
@@ -163,6 +215,9 @@ def resample_sides(t_client_us: np.ndarray, v_client: np.ndarray, t_server_us: n
         )
     step_us = _US / sample_rate_hz
     count = int(math.floor((stop - start) / step_us + 1e-9)) + 1
+    if count > max_rows:
+        raise DataError(f"the overlap of the two sides spans {(stop - start) / _US:.6g} s: {count} samples at "
+                        f"{sample_rate_hz:g} Hz, more than max_rows={max_rows}; check the timestamps' unit and gaps")
     grid = start + np.arange(count, dtype=np.float64) * step_us  # (K,) µs
     out = []
     for t, v in ((tc, v_client), (ts, v_server)):
@@ -177,21 +232,32 @@ def resample_sides(t_client_us: np.ndarray, v_client: np.ndarray, t_server_us: n
 
 def read_archive_pair(path: str | os.PathLike, *, client_side: str = "human",
                       sample_rate_hz: float = 1000.0, server_offset_s: float = 0.0,
-                      name: str | None = None) -> Trace:
-    """Read a recording from either of its files, aligned and resampled (module docstring)."""
+                      name: str | None = None, options: ReadOptions | None = None) -> Trace:
+    """Read a recording from either of its files, aligned and resampled (module docstring).
+
+    ``options`` (:class:`~lefo.io.ReadOptions`): row limit, gap threshold, plausible value
+    ranges, and the timestamp unit (inferred from the spacing by default).
+    """
+    options = options or ReadOptions()
     if client_side not in SIDES:
         raise ConfigError(f"client_side must be one of {SIDES}; got {client_side!r}")
     client, server = archive_pair(path)
-    t_c, v_c, last_c = read_archive_side(client)
-    t_s, v_s, last_s = read_archive_side(server)
+    raw_c, v_c, last_c = read_archive_side(client, options)
+    raw_s, v_s, last_s = read_archive_side(server, options)
+    unit = _units(client, raw_c, server, raw_s, options)
+    t_c, t_s = _stamps_us(client, raw_c, unit, options), _stamps_us(server, raw_s, unit, options)
+    for file, v in ((client, v_c), (server, v_s)):
+        labels = [f"{j} ({h!r})" for j, h in enumerate(ARCHIVE_HEADER)][1:]
+        if options.value_limits is not None:
+            check_plausible(v, labels, file, 2, options.value_limits)
     try:
         time, a, b = resample_sides(t_c, v_c, t_s, v_s, sample_rate_hz=sample_rate_hz,
-                                    server_offset_s=server_offset_s)
+                                    server_offset_s=server_offset_s, max_rows=options.max_rows)
     except DataError as exc:
         raise DataError(f"{client} / {server.name}: {exc}") from None
     sides = {client_side: a, OTHER_SIDE[client_side]: b}
     params = {
-        "source": "archive", "client_file": client.name, "server_file": server.name,
+        "source": "archive", "client_file": client.name, "server_file": server.name, "timestamp_unit": unit,
         "client_side": client_side, "alignment": "start", "server_offset_s": float(server_offset_s),
         "clock_offset_s": float(t_s[0] - t_c[0]) / _US,
         "resampling": {"position": "linear", "velocity": "linear", "force": "zero-order hold"},

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from ..errors import DataError
 from ..trace import Trace
+from ._checks import ReadOptions
 from .archive import CLIENT_SUFFIX, SERVER_SUFFIX, read_archive_pair
 
 __all__ = ["ARCHIVE_TASKS", "ArchiveRecording", "dataset_name", "archive_task_name",
@@ -145,19 +146,21 @@ def list_archive(root: str | os.PathLike, *, condition: str | None = None,
 
 
 def iter_archive(root: str | os.PathLike, *, condition: str | None = None, task: str | None = None,
-                 client_side: str = "human", sample_rate_hz: float = 1000.0) -> Iterator[tuple[ArchiveRecording, Trace]]:
+                 client_side: str = "human", sample_rate_hz: float = 1000.0,
+                 options: ReadOptions | None = None) -> Iterator[tuple[ArchiveRecording, Trace]]:
     """Yield ``(recording, trace)`` one at a time (lazy: one trace in memory at once)."""
     for rec in list_archive(root, condition=condition, task=task):
         log.debug("reading %s", rec.name)
         trace = read_archive_pair(rec.client, client_side=client_side,
-                                  sample_rate_hz=sample_rate_hz, name=rec.name)
+                                  sample_rate_hz=sample_rate_hz, name=rec.name, options=options)
         params = {**trace.params, "condition": rec.condition, "task": rec.task, "dataset": rec.dataset}
         yield rec, Trace(time=trace.time, human=trace.human, robot=trace.robot, name=trace.name,
                          sample_rate_hz=trace.sample_rate_hz, seed=None, params=params)
 
 
 def read_archive(root: str | os.PathLike, *, condition: str | None = None, task: str | None = None,
-                 client_side: str = "human", sample_rate_hz: float = 1000.0) -> list[Trace]:
+                 client_side: str = "human", sample_rate_hz: float = 1000.0,
+                 options: ReadOptions | None = None) -> list[Trace]:
     """Every recording below ``root`` as a trace named ``condition/task/stem``, sorted by name."""
-    return [trace for _, trace in iter_archive(root, condition=condition, task=task,
-                                               client_side=client_side, sample_rate_hz=sample_rate_hz)]
+    return [trace for _, trace in iter_archive(root, condition=condition, task=task, client_side=client_side,
+                                               sample_rate_hz=sample_rate_hz, options=options)]

@@ -25,7 +25,8 @@ from ..errors import DataError
 from ..features import FEATURES, N_FEATURES, SIDES, TIME_COLUMN
 from ..trace import Trace
 from ._atomic import atomic_files
-from ._checks import check_finite, check_increasing, quoted
+from ._checks import (MAX_ROWS, ReadOptions, check_finite, check_gaps, check_increasing, check_plausible,
+                      quoted)
 from ._meta import metadata_json, parse_metadata
 
 __all__ = ["NpyFiles", "find_npy_files", "read_npy_trace", "write_npy_trace", "META_NAME"]
@@ -101,9 +102,42 @@ def find_npy_files(path: str | os.PathLike) -> NpyFiles:
                     "robot.npy, or STEM_human.npy / STEM_robot.npy)")
 
 
-def _load(path: Path) -> np.ndarray:
+def _check_header(path: Path, max_rows: int) -> None:
+    """The header's dtype and shape against the file's size and ``max_rows``, before anything is allocated."""
+    readers = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+    try:
+        with open(path, "rb") as fh:
+            version = np.lib.format.read_magic(fh)
+            if version not in readers:
+                raise ValueError(f".npy format version {version}; lefo reads 1.0 and 2.0 (numpy.save writes 1.0)")
+            shape, _, dtype = readers[version](fh)
+            offset = fh.tell()
+    except (ValueError, OSError, EOFError) as exc:
+        raise DataError(f"{path}: not a readable .npy file ({exc})") from None
+    if dtype.hasobject:
+        raise DataError(f"{path}: has dtype {dtype}: not a plain numeric .npy array (lefo never unpickles); "
+                        "save it with numpy.save from a float array")
+    if dtype.kind not in "fiu":
+        raise DataError(f"{path}: has dtype {dtype}; expected a float (or integer) array")
+    count = 1
+    for dim in shape:
+        count *= int(dim)
+    size = path.stat().st_size
+    if offset + count * dtype.itemsize != size:
+        raise DataError(f"{path}: its header declares shape {shape} of {dtype} ({count * dtype.itemsize} bytes of "
+                        f"data) but the file holds {size - offset}; the file is truncated or damaged")
+    if shape and int(shape[0]) > max_rows:
+        raise DataError(f"{path}: has {shape[0]} rows, more than max_rows={max_rows}; split the recording, or "
+                        f"raise max_rows if the memory is there")
+
+
+def _load(path: Path, max_rows: int = MAX_ROWS) -> np.ndarray:
     if path.stat().st_size == 0:
         raise DataError(f"{path}: the file is empty; expected a .npy array")
+    with open(path, "rb") as fh:
+        magic = fh.read(6)
+    if magic == b"\x93NUMPY":  # (an .npz starts with PK and is refused below)
+        _check_header(path, max_rows)
     try:
         arr = np.load(path, allow_pickle=False)
     except ValueError as exc:
@@ -118,12 +152,18 @@ def _load(path: Path) -> np.ndarray:
     return arr
 
 
-def read_npy_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0) -> Trace:
-    """Read an npy trace (see the module docstring for the layouts)."""
+def read_npy_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
+                   options: ReadOptions | None = None) -> Trace:
+    """Read an npy trace (see the module docstring for the layouts).
+
+    Each header's shape is checked against its file's size and ``options.max_rows`` before
+    the array is read; values against ``options.value_limits``, times for gaps.
+    """
+    options = options or ReadOptions()
     files = find_npy_files(path)
     sides = {}
     for side, file in zip(SIDES, (files.human, files.robot)):
-        arr = _load(file)
+        arr = _load(file, options.max_rows)
         if arr.ndim != 2 or arr.shape[1] != N_FEATURES:
             raise DataError(f"{file}: has shape {arr.shape}; expected (T, {N_FEATURES}) with "
                             f"columns {', '.join(FEATURES)}")
@@ -131,6 +171,8 @@ def read_npy_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0) -
             raise DataError(f"{file}: has no rows; expected at least one sample")
         arr = arr.astype(np.float64, copy=False)
         check_finite(arr, quoted(FEATURES), file, None, nan_text="NaN")
+        if options.value_limits is not None:
+            check_plausible(arr, quoted(FEATURES), file, None, options.value_limits)
         sides[side] = arr
     n_h, n_r = sides["human"].shape[0], sides["robot"].shape[0]
     if n_h != n_r:
@@ -140,13 +182,16 @@ def read_npy_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0) -
     if files.meta is not None:
         meta = parse_metadata(files.meta.read_text(encoding="utf-8"), files.meta)
     if files.time is not None:
-        time = _load(files.time)
+        time = _load(files.time, options.max_rows)
         if time.shape != (n_h,):
             raise DataError(f"{files.time}: has shape {time.shape}; expected ({n_h},), "
                             "one time (s) per row of the sides")
         time = time.astype(np.float64, copy=False)
         check_finite(time[:, None], [repr(TIME_COLUMN)], files.time, None, nan_text="NaN")
         check_increasing(time, repr(TIME_COLUMN), files.time, None)
+        if n_h > 1:
+            check_gaps(time, float(np.median(np.diff(time))), options.max_gap_samples, repr(TIME_COLUMN),
+                       files.time, None)
     else:
         time = np.arange(n_h, dtype=np.float64) / meta["sample_rate_hz"]
     return Trace(time=time, human=sides["human"], robot=sides["robot"], **meta)

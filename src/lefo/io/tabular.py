@@ -28,7 +28,8 @@ from ..errors import DataError
 from ..features import TIME_COLUMN, columns, side_columns
 from ..trace import Trace
 from ._atomic import atomic_file
-from ._checks import check_finite, check_increasing, numeric_matrix, quoted
+from ._checks import ReadOptions, check_finite, check_gaps, check_increasing, check_plausible, numeric_matrix, quoted
+from ._csv import read_first_line, read_numeric_csv
 from ._meta import metadata_json, parse_metadata
 
 __all__ = ["CSV_META_PREFIX", "PARQUET_META_KEY", "read_csv_trace", "write_csv_trace",
@@ -77,9 +78,18 @@ def _select_columns(frame: pd.DataFrame, path: Path) -> pd.DataFrame:
 
 
 def _trace_from_values(values: np.ndarray, path: Path, meta: dict | None, sample_rate_hz: float,
-                       first_data_line: int | None) -> Trace:
-    check_finite(values, quoted(columns()), path, first_data_line)
+                       first_data_line: int | None, options: ReadOptions) -> Trace:
+    labels = quoted(columns())
+    check_finite(values, labels, path, first_data_line)
     check_increasing(values[:, 0], repr(TIME_COLUMN), path, first_data_line)
+    if values.shape[0] > 1:
+        period = float(np.median(np.diff(values[:, 0])))
+        check_gaps(values[:, 0], period, options.max_gap_samples, repr(TIME_COLUMN), path, first_data_line)
+    if options.value_limits is not None:
+        n = len(side_columns("human"))
+        for k in range(2):  # human columns 1..9, robot 10..18
+            check_plausible(values[:, 1 + k * n:1 + (k + 1) * n], labels[1 + k * n:1 + (k + 1) * n], path,
+                            first_data_line, options.value_limits)
     if meta is None:
         meta = {"name": path.stem, "sample_rate_hz": float(sample_rate_hz), "seed": None, "params": {}}
         if values.shape[0] > 1:
@@ -91,30 +101,39 @@ def _trace_from_values(values: np.ndarray, path: Path, meta: dict | None, sample
     return Trace(time=values[:, 0], human=values[:, 1:1 + n_h], robot=values[:, 1 + n_h:], **meta)
 
 
-def read_csv_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0) -> Trace:
-    """Read a CSV in our layout (with or without the ``# lefo:`` metadata line)."""
+def read_csv_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
+                   options: ReadOptions | None = None) -> Trace:
+    """Read a CSV in our layout (with or without the ``# lefo:`` metadata line).
+
+    Read in chunks and checked as it comes (see :class:`~lefo.io.ReadOptions`: row limit,
+    gaps, plausible values); bytes that are not UTF-8 are an error naming the byte and line.
+    """
+    options = options or ReadOptions()
     path = Path(path)
     _require_file(path)
-    with open(path, encoding="utf-8-sig", newline="") as fh:
-        first = fh.readline()
+    first = read_first_line(path)
     meta = None
     skip = 0
     if first.startswith(CSV_META_PREFIX):
         meta = parse_metadata(first[len(CSV_META_PREFIX):].strip(), f"{path} line 1")
         skip = 1
-    try:
-        frame = pd.read_csv(path, skiprows=skip, encoding="utf-8-sig", skip_blank_lines=False)
-    except pd.errors.EmptyDataError:
-        raise DataError(f"{path}: no header row after the metadata line; expected the columns "
-                        f"{', '.join(columns()[:2])}, … and data rows") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not a readable CSV ({str(exc).strip()})") from None
-    if len(frame) == 0:
-        raise DataError(f"{path}: has a header but no data rows; expected at least one sample")
-    frame = _select_columns(frame, path)
     first_data_line = skip + 2  # 1-based: [metadata], header, then data
-    values = numeric_matrix(frame, path, first_data_line)
-    return _trace_from_values(values, path, meta, sample_rate_hz, first_data_line)
+
+    def convert(chunk: pd.DataFrame, row0: int) -> np.ndarray:  # checked as it comes: a bad file fails early
+        values = numeric_matrix(_select_columns(chunk, path), path, first_data_line, row0=row0)
+        check_finite(values, quoted(columns()), path, first_data_line, row0=row0)
+        return values
+
+    try:
+        _, values = read_numeric_csv(path, skiprows=skip, header=0, max_rows=options.max_rows, convert=convert)
+    except DataError as exc:
+        if "no header row" in str(exc):
+            raise DataError(f"{path}: no header row after the metadata line; expected the columns "
+                            f"{', '.join(columns()[:2])}, … and data rows") from None
+        raise
+    if values.shape[0] == 0:
+        raise DataError(f"{path}: has a header but no data rows; expected at least one sample")
+    return _trace_from_values(values, path, meta, sample_rate_hz, first_data_line, options)
 
 
 def _frame(trace: Trace) -> pd.DataFrame:
@@ -136,14 +155,24 @@ def write_csv_trace(trace: Trace, path: str | os.PathLike) -> Path:
     return path
 
 
-def read_parquet_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0) -> Trace:
-    """Read a Parquet file in our layout (metadata from the ``lefo`` schema key if present)."""
+def read_parquet_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
+                       options: ReadOptions | None = None) -> Trace:
+    """Read a Parquet file in our layout (metadata from the ``lefo`` schema key if present).
+
+    The row count in the file's footer is checked against ``options.max_rows`` before the
+    columns are read; date/time columns are refused.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    options = options or ReadOptions()
     path = Path(path)
     _require_file(path)
     try:
+        rows = pq.ParquetFile(path).metadata.num_rows
+        if rows > options.max_rows:
+            raise DataError(f"{path}: has {rows} rows, more than max_rows={options.max_rows}; split the "
+                            f"recording, or raise max_rows if the memory is there")
         table = pq.read_table(path)
     except (pa.ArrowException, OSError) as exc:
         raise DataError(f"{path}: not a readable Parquet file ({exc})") from None
@@ -155,7 +184,7 @@ def read_parquet_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.
         raise DataError(f"{path}: has columns but no rows; expected at least one sample")
     frame = _select_columns(table.to_pandas(), path)
     values = numeric_matrix(frame, path, None)
-    return _trace_from_values(values, path, meta, sample_rate_hz, None)
+    return _trace_from_values(values, path, meta, sample_rate_hz, None, options)
 
 
 def _serialise_parquet(trace: Trace, fh: IO[bytes]) -> None:
