@@ -63,6 +63,12 @@ class ReadOptions:
                             f"got {self.timestamp_unit!r}")
 
 
+def _first(mask: np.ndarray) -> tuple[int, int]:
+    """(row, column) of the first True of a 2-D mask (without listing every True)."""
+    row = int(np.argmax(mask.any(axis=1)))
+    return row, int(np.argmax(mask[row]))
+
+
 def at_row(row: int, first_data_line: int | None) -> str:
     """``"row 3 (line 5)"``, or ``"row 3"`` for files without lines (Parquet, npy)."""
     if first_data_line is None:
@@ -119,7 +125,7 @@ def check_finite(values: np.ndarray, labels: Sequence[str], where: str | os.Path
     """
     bad = ~np.isfinite(values)
     if bad.any():
-        row, col = (int(i) for i in np.argwhere(bad)[0])
+        row, col = _first(bad)
         value = values[row, col]
         found = nan_text if np.isnan(value) else repr(float(value))
         raise DataError(
@@ -163,7 +169,7 @@ def check_plausible(values: np.ndarray, labels: Sequence[str], where: str | os.P
         block = np.abs(values[:, 3 * g:3 * g + 3])
         bad = block > limit
         if bad.any():
-            row, col = (int(i) for i in np.argwhere(bad)[0])
+            row, col = _first(bad)
             raise DataError(
                 f"{where}: column {labels[3 * g + col]}, {at_row(row, first_data_line)}: found "
                 f"{float(values[row, 3 * g + col])!r}, beyond ±{limit:g} {units[group]} (no {group} of a haptic "
