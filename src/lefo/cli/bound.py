@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from ._args import float_in, int_in
+
 __all__ = ["register"]
 
 
@@ -15,7 +17,7 @@ def _add_source(p: argparse.ArgumentParser, name: str) -> None:
     src.add_argument("--dataset", help="simulated dataset name (see `lefo datasets`), e.g. drag_max_stiffness_y"
                      + ("; 'all' runs every dataset" if name == "bound" else ""))
     src.add_argument("--trace", help="trace file or folder (any format `lefo info` reads)")
-    p.add_argument("--duration", type=float, default=None, help="simulated trace length in s (default: the dataset's)")
+    p.add_argument("--duration", type=float_in(0, 86400, low_open=True), default=None, help="simulated trace length in s (default: the dataset's)")
     p.add_argument("--data-seed", type=int, default=0, help="seed of the simulated trace (default 0)")
     p.add_argument("--seed", type=int, default=0, help="seed of the network initialisation and minibatches (default 0)")
     p.add_argument("--out", type=Path, default=None, help="folder for the JSON results and PNG figures")
@@ -28,9 +30,9 @@ def _add_training(p: argparse.ArgumentParser) -> None:
                    "(TrainConfig.max_iterations; default: the paper-setting default)")
     p.add_argument("--train-steps", type=int, default=None,
                    help="cap on minibatches per epoch of the initial training (default: whole training part)")
-    p.add_argument("--depth", type=int, default=None, help="override both networks' hidden layers (tests, quick looks)")
-    p.add_argument("--width", type=int, default=None, help="override the units per hidden layer")
-    p.add_argument("--window", type=int, default=None, help="override the window of past samples (default 10)")
+    p.add_argument("--depth", type=int_in(1, 256), default=None, help="override both networks' hidden layers (tests, quick looks)")
+    p.add_argument("--width", type=int_in(1, 8192), default=None, help="override the units per hidden layer")
+    p.add_argument("--window", type=int_in(1, 1000), default=None, help="override the window of past samples (default 10)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -59,7 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "coloured by the measured L. The trainings run in parallel processes.")
     _add_source(p, "bound-sweep")
     p.add_argument("--side", choices=("human", "robot"), default="human", help="which player (default human)")
-    p.add_argument("--jobs", type=int, default=2, help="parallel training processes (default 2)")
+    p.add_argument("--jobs", type=int_in(1, 1024), default=2, help="parallel training processes (default 2)")
     p.add_argument("--segment-len", type=int, default=2000, help="samples in each of S_{n-1}, S_n (default 2000)")
     p.add_argument("--epochs", type=int, default=3, help="epochs on each segment per setting (default 3)")
     p.add_argument("--settings", type=int, default=None, help="use only the first N default settings")

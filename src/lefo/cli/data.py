@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ._args import float_in
+
 __all__ = ["register"]
 
 
@@ -20,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "write DIR/NAME.csv (or .parquet) and print a summary table.")
     s.add_argument("name", metavar="NAME|all", help="dataset name (see `lefo datasets`) or 'all'")
     s.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
-    s.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+    s.add_argument("--duration", type=float_in(0, 86400, low_open=True), default=None, metavar="SECONDS",
                    help="length in s (default: each dataset's own, 8-12 s)")
     s.add_argument("--out", default="out/datasets", metavar="DIR", help="output folder (default out/datasets)")
     s.add_argument("--format", choices=("csv", "parquet"), default="csv", help="file format (default csv)")

@@ -8,6 +8,8 @@ import shlex
 import sys
 from typing import Any
 
+from ._args import int_in
+
 __all__ = ["register"]
 
 
@@ -138,7 +140,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Per-prediction latency, batch 1, one thread, of both networks through the "
                                    "streaming path, the bare lean kernel, NumPy, onnxruntime and PyTorch eager.")
     p.add_argument("--checkpoint", help="time this checkpoint's networks (default: freshly initialised default-size ones)")
-    p.add_argument("--repeats", type=int, default=20000, help="timed calls per path (default 20000)")
+    p.add_argument("--repeats", type=int_in(10, 10_000_000), default=20000, help="timed calls per path (default 20000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_bench)
@@ -173,7 +175,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint", help="LeFo checkpoint (needed for --method lefo)")
     _add_source(p)
     p.add_argument("--duration", dest="session", type=float, default=10.0, help="session length, s (default 10)")
-    p.add_argument("--start-row", type=int, default=None, help="first trace row replayed (default: the test part)")
+    p.add_argument("--start-row", type=int_in(0, 10**12), default=None, help="first trace row replayed (default: the test part)")
     _add_loss(p, 0.0)
     p.add_argument("--duplicate", type=float, default=0.0, help="probability a packet is sent twice (default 0)")
     p.add_argument("--method", default="lefo", help="lefo, hold or extrapolation (default lefo)")

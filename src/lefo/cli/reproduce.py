@@ -8,6 +8,8 @@ import os
 import sys
 import time
 
+from ._args import int_in
+
 __all__ = ["register"]
 
 
@@ -23,12 +25,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--data", metavar="DIR", help="read traces from DIR (the recorded archive's layout, or CSV / "
                                                   "Parquet / npy files) instead of simulating the seven datasets")
-    p.add_argument("--runs", type=int, default=None, help="trainings per method and dataset (default 10; 3 with --quick)")
+    p.add_argument("--runs", type=int_in(1, 1000), default=None,
+                   help="trainings per method and dataset, 1-1000 (default 10; 3 with --quick)")
     p.add_argument("--quick", action="store_true", help="a few runs and short trainings, all datasets and figures "
                                                          "(under 10 minutes on 2 cores)")
     p.add_argument("--out", default="results", metavar="DIR", help="output folder (default: results)")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                   help="local worker processes (default: the number of cores)")
+    p.add_argument("--jobs", type=int_in(1, 1024), default=os.cpu_count() or 1,
+                   help="local worker processes, 1-1024 (default: the number of cores)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or one Ray task per cell")
     p.add_argument("--address", default=None, metavar="ADDR",
@@ -86,13 +89,12 @@ def _run(args: argparse.Namespace) -> int:
     from ..reproduce.assemble import assemble, machine_info
     from ..reproduce.plan import build_plan, full_settings, quick_settings
     from ..reproduce.report import write_report
-    from ..reproduce.runner import run_grid
+    from ..reproduce.runner import check_out, run_grid
     from ..reproduce.sources import data_sources, simulated_sources
     from ..reproduce.published import DATASETS
 
     t0 = time.perf_counter()
-    if args.jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1; got {args.jobs}")
+    check_out(args.out)
     changes = {"seed": args.seed}
     if args.runs is not None:
         changes["runs"] = args.runs

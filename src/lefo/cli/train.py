@@ -4,8 +4,13 @@ test part against every baseline."""
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 from pathlib import Path
+
+from ..errors import ConfigError
+
+from ._args import float_in, int_in
 
 __all__ = ["register"]
 
@@ -20,21 +25,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     src.add_argument("--dataset", help="simulated dataset name (see `lefo datasets`)")
     src.add_argument("--trace", help="trace file or folder (csv, parquet, npy, archive pair)")
     p.add_argument("--sim-seed", type=int, default=0, help="seed of the simulated dataset (default 0)")
-    p.add_argument("--duration", type=float, default=None, help="simulated duration in s (default: the dataset's)")
-    p.add_argument("--runs", type=int, default=1, help="number of training runs (seeds) (default 1)")
+    p.add_argument("--duration", type=float_in(0, 86400, low_open=True), default=None, help="simulated duration in s (default: the dataset's)")
+    p.add_argument("--runs", type=int_in(1, 1000), default=1, help="number of training runs (seeds), 1-1000 (default 1)")
     p.add_argument("--seed", type=int, default=0, help="first training seed (default 0)")
     p.add_argument("--method", choices=("lefo", "mse"), default="lefo",
                    help="lefo: the game (KL follower, MI leader); mse: the ablation (default lefo)")
-    p.add_argument("--epochs", type=int, default=None, help="epochs per player move and game iteration")
-    p.add_argument("--iterations", type=int, default=None, help="max game iterations (Algorithm 1)")
+    p.add_argument("--epochs", type=int_in(1, 100_000), default=None, help="epochs per player move and game iteration")
+    p.add_argument("--iterations", type=int_in(1, 1_000_000), default=None, help="max game iterations (Algorithm 1)")
     p.add_argument("--target", choices=("residual", "absolute"), default=None,
                    help="predict the increment over the last sample (residual) or the sample (absolute)")
-    p.add_argument("--window", type=int, default=None, help="past samples per side (default 10)")
+    p.add_argument("--window", type=int_in(1, 1000), default=None, help="past samples per side (default 10)")
     p.add_argument("--lr", type=float, default=None, help="initial SGD learning rate (default 0.01)")
     p.add_argument("--no-leader-next", action="store_true",
                    help="ablation: the human side does not see its own next sample")
     p.add_argument("--tiny", action="store_true", help="2-layer networks of 16 units (smoke tests only)")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--threads", type=int_in(1, 1024), default=1, help="torch CPU threads (default 1)")
     p.add_argument("--out", default=None, help="output folder (default runs/<dataset>-<method>)")
     p.set_defaults(func=_train)
 
@@ -44,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "range accuracy, NRMSE accuracy and RMSE (physical units) on the test part, with "
                     "hold, extrapolation, Kalman, VAR (and the mse ablation from sibling folders).")
     e.add_argument("dirs", nargs="+", metavar="DIR", help="runs folder(s) made by `lefo train` on one trace")
-    e.add_argument("--horizon", type=int, default=1, help="samples ahead, rolling on own outputs (default 1)")
+    e.add_argument("--horizon", type=int_in(1, 10_000), default=1, help="samples ahead, rolling on own outputs (default 1)")
     e.add_argument("--json", default=None, metavar="FILE", help="also write the numbers as JSON")
     e.add_argument("--no-siblings", action="store_true", help="do not add runs folders beside DIR on the same trace")
     e.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
@@ -95,10 +100,20 @@ def _train(args: argparse.Namespace) -> int:
             bar.update(1)
         return step
 
-    train_runs(trace, source, out, runs=args.runs, seed=args.seed, method=args.method, config=config,
-               progress=progress)
-    for b in bars:
-        b.close()
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: is a file; give a folder for the runs")
+    created = not out.exists()
+    try:
+        train_runs(trace, source, out, runs=args.runs, seed=args.seed, method=args.method, config=config,
+                   progress=progress)
+    except BaseException:
+        # the inputs failed (or the user stopped it) before any run was saved: leave nothing behind
+        if created and not (out / "manifest.json").is_file():  # written once the first run is saved
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    finally:
+        for b in bars:
+            b.close()
     print(f"trained {args.runs} {args.method} run(s) on {trace.name} ({len(trace)} samples) → {out}")
     return 0
 

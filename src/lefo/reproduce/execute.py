@@ -15,13 +15,16 @@ writes its own files into ``ctx.workdir``.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import logging
 import os
 import shutil
+import signal
 import socket
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -141,8 +144,36 @@ def compute(spec: TaskSpec, inputs: dict[str, CellResult], workdir: Path,
     return result, meta
 
 
-def init_worker(log_file: str | None, level: int = logging.INFO) -> None:
-    """Initializer of a spawned worker process: one thread for every numeric library, a log file."""
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this worker when the process that started it ends, however it ends (SIGKILL included).
+
+    Linux: the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``);
+    everywhere: a daemon thread checks once a second that the parent is still the one.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no libc prctl: the watchdog below still runs
+            pass
+    if os.getppid() != parent_pid:  # the parent died before the line above ran
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="lefo-parent-watch", daemon=True).start()
+
+
+def init_worker(log_file: str | None, level: int = logging.INFO, parent_pid: int | None = None) -> None:
+    """Initializer of a spawned worker process: dies with ``parent_pid``, one thread per numeric library, a log file."""
+    if parent_pid is not None:
+        _die_with_parent(parent_pid)
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ[var] = "1"
     if log_file:

@@ -57,6 +57,10 @@ def _default_sweep(epochs: int = 3) -> tuple[dict[str, Any], ...]:
     return tuple(dataclasses.asdict(s) for s in default_settings(epochs))
 
 
+#: Most trainings per method and dataset (the paper: 10; each is minutes of compute).
+MAX_RUNS = 1000
+
+
 @dataclass(frozen=True)
 class Settings:
     """Sizes of a reproduce run (every field is part of the cells' parameters it touches).
@@ -98,8 +102,8 @@ class Settings:
     inference_repeats: int = 3000
 
     def __post_init__(self) -> None:
-        if not isinstance(self.runs, int) or self.runs < 1:
-            raise ConfigError(f"--runs must be an integer >= 1; got {self.runs!r}")
+        if not isinstance(self.runs, int) or not 1 <= self.runs <= MAX_RUNS:
+            raise ConfigError(f"--runs must be an integer in [1, {MAX_RUNS}] (the paper: 10); got {self.runs!r}")
         if not self.datasets:
             raise ConfigError("no datasets to run (check --data or --datasets)")
 

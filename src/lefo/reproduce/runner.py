@@ -13,8 +13,9 @@ depends on one), and runs the rest as soon as their dependencies are finished:
   cluster). Results and files come back to this process and go into the same cache.
 
 A failing cell is logged with its traceback in ``OUT/reproduce.log``, its dependents are
-skipped, the others go on; the outcome lists all three. Ctrl-C stops the workers; the next
-run resumes from what finished.
+skipped, the others go on; the outcome lists all three. Ctrl-C or SIGTERM stops the workers
+(terminated at once; each also dies on its own if this process is killed); the next run
+resumes from what finished.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ import json
 import logging
 import multiprocessing
 import os
+import signal
+import threading
 import time
 from collections.abc import Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -38,7 +41,7 @@ from .execute import init_worker, make_task, ray_payload, run_local_task, run_ra
 from .grid import Cell, collect, topological_order
 from .progress import GridProgress
 
-__all__ = ["GridRun", "run_grid", "cache_status", "BACKENDS"]
+__all__ = ["GridRun", "run_grid", "cache_status", "check_out", "BACKENDS"]
 
 log = logging.getLogger(__name__)
 
@@ -77,9 +80,26 @@ class GridRun:
         return not self.failed and not self.skipped
 
 
+def check_out(out: str | os.PathLike) -> Path:
+    """``out`` as a Path if it is (or can become) the run's folder; a ConfigError says why not."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: is a file, not a folder; give a new folder or one from an earlier run")
+    parent = next((p for p in (out, *out.parents) if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise ConfigError(f"--out {out}: {parent} is a file, so the folder cannot be made there")
+    if parent is not None and not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: {parent} is not writable; choose a folder you can write")
+    return out
+
+
 @contextmanager
 def _lock(out: Path) -> Iterator[None]:
-    out.mkdir(parents=True, exist_ok=True)
+    check_out(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror}); choose another path") from None
     fh = open(out / ".lock", "w")
     try:
         try:
@@ -90,6 +110,23 @@ def _lock(out: Path) -> Iterator[None]:
         yield
     finally:
         fh.close()
+
+
+@contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """While the grid runs, SIGTERM stops it as Ctrl-C does (workers terminated, the lock released)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"stopped by signal {signal.Signals(signum).name}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @contextmanager
@@ -184,7 +221,7 @@ def _run_serial(s: _Scheduler) -> None:
 def _run_pool(s: _Scheduler, jobs: int) -> None:
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=init_worker,
-                               initargs=(str(s.log_path), logging.INFO))
+                               initargs=(str(s.log_path), logging.INFO, os.getpid()))
     futures: dict[Future, str] = {}
     queue: list[Cell] = []
     try:
@@ -206,6 +243,10 @@ def _run_pool(s: _Scheduler, jobs: int) -> None:
                 s.finished(key, reply)
             s.poll()
     except BaseException:
+        # Python 3.11 has no public way to stop running workers (3.14: terminate_workers()); without
+        # this, exiting would wait for every running cell to finish
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
@@ -286,7 +327,7 @@ def run_grid(cells: Iterable[Cell], out: str | os.PathLike, *, jobs: int = 1, ba
     grid = collect(cells)
     run = GridRun(cells=grid)
     cache = Cache(out / "cache")
-    with _lock(out), _log_file(out / LOG_NAME):
+    with _lock(out), _log_file(out / LOG_NAME), _sigterm_interrupts():
         removed = cache.clean_temporaries()
         if removed:
             log.info("removed %d unfinished cell folder(s) of an interrupted run", removed)
