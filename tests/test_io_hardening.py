@@ -224,3 +224,10 @@ def test_read_options_are_checked():
                             ({"timestamp_unit": "min"}, "timestamp_unit")):
         with pytest.raises(DataError, match=message):
             ReadOptions(**kwargs)
+
+
+def test_a_lefo_csv_without_its_header_row_is_refused(tmp_path):
+    path = write_trace(smooth(30), tmp_path / "t.csv")
+    lines = path.read_text().split("\n")
+    (tmp_path / "n.csv").write_text("\n".join(lines[2:]))  # neither the metadata line nor the header
+    raises(tmp_path / "n.csv", "no header row", "first sample is not taken for it")

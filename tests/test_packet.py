@@ -126,7 +126,9 @@ def test_tag_refuses_forgeries_and_other_sessions():
     assert pk.decode_into(other, len(other), "robot", out, session=5, key=KEY)[0] == pk.WRONG_SESSION
     assert np.all(out == 42.0)
     # without a key (an unauthenticated loopback session) the tag is not looked at
-    assert pk.decode_into(forged["no key"], pk.PACKET_SIZE, "robot", out)[0] == pk.OK
+    assert pk.decode_into(forged["no key"], pk.PACKET_SIZE, "robot", out, session=5)[0] == pk.OK
+    # ... but the session id still is: a stale datagram of an earlier session on a reused port
+    assert pk.decode_into(forged["no key"], pk.PACKET_SIZE, "robot", out, session=4)[0] == pk.WRONG_SESSION
 
 
 def test_replay_window_takes_each_counter_once():

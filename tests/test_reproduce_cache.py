@@ -115,3 +115,22 @@ def test_a_cells_key_carries_the_digest_of_its_sources():
     walk, stats = _grid()
     assert walk.config["code"] == source_digest("test_reproduce_grid")
     assert "lefo.reproduce.grid" in import_closure("test_reproduce_grid")
+
+
+def test_dry_run_says_what_it_would_recompute_and_why(tmp_path, capsys):
+    import argparse
+
+    from lefo.cli.reproduce import _dry_run
+
+    walk, stats = _grid()
+    run_grid([stats], tmp_path, progress=False)
+    args = argparse.Namespace(out=str(tmp_path), jobs=1)
+    assert _dry_run([stats], args) == 0
+    assert "2 cells, 2 cached, 0 to recompute" in capsys.readouterr().out
+    (Cache(tmp_path / "cache").dir(walk) / "walk.npy").write_bytes(b"garbled")
+    assert _dry_run([stats], args) == 0
+    out = capsys.readouterr().out
+    assert f"would recompute walk/{walk.key} (walk 7): cached copy is corrupt: walk.npy does not match" in out
+    assert f"would recompute stats/{stats.key} (stats 7): depends on walk 7, which is recomputed" in out
+    assert "2 cells, 0 cached, 2 to recompute" in out
+    assert (Cache(tmp_path / "cache").dir(walk) / "walk.npy").read_bytes() == b"garbled"  # a dry run changes nothing

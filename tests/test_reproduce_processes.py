@@ -102,9 +102,7 @@ def test_sizes_have_upper_bounds(tmp_path, capsys):
                  ["train", "--dataset", "free_air", "--window", "100000"],
                  ["bench", "--repeats", "100000000000"],
                  ["simulate", "free_air", "--duration", "1e12", "--out", str(tmp_path / "x.csv")]):
-        with pytest.raises(SystemExit) as info:
-            main(argv)
-        assert info.value.code == 2
+        assert main(argv) == 2
         err = capsys.readouterr().err
         assert "must be in [" in err or "must be in (" in err, (argv, err)
     with pytest.raises(ConfigError, match=r"--runs must be an integer in \[1, 1000\]"):

@@ -162,3 +162,21 @@ def test_teleop_exits_nonzero_when_an_endpoint_dies(tmp_path):
     assert proc.returncode == 1, (out, err)
     report = json.loads(out)
     assert not report["complete"] and "did not complete" in err and "died" in err
+
+
+def test_a_session_with_a_given_key_on_an_open_bind(tmp_path, monkeypatch):
+    monkeypatch.delenv(pk.KEY_ENV, raising=False)
+    key_file = pk.write_key(tmp_path / "shared.key", KEY)
+    config = TeleopConfig(duration_s=0.5, method="hold", start_row=500, bind="0.0.0.0", key_file=str(key_file))
+    session = TeleopSession(smooth_trace(2000), config, {}, tmp_path / "w")
+    (tmp_path / "w").mkdir()
+    try:
+        session.start()
+        report = session.wait(timeout_s=60)
+    finally:
+        session.terminate()
+        session.close()
+    assert session.key_path == key_file.resolve() and not (tmp_path / "w" / "session.key").exists()
+    for e in report["endpoints"].values():
+        assert e["exit_code"] == 0 and e["authenticated"] and e["rows"] == 500, e
+        assert e["packets"]["rejected_total"] == 0 and e["packets"]["used"] > 400, e["packets"]

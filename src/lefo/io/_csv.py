@@ -58,13 +58,14 @@ def read_first_line(path: Path) -> str:
 
 
 def read_numeric_csv(path: Path, *, skiprows: int, header: int | None, max_rows: int,
-                     convert: Callable[[pd.DataFrame, int], np.ndarray],
-                     what: str = "data rows") -> tuple[list[str], np.ndarray]:
+                     convert: Callable[[pd.DataFrame, int], np.ndarray], what: str = "data rows",
+                     empty: str = "no header row; expected a header line and data rows") -> tuple[list[str], np.ndarray]:
     """``(column names, float64 values)`` of a CSV, ``convert(chunk, row0)`` turning each chunk into floats.
 
     ``convert`` gets each chunk and the 0-based data row of its first row, validates it (its
     errors name rows as ``row0 + i``) and returns the (rows, k) values. More than
-    ``max_rows`` rows is a DataError before they are all read.
+    ``max_rows`` rows is a DataError before they are all read; ``empty`` is the message for a
+    file with nothing to parse.
     """
     if not isinstance(max_rows, int) or max_rows < 1:
         raise DataError(f"max_rows must be a positive integer; got {max_rows!r}")
@@ -87,7 +88,7 @@ def read_numeric_csv(path: Path, *, skiprows: int, header: int | None, max_rows:
     except UnicodeDecodeError as exc:
         raise decode_error(path, exc) from None
     except pd.errors.EmptyDataError:
-        raise DataError(f"{path}: no header row; expected a header line and data rows") from None
+        raise DataError(f"{path}: {empty}") from None
     except pd.errors.ParserError as exc:
         raise DataError(f"{path}: not a readable CSV ({str(exc).strip()})") from None
     if not parts:

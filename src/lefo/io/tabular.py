@@ -53,6 +53,14 @@ def _require_file(path: Path) -> None:
                         f"({', '.join(columns()[:2])}, …) and data rows")
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _select_columns(frame: pd.DataFrame, path: Path) -> pd.DataFrame:
     """Our layout's 19 columns in order; an error lists any missing or unknown ones."""
     frame.columns = [str(c).strip() for c in frame.columns]
@@ -67,7 +75,10 @@ def _select_columns(frame: pd.DataFrame, path: Path) -> pd.DataFrame:
         if extra:
             parts.append(f"unknown column(s) {', '.join(repr(c) for c in extra)}")
         hint = ""
-        if found and found[0].lower() == "timestamp":
+        if found and all(_is_number(c) for c in found):
+            hint = (" The first line holds numbers: the file has no header row (add the line "
+                    f"{','.join(expected[:3])},… so the first sample is not taken for it).")
+        elif found and found[0].lower() == "timestamp":
             hint = (" This looks like a file of the recorded archive: name it *Client.csv or "
                     "*Server.csv beside its partner and read that.")
         raise DataError(
@@ -124,13 +135,9 @@ def read_csv_trace(path: str | os.PathLike, *, sample_rate_hz: float = 1000.0,
         check_finite(values, quoted(columns()), path, first_data_line, row0=row0)
         return values
 
-    try:
-        _, values = read_numeric_csv(path, skiprows=skip, header=0, max_rows=options.max_rows, convert=convert)
-    except DataError as exc:
-        if "no header row" in str(exc):
-            raise DataError(f"{path}: no header row after the metadata line; expected the columns "
-                            f"{', '.join(columns()[:2])}, … and data rows") from None
-        raise
+    empty = f"no header row after the metadata line; expected the columns {', '.join(columns()[:2])}, … and data rows"
+    _, values = read_numeric_csv(path, skiprows=skip, header=0, max_rows=options.max_rows, convert=convert,
+                                 empty=empty)
     if values.shape[0] == 0:
         raise DataError(f"{path}: has a header but no data rows; expected at least one sample")
     return _trace_from_values(values, path, meta, sample_rate_hz, first_data_line, options)

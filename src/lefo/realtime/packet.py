@@ -21,7 +21,8 @@ Layout (little-endian, ``struct`` format ``<4sBBHIIIQ9fI16s``, 84 bytes)::
 
 :func:`decode_into` checks, in order, the length, magic, version and checksum (accidents:
 ``malformed``), then the tag (``unauthenticated``: compared in constant time with
-:func:`hmac.compare_digest`), the session id (``wrong_session``), the side and the values,
+:func:`hmac.compare_digest`; only with a key), the session id (``wrong_session``), the side
+and the values,
 and returns a status code (never raises on bad bytes), writing the features into a
 preallocated buffer. A :class:`ReplayWindow` per receiver then rejects a datagram whose
 counter it has already seen or that is older than its window (``replayed``): a captured
@@ -110,8 +111,8 @@ def decode_into(data: bytes | bytearray | memoryview, nbytes: int, expect_side: 
     """Check and unpack the first ``nbytes`` of ``data``.
 
     Returns ``(status, seq, time_us, flags, counter)``; on ``OK`` the nine features are in
-    ``out`` (float64, (9,)). With a ``key`` the tag must match (else BAD_MAC) and the session
-    id must be ``session`` (else WRONG_SESSION); without one neither is checked. Non-finite
+    ``out`` (float64, (9,)). With a ``key`` the tag must match (else BAD_MAC); the session id
+    must be ``session`` (else WRONG_SESSION; without a key this only catches accidents). Non-finite
     features give BAD_VALUE. Nothing is written to ``out`` for a rejected packet.
     """
     if nbytes != PACKET_SIZE:
@@ -127,7 +128,7 @@ def decode_into(data: bytes | bytearray | memoryview, nbytes: int, expect_side: 
     if key is not None and not hmac.compare_digest(_tag(key, view[:_MACED]), view[_MACED:PACKET_SIZE]):
         return BAD_MAC, 0, 0, 0, 0
     fields = _BODY.unpack_from(view, 0)
-    if key is not None and fields[4] != session:
+    if fields[4] != session:  # checked with or without a key: a stale datagram of another session
         return WRONG_SESSION, 0, 0, 0, 0
     if fields[2] != _SIDE_CODE[expect_side]:
         return BAD_SIDE, 0, 0, 0, 0
