@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import numpy as np
+import pytest
 
 from lefo.cli import main
 from lefo.realtime.bench import run_bench, time_calls
+
+# onnx/onnxruntime are the extra lefo[bench]; without it run_bench says so (tests/test_optional.py)
+needs_bench = pytest.mark.skipif(any(importlib.util.find_spec(m) is None for m in ("onnx", "onnxruntime")),
+                                 reason="needs the extra lefo[bench] (pip install 'lefo[bench]')")
 
 
 def test_time_calls_counts_every_call():
@@ -16,6 +22,7 @@ def test_time_calls_counts_every_call():
     assert ns.shape == (50,) and len(calls) == 55 and (ns >= 0).all()
 
 
+@needs_bench
 def test_bench_paths_and_agreement():
     result = run_bench(repeats=100, seed=1)
     paths = {"stream tick", "prepared commit", "lean predict", "lean forward", "numpy", "onnxruntime", "torch eager", "call floor"}
@@ -33,6 +40,7 @@ def test_bench_paths_and_agreement():
     assert np.isfinite(json.dumps(result.to_json(), allow_nan=True).count("median_us"))
 
 
+@needs_bench
 def test_bench_command_json(capsys):
     assert main(["bench", "--repeats", "50", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

@@ -7,7 +7,7 @@ and exits with status 2, without a traceback.
 
 from __future__ import annotations
 
-__all__ = ["LefoError", "DataError", "ConfigError", "CheckpointError"]
+__all__ = ["LefoError", "DataError", "ConfigError", "CheckpointError", "MissingExtraError"]
 
 
 class LefoError(Exception):
@@ -24,3 +24,7 @@ class ConfigError(LefoError, ValueError):
 
 class CheckpointError(LefoError, ValueError):
     """A checkpoint is missing, corrupt, truncated, or from another layout or version."""
+
+
+class MissingExtraError(LefoError, ImportError):
+    """An optional dependency is not installed; the message names the ``pip install`` to run."""

@@ -8,6 +8,8 @@ import os
 import sys
 import time
 
+from .._optional import require_extra
+
 __all__ = ["register"]
 
 
@@ -70,6 +72,8 @@ def _run(args: argparse.Namespace) -> int:
     from ..reproduce.published import DATASETS
 
     t0 = time.perf_counter()
+    if args.backend == "ray":  # say which extra to install before planning anything
+        require_extra("ray", "the Ray backend (lefo reproduce --backend ray)")
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1; got {args.jobs}")
     changes = {"seed": args.seed}

@@ -34,12 +34,15 @@ from typing import Any, Callable
 import numba as nb
 import numpy as np
 
+from .._optional import require, require_extra
 from ..features import N_FEATURES
 from .lean import LeanModel, mlp_forward, predict_ring
 
 __all__ = ["BenchRow", "BenchResult", "run_bench", "time_calls"]
 
 log = logging.getLogger(__name__)
+
+BENCH_PURPOSE = "lefo bench (its onnxruntime row)"
 
 
 def time_calls(fn: Callable[[], Any], repeats: int, warmup: int = 200) -> np.ndarray:
@@ -134,8 +137,10 @@ def _numpy_path(weights: list[np.ndarray], biases: list[np.ndarray]) -> tuple[Ca
 
 def _onnx_path(weights: list[np.ndarray], biases: list[np.ndarray], x: np.ndarray) -> tuple[Callable[[], Any], np.ndarray]:
     """onnxruntime session on a Gemm/Relu graph, one thread, I/O bound once."""
-    import onnxruntime as ort
-    from onnx import TensorProto, helper, numpy_helper
+    # onnx/onnxruntime are the optional extra lefo[bench]: imported only for this row
+    ort = require("onnxruntime", BENCH_PURPOSE)
+    onnx = require("onnx", BENCH_PURPOSE)
+    TensorProto, helper, numpy_helper = onnx.TensorProto, onnx.helper, onnx.numpy_helper
 
     nodes, inits, prev = [], [], "x"
     for k, (w, b) in enumerate(zip(weights, biases)):
@@ -195,6 +200,7 @@ def _networks(checkpoint: str | None, seed: int) -> tuple[dict[str, Any], str]:
 
 def run_bench(checkpoint: str | None = None, repeats: int = 20000, seed: int = 0) -> BenchResult:
     """Time every path for both sides (see the module docstring)."""
+    require_extra("bench", BENCH_PURPOSE)  # fail before minutes of timing, not in the middle
     import torch
 
     from .streaming import StreamingPredictor

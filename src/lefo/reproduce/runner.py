@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
+from .._optional import require, require_extra
 from ..errors import ConfigError
 from .cache import Cache, CellResult
 from .execute import init_worker, make_task, ray_payload, run_local_task, run_ray_task
@@ -211,7 +212,8 @@ def _run_pool(s: _Scheduler, jobs: int) -> None:
 
 
 def _run_ray(s: _Scheduler, address: str | None) -> None:
-    import ray
+    # Ray is the optional extra lefo[ray] (about 250 MB): imported only when this backend runs
+    ray = require("ray", "the Ray backend (lefo reproduce --backend ray)")
 
     started_here = False
     if not ray.is_initialized():
@@ -260,6 +262,8 @@ def run_grid(cells: Iterable[Cell], out: str | os.PathLike, *, jobs: int = 1, ba
     """
     if backend not in BACKENDS:
         raise ConfigError(f"backend must be one of {BACKENDS}; got {backend!r}")
+    if backend == "ray":  # before anything is read or locked
+        require_extra("ray", "the Ray backend (lefo reproduce --backend ray)")
     if not isinstance(jobs, int) or jobs < 1:
         raise ConfigError(f"jobs must be an integer >= 1; got {jobs!r}")
     out = Path(out)
