@@ -1,0 +1,361 @@
+"""The Python API: fit, predict, score and conceal in a notebook (scikit-learn's contract).
+
+    trace = lefo.simulate("holding", duration=6)
+    kalman = lefo.make_predictor("kalman", side="human").fit(trace)
+    scores = lefo.evaluate(["extrapolation", kalman], trace)     # hold is always beside them
+    run = lefo.conceal(trace, ["kalman", "var"], loss=0.1, burst=5)
+    run.plot(); run.to_frame()
+
+- :func:`make_predictor` gives an :class:`Estimator` of one registered method for one side:
+  ``__init__`` only stores its keyword arguments, :meth:`Estimator.fit` learns from a trace's
+  training part (the chronological 70 %, the next 10 % as validation, the split every lefo
+  command uses) and returns the estimator, learned state ends in ``_``.
+- :func:`evaluate` scores methods one step (or ``horizon`` steps) ahead on the test part, the
+  same rows and metrics as ``lefo evaluate``; :func:`conceal` runs both receivers of a lossy
+  link with every method, exactly what ``lefo conceal`` runs. Both return frozen results
+  (:mod:`lefo.results`) with ``to_frame()``, ``to_json()`` and ``plot()``.
+- :func:`load` reads the checkpoints ``lefo train`` saved as fitted estimators.
+
+A method is named by a string (fitted here on the trace's training part for each side), an
+:class:`Estimator`, or a side → Estimator mapping (what :func:`load` returns). A fitted
+estimator must have been fitted on the same trace's training part (``fit(trace)``, or a runs
+folder of that trace), so that no test row was seen in training; pass ``allow_fitted=True``
+to score one fitted on other data on a trace it has not seen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import logging
+import os
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from . import runs as runs_mod
+from .errors import CheckpointError, ConfigError, LefoError
+from .evaluate import EvaluationResult, evaluate_predictions
+from .features import OTHER_SIDE, SIDES
+from .model.checkpoint import META as CHECKPOINT_META
+from .model.checkpoint import load_checkpoint
+from .model.predictor import LefoPredictor
+from .model.train import TrainConfig
+from .predictors import HoldLast, KalmanCV, LinearExtrapolation, Predictor, VARPredictor
+from .realtime.conceal import ConcealConfig, conceal_trace
+from .realtime.lean import LeanModel
+from .realtime.methods import envelope, side_folders
+from .realtime.streaming import StreamingPredictor
+from .results import Concealment, Evaluation
+from .trace import Trace
+from .windows import WindowSpec
+
+__all__ = ["Estimator", "make_predictor", "methods", "evaluate", "conceal", "load", "MODES"]
+
+log = logging.getLogger(__name__)
+
+#: How :func:`conceal` runs the link: "replay" passes the trace's recorded streams through the
+#: seeded channels (the receivers conceal; the trace itself does not react to the losses).
+MODES: tuple[str, ...] = ("replay",)
+
+_NETWORKS = ("lefo", "mse")
+_CLASSES: dict[str, type[Predictor]] = {"hold": HoldLast, "extrapolation": LinearExtrapolation, "kalman": KalmanCV,
+                                         "var": VARPredictor}
+
+
+def methods() -> tuple[str, ...]:
+    """The names :func:`make_predictor`, :func:`evaluate` and :func:`conceal` accept."""
+    return (*_CLASSES, *_NETWORKS)
+
+
+def _method_params(name: str) -> tuple[str, ...]:
+    if name in _NETWORKS:
+        return ("seed", *(f.name for f in dataclasses.fields(TrainConfig) if f.name not in ("window", "leader_sees_next")))
+    sig = inspect.signature(_CLASSES[name].__init__)
+    return tuple(p for p in sig.parameters if p not in ("self", "spec"))
+
+
+def _build(name: str, spec: WindowSpec, params: Mapping[str, Any]) -> Predictor:
+    """An unfitted predictor of method ``name`` (the one place a name becomes a class)."""
+    if name in _NETWORKS:
+        cfg = {k: v for k, v in params.items() if k != "seed"}
+        config = TrainConfig(window=spec.window, leader_sees_next=spec.leader_sees_next, **cfg)
+        return LefoPredictor(spec, method=name, config=config.to_json(), seed=int(params.get("seed", 0)))
+    return _CLASSES[name](spec, **params)
+
+
+class Estimator:
+    """One method on one side, scikit-learn style (see :func:`make_predictor`).
+
+    Learned state (after :meth:`fit` or :func:`load`): ``predictor_`` (the fitted
+    :class:`~lefo.predictors.base.Predictor`) and ``split_of_`` (the SHA-256 of the trace whose
+    training part it learned from; None when fitted on a trace given with its own ``val``).
+    """
+
+    def __init__(self, name: str, side: str = "human", *, window: int = 10, leader_sees_next: bool = True,
+                 **params: Any) -> None:
+        self.name = name
+        self.side = side
+        self.window = window
+        self.leader_sees_next = leader_sees_next
+        self.params = dict(params)
+
+    # --- parameters ----------------------------------------------------------------------
+    def get_params(self) -> dict[str, Any]:
+        """The constructor's arguments: ``name``, ``side``, ``window``, ``leader_sees_next`` and the method's."""
+        return {"name": self.name, "side": self.side, "window": self.window,
+                "leader_sees_next": self.leader_sees_next, **self.params}
+
+    def clone(self) -> "Estimator":
+        """A new unfitted estimator with the same parameters."""
+        return Estimator(**self.get_params())
+
+    @property
+    def spec(self) -> WindowSpec:
+        """The :class:`~lefo.windows.WindowSpec` (what this side may see)."""
+        return WindowSpec(self.side, self.window, self.leader_sees_next)
+
+    @property
+    def fitted(self) -> bool:
+        return hasattr(self, "predictor_")
+
+    # --- fitting and predicting ------------------------------------------------------------
+    def fit(self, trace: Trace, val: Trace | None = None) -> "Estimator":
+        """Learn from ``trace``'s training part (validation: its next 10 %); returns self.
+
+        With ``val`` given, all of ``trace`` is the training data and ``val`` the validation part.
+        """
+        if not isinstance(trace, Trace):
+            raise ConfigError(f"fit needs a lefo.Trace (lefo.simulate or lefo.read_trace makes one); "
+                              f"got {type(trace).__name__}")
+        predictor = _build(self.name, self.spec, self.params)
+        if val is None:
+            train, val, _ = trace.split()
+            split_of: str | None = runs_mod.trace_fingerprint(trace)
+        else:
+            train, split_of = trace, None
+        predictor.fit(train, val)
+        self.predictor_, self.split_of_ = predictor, split_of
+        log.info("fitted %s (%s side) on %s", self.name, self.side, train.name)
+        return self
+
+    def _require_fitted(self) -> Predictor:
+        if not self.fitted:
+            raise ConfigError(f"the {self.name} estimator ({self.side} side) is not fitted: call .fit(trace) first")
+        return self.predictor_
+
+    def predict(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
+        """(m, 9) next samples of the other side from (m, window, 9) windows of each side.
+
+        The windows are the ones :class:`~lefo.windows.WindowSpec` builds (``spec.build``).
+        """
+        predictor = self._require_fitted()
+        hw, rw = np.asarray(human_win, dtype=np.float64), np.asarray(robot_win, dtype=np.float64)
+        want = (self.window, 9)
+        for label, a in (("human_win", hw), ("robot_win", rw)):
+            if a.ndim != 3 or a.shape[1:] != want:
+                raise ConfigError(f"{label} must have shape (m, {want[0]}, {want[1]}) for a window of "
+                                  f"{self.window}; got {a.shape} (build windows with estimator.spec.build)")
+        if hw.shape[0] != rw.shape[0]:
+            raise ConfigError(f"human_win and robot_win hold {hw.shape[0]} and {rw.shape[0]} windows; they must match")
+        return predictor._checked(predictor.predict_batch(hw, rw), hw.shape[0])
+
+    def predict_series(self, trace: Trace, horizon: int = 1) -> np.ndarray:
+        """(n, 9) predictions of the other side's row t made ``horizon`` rows ahead (NaN without history)."""
+        return self._require_fitted().predict_series(trace, horizon)
+
+    def streaming(self, *, max_lag: int = 32, max_early: int = 32,
+                  bounds: tuple[np.ndarray, np.ndarray] | None = None) -> StreamingPredictor:
+        """The receiver form (:class:`~lefo.realtime.streaming.StreamingPredictor`) for a 1 kHz loop.
+
+        Networks run on the lean numba kernel (no PyTorch per tick); ``bounds`` is the
+        envelope concealments are clipped to (:func:`lefo.realtime.methods.envelope`).
+        """
+        predictor = self._require_fitted()
+        kw: dict[str, Any] = {"name": self.name, "max_lag": max_lag, "max_early": max_early, "bounds": bounds}
+        if isinstance(predictor, LefoPredictor):
+            return StreamingPredictor.from_lean(LeanModel.from_predictor(predictor), **kw)
+        return StreamingPredictor.from_predictor(predictor, **kw)
+
+    def __repr__(self) -> str:
+        extra = "".join(f", {k}={v!r}" for k, v in self.params.items())
+        state = " (fitted)" if self.fitted else ""
+        return f"Estimator({self.name!r}, side={self.side!r}, window={self.window}{extra}){state}"
+
+
+def make_predictor(name: str, side: str = "human", **params: Any) -> Estimator:
+    """An unfitted :class:`Estimator` of method ``name`` (see :func:`methods`) for ``side``.
+
+    ``side="human"`` predicts the robot's next sample, ``"robot"`` the human's. ``params``: the
+    window (``window=10``, ``leader_sees_next=True``) and the method's own arguments (e.g.
+    ``order`` for ``var``, ``max_iterations`` or ``seed`` for ``lefo``); checked here.
+    """
+    if name not in methods():
+        raise ConfigError(f"unknown method {name!r}; choose from {', '.join(methods())}")
+    window = params.pop("window", 10)
+    leader = params.pop("leader_sees_next", True)
+    WindowSpec(side, window, leader)  # validates side and window now
+    known = _method_params(name)
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise ConfigError(f"{name} takes no parameter {', '.join(unknown)}; its parameters: "
+                          f"window, leader_sees_next, {', '.join(known) or '(none)'}")
+    est = Estimator(name, side, window=window, leader_sees_next=leader, **params)
+    _build(name, est.spec, est.params)  # a bad value fails here, not at fit time
+    return est
+
+
+# --- collecting the methods of a comparison ------------------------------------------------------
+def _items(spec_methods: Any) -> list[Any]:
+    if isinstance(spec_methods, (str, Estimator, Mapping)):
+        return [spec_methods]
+    return list(spec_methods)
+
+
+def _window_of(items: list[Any], window: int | None) -> int:
+    if window is not None:
+        return window
+    given = [e.window for it in items for e in (it.values() if isinstance(it, Mapping) else [it])
+             if isinstance(e, Estimator)]
+    return max(given) if given else 10
+
+
+def _check_fitted(est: Estimator, trace: Trace, allow_fitted: bool) -> Estimator:
+    if not est.fitted:
+        return est.clone().fit(trace)
+    if not allow_fitted and est.split_of_ != runs_mod.trace_fingerprint(trace):
+        raise ConfigError(
+            f"the {est.name} estimator ({est.side} side) was fitted on other data than {trace.name!r}'s "
+            "training part, so the test rows scored here may be rows it learned from. Pass it unfitted "
+            "(lefo.make_predictor) to fit it here, or allow_fitted=True if this trace is new to it")
+    return est
+
+
+def _differing(a: Estimator, b: Estimator) -> list[str]:
+    pa, pb = a.get_params(), b.get_params()
+    return sorted(k for k in set(pa) | set(pb) if pa.get(k) != pb.get(k))
+
+
+def _collect(spec_methods: Any, trace: Trace, window: int | None, allow_fitted: bool
+             ) -> tuple[dict[str, dict[str, list[Estimator]]], dict[str, dict[str, str]]]:
+    """side → method name → fitted estimators (several: runs), and side → {name: why it failed}."""
+    items = _items(spec_methods)
+    w = _window_of(items, window)
+    names = ["hold"] + [it for it in items if isinstance(it, str) and it != "hold"]  # hold: the yardstick
+    out: dict[str, dict[str, list[Estimator]]] = {s: {} for s in SIDES}
+    failed: dict[str, dict[str, str]] = {}
+    for it in items:
+        if not isinstance(it, (str, Estimator, Mapping)):
+            raise ConfigError(f"a method must be a name, a lefo.Estimator or a side → Estimator mapping; "
+                              f"got {type(it).__name__}")
+        for est in ([it] if isinstance(it, Estimator) else it.values() if isinstance(it, Mapping) else []):
+            same = out[est.side].setdefault(est.name, [])
+            diff = [k for k in _differing(same[0], est) if k != "seed"] if same else []
+            if diff:  # runs of one method (differing in seed only) are pooled; anything else is not
+                raise ConfigError(f"two {est.name} estimators with different {', '.join(diff)} on the {est.side} "
+                                  "side; compare them in separate calls")
+            same.append(_check_fitted(est, trace, allow_fitted))
+    for side in SIDES:  # an estimator given for one side only: the other side gets it fitted here
+        for name, ests in list(out[OTHER_SIDE[side]].items()):
+            if name not in out[side]:
+                out[side][name] = [Estimator(**{**ests[0].get_params(), "side": side}).fit(trace)]
+    for name in dict.fromkeys(names):
+        for side in SIDES:
+            if name in out[side]:
+                continue
+            try:
+                out[side][name] = [make_predictor(name, side, window=w).fit(trace)]
+            except (LefoError, ValueError) as exc:  # numpy's LinAlgError is a ValueError
+                # reported in the result, never dropped silently
+                failed.setdefault(side, {})[name] = f"{type(exc).__name__}: {exc}"
+                log.warning("%s (%s side) could not be fitted on %s: %s", name, side, trace.name, exc)
+    return {s: dict(sorted(per.items(), key=lambda kv: kv[0] != "hold")) for s, per in out.items()}, failed
+
+
+# --- scoring -----------------------------------------------------------------------------------
+def evaluate(predictors: Any, trace: Trace, horizon: int = 1, *, window: int | None = None,
+             allow_fitted: bool = False) -> Evaluation:
+    """Score methods on ``trace``'s test part (the last 20 %), beside hold, like ``lefo evaluate``.
+
+    Every test row is predicted ``horizon`` rows ahead (windows reach back into the validation
+    part, as a running system would); several estimators of one method and side (runs) give
+    mean ± std. ``window``: the window of methods given by name (default: the largest window
+    of the estimators given, else 10).
+    """
+    if not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ConfigError(f"horizon must be an integer >= 1; got {horizon!r}")
+    fitted, failed = _collect(predictors, trace, window, allow_fitted)
+    _, b = trace.split_indices()
+    test = trace.slice(b, len(trace))
+    widest = max(e.window for per in fitted.values() for ests in per.values() for e in ests)
+    start = b - (widest + horizon - 1)
+    if start < 0:
+        raise ConfigError(f"trace {trace.name!r} is too short to evaluate windows of {widest} at horizon {horizon}")
+    context = trace.slice(start, len(trace), name=f"{trace.name}[test+history]")
+    scores: dict[str, dict[str, Any]] = {}
+    for side in SIDES:
+        true = test.side(OTHER_SIDE[side])
+        scores[side] = {name: evaluate_predictions([e.predict_series(context, horizon)[-len(test):] for e in ests], true)
+                        for name, ests in fitted[side].items()}
+    names = tuple(n for n in dict.fromkeys(n for s in SIDES for n in fitted[s]) if all(n in scores[s] for s in SIDES))
+    return Evaluation(EvaluationResult(trace.name, int(horizon), len(test), names, scores, {}, failed))
+
+
+def conceal(trace: Trace, methods: Any = ("extrapolation", "kalman"), *, loss: float = 0.1, burst: float = 1.0,
+            mode: str = "replay", delay_ms: float = 0.0, jitter_ms: float = 0.0, playout_ms: float | None = None,
+            deadband: float | None = None, seed: int = 0, guard: float | None = 0.5, window: int | None = None,
+            allow_fitted: bool = False) -> Concealment:
+    """Conceal both receivers of a lossy link on ``trace``'s test part with every method (and hold).
+
+    Exactly what ``lefo conceal`` runs: ``loss`` is the long-run fraction of packets lost,
+    ``burst`` the mean loss-run length (1: Bernoulli, > 1: Gilbert–Elliott), one seeded channel
+    per direction shared by all methods; ``guard`` clips every method's concealment to the
+    training range widened by that fraction of its width (None: unguarded).
+    """
+    if mode not in MODES:
+        raise ConfigError(f"mode must be one of {MODES}; got {mode!r}")
+    config = ConcealConfig(loss_rate=loss, burst_mean=burst, delay_ms=delay_ms, jitter_ms=jitter_ms,
+                           playout_ms=playout_ms, deadband_k=deadband, seed=seed)
+    fitted, failed = _collect(methods, trace, window, allow_fitted)
+    train = trace.split()[0]
+    receivers: dict[str, dict[str, StreamingPredictor]] = {}
+    for side, per in fitted.items():
+        bounds = None if guard is None else envelope(train, side, guard)
+        receivers[side] = {}
+        for name, ests in per.items():
+            if len(ests) > 1:
+                log.info("%s (%s side): %d estimators given; concealing with the first", name, side, len(ests))
+            receivers[side][name] = ests[0].streaming(max_lag=config.max_lag, bounds=bounds)
+    result = conceal_trace(trace.split()[2], receivers, config, keep_signals=True)
+    return Concealment(result, mode=mode, guard=guard, failed=failed)
+
+
+# --- checkpoints -------------------------------------------------------------------------------
+def load(folder: str | os.PathLike, run: int = 0) -> dict[str, Estimator]:
+    """side → fitted Estimator from what ``lefo train`` saved.
+
+    ``folder``: a runs folder (``manifest.json``; ``run`` picks run-XX), a run's folder with
+    ``human/`` and ``robot/``, or one side's checkpoint folder (then one side is returned).
+    """
+    root = Path(folder)
+    split_of = None
+    if (root / runs_mod.MANIFEST).is_file():
+        runset = runs_mod.read_runs(root)
+        if not 0 <= run < len(runset.runs):
+            raise ConfigError(f"run must be 0 … {len(runset.runs) - 1} for {root}; got {run}")
+        split_of = runset.manifest["trace"]["sha256"]
+        predictors = dict(zip(SIDES, runset.runs[run][1:]))
+    elif (root / CHECKPOINT_META).is_file():
+        p = load_checkpoint(root)
+        predictors = {p.side: p}
+    else:
+        predictors = {side: load_checkpoint(path) for side, path in side_folders(root).items()}
+    out = {}
+    for side, p in predictors.items():
+        if not isinstance(p, LefoPredictor):
+            raise CheckpointError(f"{root}: the {side} checkpoint is not a LeFo network")
+        est = Estimator(p.method, side, window=p.spec.window, leader_sees_next=p.spec.leader_sees_next, seed=p.seed or 0)
+        est.predictor_, est.split_of_ = p, split_of
+        out[side] = est
+    return out
