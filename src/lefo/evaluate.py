@@ -22,6 +22,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ._callable import make_callable
 from .errors import ConfigError, DataError, LefoError
 from .features import FEATURES, SIDES
 from .runs import RunSet, find_siblings, read_runs, trace_fingerprint
@@ -185,3 +186,6 @@ def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon
                for s in sets}
     methods = tuple(m for m in methods if all(m in scores[side] for side in SIDES))
     return EvaluationResult(trace.name, int(horizon), n_test, methods, scores, sources, failed)
+
+
+make_callable(__name__)  # lefo.evaluate(...) is lefo.api.evaluate (see lefo._callable)
