@@ -237,40 +237,60 @@ def _differing(a: Estimator, b: Estimator) -> list[str]:
     return sorted(k for k in set(pa) | set(pb) if pa.get(k) != pb.get(k))
 
 
+def _fit_by_name(name: str, side: str, window: int, trace: Trace, failed: dict[str, dict[str, str]]
+                 ) -> list[Estimator]:
+    try:
+        return [make_predictor(name, side, window=window).fit(trace)]
+    except (LefoError, ValueError) as exc:  # numpy's LinAlgError is a ValueError
+        # reported in the result, never dropped silently
+        failed.setdefault(side, {})[name] = f"{type(exc).__name__}: {exc}"
+        log.warning("%s (%s side) could not be fitted on %s: %s", name, side, trace.name, exc)
+        return []
+
+
+def _add(out: dict[str, dict[str, list[Estimator]]], est: Estimator, trace: Trace, allow_fitted: bool) -> None:
+    same = out[est.side].setdefault(est.name, [])
+    diff = [k for k in _differing(same[0], est) if k != "seed"] if same else []
+    if diff:  # runs of one method (differing in seed only) are pooled; anything else is not
+        raise ConfigError(f"two {est.name} estimators with different {', '.join(diff)} on the {est.side} "
+                          "side; compare them in separate calls")
+    same.append(_check_fitted(est, trace, allow_fitted))
+
+
 def _collect(spec_methods: Any, trace: Trace, window: int | None, allow_fitted: bool
              ) -> tuple[dict[str, dict[str, list[Estimator]]], dict[str, dict[str, str]]]:
-    """side → method name → fitted estimators (several: runs), and side → {name: why it failed}."""
+    """side → method name → fitted estimators (several: runs), hold first, and side → {name: why it failed}.
+
+    A name is fitted here for both sides; an estimator given for one side only gets its twin
+    (same parameters) fitted here for the other side, so both sides compare the same methods.
+    """
     items = _items(spec_methods)
     w = _window_of(items, window)
-    names = ["hold"] + [it for it in items if isinstance(it, str) and it != "hold"]  # hold: the yardstick
     out: dict[str, dict[str, list[Estimator]]] = {s: {} for s in SIDES}
     failed: dict[str, dict[str, str]] = {}
-    for it in items:
-        if not isinstance(it, (str, Estimator, Mapping)):
+    for it in ["hold", *items]:  # hold: the yardstick beside every method
+        if isinstance(it, str):
+            for side in SIDES:
+                if it not in out[side] and it not in failed.get(side, {}):
+                    out[side][it] = _fit_by_name(it, side, w, trace, failed)
+        elif isinstance(it, (Estimator, Mapping)):
+            for est in [it] if isinstance(it, Estimator) else it.values():
+                if not isinstance(est, Estimator):
+                    raise ConfigError(f"a side → method mapping must hold lefo.Estimator values; got {type(est).__name__}")
+                _add(out, est, trace, allow_fitted)
+        else:
             raise ConfigError(f"a method must be a name, a lefo.Estimator or a side → Estimator mapping; "
                               f"got {type(it).__name__}")
-        for est in ([it] if isinstance(it, Estimator) else it.values() if isinstance(it, Mapping) else []):
-            same = out[est.side].setdefault(est.name, [])
-            diff = [k for k in _differing(same[0], est) if k != "seed"] if same else []
-            if diff:  # runs of one method (differing in seed only) are pooled; anything else is not
-                raise ConfigError(f"two {est.name} estimators with different {', '.join(diff)} on the {est.side} "
-                                  "side; compare them in separate calls")
-            same.append(_check_fitted(est, trace, allow_fitted))
-    for side in SIDES:  # an estimator given for one side only: the other side gets it fitted here
-        for name, ests in list(out[OTHER_SIDE[side]].items()):
-            if name not in out[side]:
-                out[side][name] = [Estimator(**{**ests[0].get_params(), "side": side}).fit(trace)]
-    for name in dict.fromkeys(names):
-        for side in SIDES:
-            if name in out[side]:
+    for side in SIDES:
+        for name, ests in out[OTHER_SIDE[side]].items():
+            if name in out[side] or not ests:
                 continue
-            try:
-                out[side][name] = [make_predictor(name, side, window=w).fit(trace)]
-            except (LefoError, ValueError) as exc:  # numpy's LinAlgError is a ValueError
-                # reported in the result, never dropped silently
-                failed.setdefault(side, {})[name] = f"{type(exc).__name__}: {exc}"
-                log.warning("%s (%s side) could not be fitted on %s: %s", name, side, trace.name, exc)
-    return {s: dict(sorted(per.items(), key=lambda kv: kv[0] != "hold")) for s, per in out.items()}, failed
+            if name in _NETWORKS:
+                raise ConfigError(f"{name} is given for the {OTHER_SIDE[side]} side only; give both sides "
+                                  "(lefo.load(folder) returns both) or its name to train both here")
+            out[side][name] = [Estimator(**{**ests[0].get_params(), "side": side}).fit(trace)]
+    order = list(out[SIDES[0]])
+    return {s: {n: out[s][n] for n in order + list(out[s]) if out[s].get(n)} for s in SIDES}, failed
 
 
 # --- scoring -----------------------------------------------------------------------------------
