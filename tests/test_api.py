@@ -89,8 +89,8 @@ def test_fit_sees_only_the_training_and_validation_parts(trace):
     a = lefo.make_predictor("kalman", side="robot").fit(trace)
     b = lefo.make_predictor("kalman", side="robot").fit(_with_test_part_replaced(trace))
     np.testing.assert_array_equal(a.predict_series(trace), b.predict_series(trace))
-    c = lefo.make_predictor("var", side="human").fit(trace)
-    d = lefo.make_predictor("var", side="human").fit(_with_test_part_replaced(trace))
+    c = lefo.make_predictor("var", side="human", window=4).fit(trace)
+    d = lefo.make_predictor("var", side="human", window=4).fit(_with_test_part_replaced(trace))
     np.testing.assert_array_equal(c.predict_series(trace), d.predict_series(trace))
 
 
