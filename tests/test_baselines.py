@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from lefo.errors import ConfigError, DataError
-from lefo.predictors import BASELINES, HoldLast, KalmanCV, LinearExtrapolation, VARPredictor
+from lefo import registry
+from lefo.predictors import HoldLast, KalmanCV, LinearExtrapolation, VARPredictor
 from lefo.predictors.baselines import extrapolation_weights
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
@@ -146,7 +147,7 @@ def test_kalman_fits_the_noise_ratio_of_a_cv_process() -> None:
     test = make_trace(random_walk(3000, 13), obs[-3000:])
     err = {}
     for name in ("hold", "extrapolation", "kalman"):
-        p = BASELINES[name](WindowSpec("human", window=40)).fit(tr).predict_series(test)
+        p = registry.fit(name, "human", tr, None, WindowSpec("human", window=40)).predict_series(test)
         err[name] = np.nanmean((p - test.robot) ** 2)
     assert err["kalman"] < err["hold"] and err["kalman"] < err["extrapolation"]
 
@@ -245,7 +246,8 @@ def test_var_config_errors() -> None:
 
 
 def test_registry_names() -> None:
-    assert {name: cls.name for name, cls in BASELINES.items()} == {n: n for n in ("hold", "extrapolation", "kalman", "var")}
+    assert registry.baseline_names() == ("hold", "extrapolation", "kalman", "var")
+    assert {n: registry.build(n, "human").name for n in registry.baseline_names()} == {n: n for n in registry.baseline_names()}
 
 
 @pytest.mark.parametrize("name", ["hold", "extrapolation", "kalman", "var"])
@@ -255,7 +257,7 @@ def test_no_input_from_beyond_what_the_side_may_see(name: str, side: str) -> Non
     # its own row t. Changing what it may not see must not change the prediction.
     y, *_ = var2_process(1500, 4, cross_cov=0.5)
     tr = make_trace(y[:, :9], y[:, 9:])
-    pred = BASELINES[name](WindowSpec(side)).fit(tr)
+    pred = registry.fit(name, side, tr)
     base = pred.predict_series(tr)
     t0 = 900
     human, robot = y[:, :9].copy(), y[:, 9:].copy()

@@ -92,7 +92,7 @@ def test_bad_folder(tmp_path, capsys):
 
 
 def test_a_failing_baseline_is_reported_not_dropped(runs, monkeypatch):
-    from lefo.predictors import baselines
+    from lefo import registry
     from lefo.predictors.baselines import HoldLast
 
     class Broken(HoldLast):
@@ -101,7 +101,7 @@ def test_a_failing_baseline_is_reported_not_dropped(runs, monkeypatch):
         def fit(self, train, val=None):
             raise ValueError("singular matrix")
 
-    monkeypatch.setitem(baselines.BASELINES, "broken", Broken)
+    monkeypatch.setitem(registry._METHODS, "broken", registry.Method("broken", "always fails", Broken))
     res = evaluate_runs(runs / "lefo", siblings=False)
     assert "broken" not in res.methods and "hold" in res.methods
     assert res.failed["human"]["broken"] == "ValueError: singular matrix"

@@ -3,9 +3,10 @@
 For one trace (the runs folders given, plus folders beside them trained on the same trace,
 e.g. the mse ablation): per side, method and feature, mean ± std over the runs of the LeFo
 accuracy, range accuracy, NRMSE accuracy and RMSE (physical units) on the test part (the
-last 20 %, chronological). Baselines (hold, extrapolation, kalman, var from
-``lefo.predictors.baselines.BASELINES``) are fitted on the training part with the
-validation part given, like the networks; they are deterministic, so their std is 0.
+last 20 %, chronological). Baselines (every method of :mod:`lefo.registry` that needs no
+checkpoint: hold, extrapolation, kalman, var …) are built with the trained runs' window spec
+and fitted on the training part with the validation part given, like the networks; they are
+deterministic, so their std is 0. The JSON says which window spec each method used.
 Every test row is predicted: the windows reach back into the validation part for history,
 as a running system would. At horizon H the predictors roll forward on their own outputs
 (``Predictor.predict_series``).
@@ -22,6 +23,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from . import registry
 from .errors import ConfigError, DataError, LefoError
 from .features import FEATURES, SIDES
 from .runs import RunSet, find_siblings, read_runs, trace_fingerprint
@@ -51,6 +53,7 @@ class EvaluationResult:
     scores: dict[str, dict[str, dict[str, dict[str, Any]]]]
     sources: dict[str, Any] = field(default_factory=dict)
     failed: dict[str, dict[str, str]] = field(default_factory=dict)  # side -> {baseline: why it failed}
+    specs: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)  # side -> method -> its window spec
 
     def best(self, side: str, metric: str, feature: int) -> list[str]:
         """The methods with the best mean on one row (all of them on a tie), in table order."""
@@ -62,7 +65,7 @@ class EvaluationResult:
         return {"dataset": self.dataset, "horizon": self.horizon, "test_samples": self.test_samples,
                 "features": list(FEATURES), "methods": list(self.methods), "metrics": list(REPORTED),
                 "higher_is_better": HIGHER_IS_BETTER, "scores": self.scores, "sources": self.sources,
-                "failed": self.failed,
+                "failed": self.failed, "specs": self.specs,
                 "best": {s: {m: [self.best(s, m, f) for f in range(len(FEATURES))] for m in REPORTED}
                          for s in self.scores}}
 
@@ -139,12 +142,32 @@ def _collect(dirs: str | os.PathLike | Iterable[str | os.PathLike], siblings: bo
     return sets
 
 
-def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon: int = 1,
-                  siblings: bool = True) -> EvaluationResult:
-    """Score the runs folder(s) ``dirs`` (one trace) and every baseline on the test part."""
-    from .predictors.baselines import BASELINES
-    from .windows import WindowSpec
+def _pick(trained: dict[str, list], sets: list[RunSet], methods: Iterable[str] | str | None) -> tuple[dict, tuple[str, ...]]:
+    """The trained methods and baselines to score: ``methods`` (registry names) or all of them."""
+    if methods is None:
+        return trained, registry.baseline_names()
+    methods = registry.parse_methods(methods)
+    kept = {}
+    for s in sets:
+        if s.manifest["method"] in methods:
+            kept.setdefault(s.method, trained[s.method])
+    for name in methods:
+        if registry.get(name).needs_checkpoint and not any(s.manifest["method"] == name for s in sets):
+            raise ConfigError(f"--methods {name}: no runs folder of {name!r} among {[str(s.folder) for s in sets]} "
+                              f"(train one with `lefo train --method {name}` beside them)")
+    if not kept:
+        raise ConfigError(f"--methods {' '.join(methods)} names no trained method; give at least one of "
+                          f"{', '.join(registry.checkpoint_names())}")
+    return kept, tuple(m for m in methods if not registry.get(m).needs_checkpoint)
 
+
+def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon: int = 1,
+                  siblings: bool = True, methods: Iterable[str] | str | None = None) -> EvaluationResult:
+    """Score the runs folder(s) ``dirs`` (one trace) and the baselines on the test part.
+
+    ``methods``: registry names to score (default: every trained method found and every
+    baseline). Every baseline is built with the trained runs' window spec.
+    """
     if not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ConfigError(f"horizon must be an integer >= 1; got {horizon!r}")
     sets = _collect(dirs, siblings)
@@ -155,33 +178,41 @@ def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon
     trained: dict[str, list[tuple[int, Any, Any]]] = {}
     for s in sets:
         trained.setdefault(s.method, []).extend(s.runs)
+    trained, baselines = _pick(trained, sets, methods)
     window = max(int(r[1].spec.window) for runs in trained.values() for r in runs)
     start = b - (window + horizon - 1)
     if start < 0:
         raise DataError(f"trace {trace.name!r} is too short to evaluate windows of {window} at horizon {horizon}")
     context = trace.slice(start, len(trace), name=f"{trace.name}[test+history]")
-    methods = tuple(trained) + tuple(BASELINES)
+    order = tuple(trained) + baselines
     scores: dict[str, dict[str, dict[str, dict[str, Any]]]] = {}
+    specs: dict[str, dict[str, dict[str, Any]]] = {}
     failed: dict[str, dict[str, str]] = {}
     for side in SIDES:
         true = test.side("robot" if side == "human" else "human")
-        scores[side] = {}
+        scores[side], specs[side] = {}, {}
         for method, runs in trained.items():
-            preds = [(h if side == "human" else r).predict_series(context, horizon)[-n_test:] for _, h, r in runs]
+            players = [h if side == "human" else r for _, h, r in runs]
+            preds = [p.predict_series(context, horizon)[-n_test:] for p in players]
             scores[side][method] = evaluate_predictions(preds, true)
-        spec0 = next(iter(trained.values()))[0][1 if side == "human" else 2].spec
-        for name, cls in BASELINES.items():
-            spec = WindowSpec(side, spec0.window, spec0.leader_sees_next)
+            specs[side][method] = _spec_json(players[0].spec)
+        spec = next(iter(trained.values()))[0][1 if side == "human" else 2].spec  # the run's window spec
+        for name in baselines:
             try:
-                pred = cls(spec).fit(train, val).predict_series(context, horizon)[-n_test:]
+                pred = registry.fit(name, side, train, val, spec).predict_series(context, horizon)[-n_test:]
             except (LefoError, ValueError) as exc:  # numpy's LinAlgError is a ValueError
                 # A baseline that cannot be fitted on this trace is reported as such, not dropped silently.
                 failed.setdefault(side, {})[name] = f"{type(exc).__name__}: {exc}"
                 log.warning("baseline %s (%s side) failed on %s: %s", name, side, trace.name, exc)
                 continue
             scores[side][name] = evaluate_predictions([pred], true)
+            specs[side][name] = _spec_json(registry.run_spec(side, spec))
         log.info("evaluated the %s side of %s on %d test samples", side, trace.name, n_test)
     sources = {s.method: {"folder": str(s.folder), "seeds": [r[0] for r in s.runs], "source": s.manifest["source"]}
-               for s in sets}
-    methods = tuple(m for m in methods if all(m in scores[side] for side in SIDES))
-    return EvaluationResult(trace.name, int(horizon), n_test, methods, scores, sources, failed)
+               for s in sets if s.method in trained}
+    order = tuple(m for m in order if all(m in scores[side] for side in SIDES))
+    return EvaluationResult(trace.name, int(horizon), n_test, order, scores, sources, failed, specs)
+
+
+def _spec_json(spec: Any) -> dict[str, Any]:
+    return {"window": int(spec.window), "leader_sees_next": bool(spec.leader_sees_next)}

@@ -8,6 +8,8 @@ import os
 import sys
 import time
 
+from .. import registry
+
 __all__ = ["register"]
 
 
@@ -34,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, metavar="ADDR",
                    help="Ray cluster address (default / 'local': start a local Ray; 'auto': the running cluster)")
     p.add_argument("--datasets", nargs="+", metavar="NAME", help="only these datasets (default: the paper's seven)")
+    p.add_argument("--methods", nargs="+", default=None, metavar="NAME", choices=registry.names(),
+                   help="methods to compare, from the registry: " + ", ".join(registry.names())
+                        + " (default: all; lefo is required)")
     p.add_argument("--seed", type=int, default=0, help="base seed of simulation and training (default 0)")
     p.add_argument("--dry-run", action="store_true", help="print the grid (cells cached / to compute) and stop")
     p.add_argument("--quiet", action="store_true", help="no progress bars (the log file is still written)")
@@ -50,6 +55,8 @@ def _command_line(args: argparse.Namespace) -> str:
         parts.append(f"--runs {args.runs}")
     if args.datasets:
         parts.append("--datasets " + " ".join(args.datasets))
+    if args.methods:
+        parts.append("--methods " + " ".join(args.methods))
     if args.seed:
         parts.append(f"--seed {args.seed}")
     parts.append(f"--out {args.out}")
@@ -73,6 +80,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1; got {args.jobs}")
     changes = {"seed": args.seed}
+    if args.methods:
+        changes["methods"] = tuple(args.methods)
     if args.runs is not None:
         changes["runs"] = args.runs
     notes: list[str] = []

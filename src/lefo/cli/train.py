@@ -7,6 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .. import registry
+
 __all__ = ["register"]
 
 
@@ -23,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, default=None, help="simulated duration in s (default: the dataset's)")
     p.add_argument("--runs", type=int, default=1, help="number of training runs (seeds) (default 1)")
     p.add_argument("--seed", type=int, default=0, help="first training seed (default 0)")
-    p.add_argument("--method", choices=("lefo", "mse"), default="lefo",
+    p.add_argument("--method", choices=registry.checkpoint_names(), default="lefo",
                    help="lefo: the game (KL follower, MI leader); mse: the ablation (default lefo)")
     p.add_argument("--epochs", type=int, default=None, help="epochs per player move and game iteration")
     p.add_argument("--iterations", type=int, default=None, help="max game iterations (Algorithm 1)")
@@ -42,11 +44,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "evaluate", help="score trained runs on the test part against every baseline",
         description="For every side, method and feature: mean ± std over the runs of LeFo accuracy, "
                     "range accuracy, NRMSE accuracy and RMSE (physical units) on the test part, with "
-                    "hold, extrapolation, Kalman, VAR (and the mse ablation from sibling folders).")
+                    "every baseline of the registry built with the runs' window (and the mse ablation "
+                    "from sibling folders).")
     e.add_argument("dirs", nargs="+", metavar="DIR", help="runs folder(s) made by `lefo train` on one trace")
     e.add_argument("--horizon", type=int, default=1, help="samples ahead, rolling on own outputs (default 1)")
     e.add_argument("--json", default=None, metavar="FILE", help="also write the numbers as JSON")
     e.add_argument("--no-siblings", action="store_true", help="do not add runs folders beside DIR on the same trace")
+    e.add_argument("--methods", nargs="+", default=None, metavar="NAME", choices=registry.names(),
+                   help="methods to score, from the registry: " + ", ".join(registry.names())
+                        + " (default: every trained method found and every baseline)")
     e.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     e.set_defaults(func=_evaluate)
 
@@ -109,7 +115,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from ..evaluate import evaluate_runs
 
     torch.set_num_threads(max(1, args.threads))
-    result = evaluate_runs(args.dirs, horizon=args.horizon, siblings=not args.no_siblings)
+    result = evaluate_runs(args.dirs, horizon=args.horizon, siblings=not args.no_siblings, methods=args.methods)
     print(result.to_markdown())
     if args.json:
         result.write_json(args.json)

@@ -14,6 +14,7 @@ next move when ``leader_sees_next``). H = 1 is the paper's one-step prediction.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
 from ..trace import Trace
 from ..windows import WindowSpec
+
+if TYPE_CHECKING:  # the kernel module compiles numba code; the base class only names its type
+    from ..conceal.kernel import ConcealKernel
 
 __all__ = ["Predictor"]
 
@@ -41,6 +45,17 @@ class Predictor(ABC):
     @abstractmethod
     def predict_batch(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
         """(m, 9) predictions of the target side's next sample from (m, rows, 9) windows."""
+
+    def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> "ConcealKernel":
+        """This predictor's streaming / closed-loop form (a :class:`~lefo.conceal.kernel.ConcealKernel`).
+
+        ``lo`` / ``hi`` (9,) are the envelope its concealment is clipped to (None: unguarded).
+        Each method that can conceal in a running system overrides this.
+        """
+        raise ConfigError(
+            f"method {self.name!r} ({type(self).__name__}) has no streaming form (kernel()) yet, so it "
+            "cannot conceal in the closed loop, the replay or a live session; choose another --methods entry"
+        )
 
     # --- provided -----------------------------------------------------------------------
     @property

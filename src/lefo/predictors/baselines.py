@@ -22,9 +22,8 @@ from ..features import FEATURES, N_FEATURES
 from ..trace import Trace
 from ..windows import WindowSpec
 from .base import Predictor
-from .var import VARPredictor
 
-__all__ = ["HoldLast", "LinearExtrapolation", "KalmanCV", "BASELINES", "target_window"]
+__all__ = ["HoldLast", "LinearExtrapolation", "KalmanCV", "target_window"]
 
 logger = logging.getLogger(__name__)
 
@@ -223,11 +222,3 @@ class KalmanCV(Predictor):
         pred, _ = self.filter_windows(target_window(self.spec, human_win, robot_win), self.ratio_)
         return pred
 
-
-#: Baselines by their table name.
-BASELINES: dict[str, type[Predictor]] = {
-    "hold": HoldLast,
-    "extrapolation": LinearExtrapolation,
-    "kalman": KalmanCV,
-    "var": VARPredictor,
-}

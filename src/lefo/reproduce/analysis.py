@@ -120,14 +120,14 @@ def conceal_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
     The baselines are fitted once on the training part; each setting runs on the test part
     with its own seeded channel (all methods see the same losses).
     """
-    from ..predictors.baselines import BASELINES
+    from .. import registry
     from ..realtime import StreamingPredictor
     from ..realtime.conceal import ConcealConfig, conceal_trace
     from ..windows import WindowSpec
 
     trace = load_trace(inputs)
     train, val, test = trace.split()
-    fitted = {(side, m): BASELINES[m](WindowSpec(side)).fit(train, val)
+    fitted = {(side, m): registry.fit(m, side, train, val, WindowSpec(side))
               for side in SIDES for m in params["methods"] if m != "lefo"}
     settings = [(float(lo), float(b)) for lo in params["losses"] for b in params["bursts"]]
     stretch_at = tuple(params["stretch"]) if params.get("stretch") else None

@@ -18,8 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from .. import registry
 from ..features import FEATURES, OTHER_SIDE, SIDES
 from ..trace import Trace
+from ..windows import WindowSpec
 
 __all__ = ["dataset_cell", "train_cell", "evaluate_cell", "baseline_cell", "inference_cell",
            "load_trace", "score_test_part", "constant_features", "REPORTED_METRICS"]
@@ -131,17 +133,14 @@ def evaluate_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[s
 
 
 def baseline_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
-    """A baseline fitted on the training part (validation part where it uses one), scored on the test part."""
-    from ..predictors.baselines import BASELINES
-    from ..windows import WindowSpec
-
+    """A registered method built with the run's window (``window``, ``leader_sees_next``), fitted
+    on the training part (validation part where it uses one), scored on the test part."""
     trace = load_trace(inputs)
     train, val, _ = trace.split()
-    predictors = {}
-    for side in SIDES:
-        predictors[side] = BASELINES[params["method"]](WindowSpec(side)).fit(train, val)
+    spec = WindowSpec("human", int(params.get("window", 10)), bool(params.get("leader_sees_next", True)))
+    predictors = {side: registry.fit(params["method"], side, train, val, spec) for side in SIDES}
     return {"method": params["method"], "metrics": score_test_part(predictors, trace, params.get("horizon", 1)),
-            "constant_features": constant_features(trace)}
+            "window": spec.window, "constant_features": constant_features(trace)}
 
 
 def inference_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:

@@ -3,9 +3,10 @@
 The grid, per dataset (simulated with fixed seeds, or read from ``--data``):
 
 - ``dataset``: the trace;
-- ``train`` × runs × {lefo, mse}: both players trained (run r uses seed ``seed + r``);
+- ``train`` × runs × the trained methods (lefo, mse): both players trained (run r uses seed ``seed + r``);
 - ``evaluate`` per trained pair: metrics on the chronological test part;
-- ``baseline`` × {hold, extrapolation, kalman, var}: fitted on the training part, same metrics;
+- ``baseline`` × the registry's other methods (hold, extrapolation, kalman, var): built with
+  the training config's window, fitted on the training part, same metrics;
 - ``inference``: per-prediction time of run 0's networks (lean path and PyTorch eager);
 - ``bound``: the Taylor bound checked along the trace (Fig. 3);
 - ``conceal``: concealment through a lossy channel at every loss rate × mean burst;
@@ -20,7 +21,9 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from .. import registry
 from ..errors import ConfigError
+from ..windows import WindowSpec
 from .grid import Cell, Kind
 from .published import DATASETS
 
@@ -43,7 +46,6 @@ KINDS = {
 
 FULL_TRAIN_COST_S = 30.0
 SWEEP_DATASET = "drag_max_stiffness_y"
-BASELINES = ("hold", "extrapolation", "kalman", "var")
 #: Fig. 4 points of --quick (each factor still varied: dropout, decay, learning rate, batch).
 QUICK_SWEEP = ("paper: dropout, lr 0.01, batch 32", "no dropout", "lr decay 0.7", "lr decay 0.5", "lr 0.003",
                "lr 0.03", "batch 16", "batch 64")
@@ -69,7 +71,8 @@ class Settings:
         seed: base seed: simulation seed, and run r trains with ``seed + r``.
         duration_s: simulated length (s), ``None`` for each scenario's default (8–12 s).
         train: :class:`~lefo.model.train.TrainConfig` overrides for every training.
-        baselines: baseline methods beside LeFo and the MSE ablation.
+        methods: the :mod:`lefo.registry` methods compared (``--methods``): the trained ones
+            (lefo, mse) get ``train`` cells, the others ``baseline`` cells.
         bound: options of the bound verification: ``segment`` (samples), ``updates`` (optimiser
             steps per segment), ``steps`` (checked update steps per dataset) and ``steps_fig3``
             (on the Fig. 3 dataset); ``None``: every segment of the untrained 30 %.
@@ -87,7 +90,7 @@ class Settings:
     seed: int = 0
     duration_s: float | None = None
     train: dict[str, Any] = field(default_factory=dict)
-    baselines: tuple[str, ...] = BASELINES
+    methods: tuple[str, ...] = field(default_factory=registry.names)
     bound: dict[str, Any] = field(default_factory=lambda: {"segment": 250, "steps": None, "steps_fig3": None,
                                                             "updates": 10})
     sweep: tuple[dict[str, Any], ...] = field(default_factory=_default_sweep)
@@ -102,6 +105,29 @@ class Settings:
             raise ConfigError(f"--runs must be an integer >= 1; got {self.runs!r}")
         if not self.datasets:
             raise ConfigError("no datasets to run (check --data or --datasets)")
+        object.__setattr__(self, "methods", registry.parse_methods(self.methods))
+        if "lefo" not in self.methods:
+            raise ConfigError("--methods must include lefo: the inference, bound and concealment cells use its "
+                              f"networks; got {' '.join(self.methods)}")
+
+    @property
+    def trained(self) -> tuple[str, ...]:
+        """The methods trained by ``train`` cells (they need a checkpoint)."""
+        return tuple(m for m in self.methods if registry.get(m).needs_checkpoint)
+
+    @property
+    def baselines(self) -> tuple[str, ...]:
+        """The methods fitted by ``baseline`` cells."""
+        return tuple(m for m in self.methods if not registry.get(m).needs_checkpoint)
+
+    @property
+    def window(self) -> int:
+        """The window of every method (the training config's, :class:`~lefo.model.config.TrainConfig`)."""
+        return int(self.train.get("window", WindowSpec("human").window))
+
+    @property
+    def leader_sees_next(self) -> bool:
+        return bool(self.train.get("leader_sees_next", True))
 
     def replace(self, **changes: Any) -> "Settings":
         return dataclasses.replace(self, **changes)
@@ -164,7 +190,7 @@ def build_plan(settings: Settings, sources: dict[str, dict[str, Any]]) -> Plan:
         data = Cell(k["dataset"], sources[name], label=f"{name}: data")
         plan.datasets[name] = data
         first: dict[str, Cell] = {}
-        for method in ("lefo", "mse"):
+        for method in s.trained:
             for run in range(s.runs):
                 meta = {"dataset": name, "method": method, "run": run}
                 train = Cell(k["train"], {"method": method, "seed": s.seed + run, "config": s.train},
@@ -177,7 +203,9 @@ def build_plan(settings: Settings, sources: dict[str, dict[str, Any]]) -> Plan:
                     first[method] = train
         for method in s.baselines:
             plan.baselines.append(({"dataset": name, "method": method},
-                                   Cell(k["baseline"], {"method": method, "horizon": 1}, deps={"data": data},
+                                   Cell(k["baseline"], {"method": method, "horizon": 1, "window": s.window,
+                                                        "leader_sees_next": s.leader_sees_next},
+                                        deps={"data": data},
                                         label=f"{name}: baseline {method}")))
         plan.inference.append(({"dataset": name}, Cell(k["inference"], {"repeats": s.inference_repeats},
                                                        deps={"data": data, "model": first["lefo"]},

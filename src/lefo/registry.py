@@ -1,0 +1,160 @@
+"""The method registry: every predictor lefo compares, registered once by name.
+
+A :class:`Method` says how a predictor is built (``build(spec, **params)`` → an unfitted
+:class:`~lefo.predictors.base.Predictor`), whether it is a trained network that comes from a
+checkpoint (``needs_checkpoint``), and what it is (``summary``). Its window is never its own:
+every method in a comparison is built with the run's :class:`~lefo.windows.WindowSpec`
+(``lefo train --window 20`` → every baseline scored beside it sees 20 samples).
+
+Every ``--methods`` option (evaluate, reproduce, conceal, conceal-sweep, teleop, bench) takes
+its names from :func:`names`; :func:`fit` is the one way a method is built and fitted::
+
+    from lefo import registry
+    pred = registry.fit("var", "human", train, val, WindowSpec("human", 20))
+    kernel = pred.kernel(lo, hi)  # its streaming / closed-loop form
+
+Methods added later register themselves with :func:`register` in the module that defines
+them (the module is imported below, so every name is known once ``lefo.registry`` is).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable
+
+from .errors import ConfigError
+from .features import SIDES
+from .predictors.base import Predictor
+from .predictors.baselines import HoldLast, KalmanCV, LinearExtrapolation
+from .predictors.var import VARPredictor
+from .trace import Trace
+from .windows import WindowSpec
+
+__all__ = ["Method", "register", "names", "get", "build", "fit", "run_spec", "parse_methods",
+           "baseline_names", "checkpoint_names"]
+
+
+@dataclass(frozen=True)
+class Method:
+    """One registered method.
+
+    Attributes:
+        name: the table / CLI name (``hold``, ``var``, ``lefo`` …).
+        summary: one line for ``--help`` and docs.
+        build: ``build(spec, **params) -> Predictor``, unfitted, with the run's window spec.
+        needs_checkpoint: a trained network: comparisons take it from a checkpoint / runs folder
+            (``lefo train``); :func:`fit` trains it from scratch (slow).
+        fitted_on: what ``fit`` learns from: ``"nothing"`` (a fixed rule), ``"train"`` (the
+            training part) or ``"train+val"`` (validation part picks the step).
+    """
+
+    name: str
+    summary: str
+    build: Callable[..., Predictor]
+    needs_checkpoint: bool = False
+    fitted_on: str = "train"
+
+    def __post_init__(self) -> None:
+        if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
+            raise ConfigError(f"a method name must be a non-empty word (letters, digits, _ or -); got {self.name!r}")
+        if self.fitted_on not in ("nothing", "train", "train+val"):
+            raise ConfigError(f"Method.fitted_on must be 'nothing', 'train' or 'train+val'; got {self.fitted_on!r}")
+
+
+_METHODS: dict[str, Method] = {}
+
+
+def register(method: Method) -> Method:
+    """Add ``method`` (once: a second method of the same name is an error); returns it."""
+    if method.name in _METHODS:
+        raise ConfigError(f"method {method.name!r} is registered twice; each method is registered once")
+    _METHODS[method.name] = method
+    return method
+
+
+def names() -> tuple[str, ...]:
+    """Every registered name, in table order (trained networks first, then the baselines)."""
+    return checkpoint_names() + baseline_names()
+
+
+def checkpoint_names() -> tuple[str, ...]:
+    """The trained networks (they come from a checkpoint), in registration order."""
+    return tuple(n for n, m in _METHODS.items() if m.needs_checkpoint)
+
+
+def baseline_names() -> tuple[str, ...]:
+    """The methods fitted on the spot (no checkpoint), in registration order."""
+    return tuple(n for n, m in _METHODS.items() if not m.needs_checkpoint)
+
+
+def get(name: str) -> Method:
+    """The method called ``name``; a :class:`ConfigError` listing the names otherwise."""
+    try:
+        return _METHODS[name]
+    except (KeyError, TypeError):
+        raise ConfigError(f"unknown method {name!r}; registered methods: {', '.join(names())}") from None
+
+
+def parse_methods(given: str | Iterable[str] | None, default: Iterable[str] | None = None) -> tuple[str, ...]:
+    """A ``--methods`` value (comma/space separated text or a list) → checked, de-duplicated names.
+
+    ``None`` gives ``default`` (every registered name when that is None too).
+    """
+    if given is None:
+        return tuple(default) if default is not None else names()
+    items = given.replace(",", " ").split() if isinstance(given, str) else list(given)
+    out: list[str] = []
+    for item in items:
+        get(item)
+        if item not in out:
+            out.append(item)
+    if not out:
+        raise ConfigError(f"--methods is empty; choose from {', '.join(names())}")
+    return tuple(out)
+
+
+def run_spec(side: str, spec: WindowSpec | None = None) -> WindowSpec:
+    """The run's window spec for ``side``: ``spec`` with its side set (the default spec if None)."""
+    if side not in SIDES:
+        raise ConfigError(f"side must be one of {SIDES}; got {side!r}")
+    if spec is None:
+        return WindowSpec(side)
+    if not isinstance(spec, WindowSpec):
+        raise ConfigError(f"spec must be a lefo.windows.WindowSpec; got {type(spec).__name__}")
+    return spec if spec.side == side else dataclasses.replace(spec, side=side)
+
+
+def build(name: str, side: str, spec: WindowSpec | None = None, **params: Any) -> Predictor:
+    """An unfitted predictor of ``name`` for ``side`` with the run's window spec."""
+    return get(name).build(run_spec(side, spec), **params)
+
+
+def fit(name: str, side: str, train: Trace, val: Trace | None = None, spec: WindowSpec | None = None,
+        **params: Any) -> Predictor:
+    """Build ``name`` for ``side`` with the run's window ``spec`` and fit it on ``train`` (``val``)."""
+    return build(name, side, spec, **params).fit(train, val)
+
+
+def _lefo_builder(method: str) -> Callable[..., Predictor]:
+    def build_network_predictor(spec: WindowSpec, **params: Any) -> Predictor:
+        # Deferred: PyTorch is heavy and only a network needs it; the baselines and the lean
+        # streaming path use the registry without loading it.
+        from .model.predictor import LefoPredictor
+
+        return LefoPredictor(spec, method=method, **params)
+
+    return build_network_predictor
+
+
+register(Method("lefo", "LeFo networks trained with the leader-follower game (KL follower, MI leader)",
+                _lefo_builder("lefo"), needs_checkpoint=True, fitted_on="train+val"))
+register(Method("mse", "the same networks trained with MSE (the ablation)", _lefo_builder("mse"),
+                needs_checkpoint=True, fitted_on="train+val"))
+register(Method("hold", "zero-order hold: the newest sample of the other side", HoldLast, fitted_on="nothing"))
+register(Method("extrapolation", "the least-squares line through the last samples, one step on",
+                LinearExtrapolation, fitted_on="nothing"))
+register(Method("kalman", "constant-velocity Kalman filter per feature, noise ratio fitted",
+                KalmanCV))
+register(Method("var", "vector autoregression of both sides' 18 signals (statsmodels), order by AIC",
+                VARPredictor))
