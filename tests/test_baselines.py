@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from lefo.errors import ConfigError, DataError
+from lefo.features import OTHER_SIDE
 from lefo import registry
 from lefo.predictors import HoldLast, KalmanCV, LinearExtrapolation, VARPredictor
 from lefo.predictors.baselines import extrapolation_weights
@@ -282,3 +283,40 @@ def test_var_order_selection_survives_columns_constant_only_on_the_recent_stretc
     p = VARPredictor(WindowSpec("human", 4), max_order=3).fit(train, val)
     assert 1 <= p.order_ <= 3
     assert np.isfinite(p.predict_series(test)[10:]).all()
+
+
+def test_var_order_selection_matches_statsmodels_where_statsmodels_works() -> None:
+    from statsmodels.tsa.api import VAR
+
+    from lefo.predictors.var import select_order_aic
+
+    y, *_ = var2_process(3000, 5)
+    z = (y - y.mean(axis=0)) / y.std(axis=0)
+    assert select_order_aic(z, 6) == VAR(z[-3000:]).select_order(maxlags=6, trend="c").aic == 2
+
+
+def test_var_fits_a_near_deterministic_integrator_at_window_20() -> None:
+    # Position integrates velocity exactly: at high orders the innovation covariance is
+    # numerically singular and statsmodels' own AIC fails (Cholesky); the VAR must still fit.
+    from statsmodels.tsa.api import VAR
+
+    rng = np.random.default_rng(3)
+    n = 3000
+    vel = np.cumsum(rng.normal(scale=1e-3, size=(n, 3)), axis=0)
+    pos = np.cumsum(vel, axis=0) * 1e-3
+    force = np.tanh(pos * 50) + rng.normal(scale=1e-9, size=(n, 3))
+    human = np.hstack([pos, vel, force])
+    robot = np.roll(human, 2, axis=0) * 0.8
+    robot[:2] = robot[2]
+    tr = make_trace(human, robot)
+    data = np.hstack([human, robot])
+    data = (data - data.mean(axis=0)) / data.std(axis=0)
+    with pytest.raises(np.linalg.LinAlgError):
+        VAR(data).select_order(maxlags=20, trend="c")
+    for side in ("human", "robot"):
+        var = VARPredictor(WindowSpec(side, 20)).fit(tr)
+        out = var.predict_series(tr)
+        assert 1 <= var.order_ <= 20 and np.isfinite(out[20:]).all()
+        target = tr.side(OTHER_SIDE[side])[20:]
+        hold = tr.side(OTHER_SIDE[side])[19:-1]
+        assert np.mean((out[20:] - target) ** 2) < np.mean((hold - target) ** 2)

@@ -56,6 +56,10 @@ def test_evaluate_cli_and_json(runs, capsys):
     data = json.loads(out.read_text())
     assert data["methods"][:2] == ["lefo", "mse"]  # the sibling ablation is found
     assert {"hold", "extrapolation", "kalman", "var"} <= set(data["methods"])
+    # every method of the comparison, baselines included, used the trained runs' window (3, not the default 10)
+    assert {side: set(v["window"] for v in data["specs"][side].values()) for side in data["specs"]} == \
+        {"human": {3}, "robot": {3}}
+    assert set(data["specs"]["human"]) == set(data["methods"])
     lefo = data["scores"]["human"]["lefo"]["accuracy"]
     assert lefo["runs"] == 2 and len(lefo["mean"]) == 9 and all(0 <= v <= 1 for v in lefo["mean"])
     assert data["scores"]["robot"]["hold"]["rmse"]["std"] == [0.0] * 9
@@ -106,3 +110,15 @@ def test_a_failing_baseline_is_reported_not_dropped(runs, monkeypatch):
     assert "broken" not in res.methods and "hold" in res.methods
     assert res.failed["human"]["broken"] == "ValueError: singular matrix"
     assert "broken could not be fitted for the human side" in res.to_markdown()
+
+
+def test_methods_come_from_the_registry(runs, capsys):
+    res = evaluate_runs(runs / "lefo", methods=["lefo", "var", "hold"])
+    assert res.methods == ("lefo", "var", "hold")
+    with pytest.raises(Exception, match="unknown method 'arima'"):
+        evaluate_runs(runs / "lefo", methods=["lefo", "arima"])
+    with pytest.raises(Exception, match="no runs folder of 'mse'"):
+        evaluate_runs(runs / "lefo", siblings=False, methods=["mse", "hold"])
+    with pytest.raises(SystemExit):
+        main(["evaluate", str(runs / "lefo"), "--methods", "lefo", "nope"])
+    assert "invalid choice: 'nope'" in capsys.readouterr().err

@@ -22,19 +22,49 @@ import logging
 import numpy as np
 import scipy.linalg
 
+from statsmodels.tsa.api import VAR
+
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES, side_columns
 from ..trace import Trace
 from ..windows import WindowSpec
 from .base import Predictor
 
-__all__ = ["VARPredictor"]
+__all__ = ["VARPredictor", "select_order_aic"]
 
 logger = logging.getLogger(__name__)
 
 _JOINT = 2 * N_FEATURES  # human 0 … 8, robot 9 … 17
 #: RMS residual (in standard deviations) below which a column counts as an affine function of earlier ones.
 _RANK_TOL = 1e-9
+#: Eigenvalues of the innovation covariance below this fraction of the largest count as this fraction
+#: in AIC's log-determinant (see :func:`select_order_aic`).
+_LOGDET_FLOOR = 1e-12
+
+
+def select_order_aic(data: np.ndarray, max_order: int, trend: str = "c") -> int:
+    """The lag order p in 0 … ``max_order`` of least AIC, as statsmodels' ``select_order`` computes it.
+
+    Every order is fitted by statsmodels on the same target rows (``data[max_order:]``), and
+    AIC(p) = ln det Σ̂_u(p) + 2 (p k² + k·k_trend) / T (statsmodels' ``info_criteria``). The one
+    difference: the log-determinant is taken from the eigenvalues of Σ̂_u with those below
+    ``_LOGDET_FLOOR`` × the largest raised to it. With a long window a simulated signal is an
+    almost exact linear function of its own lags (position integrates velocity), Σ̂_u turns
+    numerically singular at high orders and statsmodels' Cholesky fails ("k-th leading minor
+    … not positive definite"); there AIC would be −∞ and the floor keeps it finite. Where no
+    eigenvalue is below the floor the result equals statsmodels'.
+    """
+    k = data.shape[1]
+    k_trend = 1 if trend == "c" else 0
+    best_p, best_aic = 0, np.inf
+    for p in range(max_order + 1):
+        res = VAR(data[max_order - p:]).fit(p, trend=trend)
+        eig = np.linalg.eigvalsh(np.asarray(res.sigma_u_mle, dtype=np.float64))
+        eig = np.maximum(eig, _LOGDET_FLOOR * max(float(eig.max()), np.finfo(float).tiny))
+        aic = float(np.log(eig).sum()) + 2.0 * (p * k * k + k * k_trend) / res.nobs
+        if aic < best_aic:
+            best_p, best_aic = p, aic
+    return best_p
 
 
 class VARPredictor(Predictor):
@@ -84,8 +114,6 @@ class VARPredictor(Predictor):
 
     # --- fitting ------------------------------------------------------------------------
     def fit(self, train: Trace, val: Trace | None = None) -> "VARPredictor":
-        from statsmodels.tsa.api import VAR
-
         if not isinstance(train, Trace):
             raise DataError(f"var.fit needs a lefo.trace.Trace; got {type(train).__name__}")
         names = side_columns("human") + side_columns("robot")
@@ -126,10 +154,7 @@ class VARPredictor(Predictor):
             # A column can be constant on the recent stretch only (e.g. a contact axis held
             # still late in a drag): compare the orders on the columns that move there.
             moving = np.ptp(recent, axis=0) > 0
-            if moving.any():
-                order = int(VAR(recent[:, moving]).select_order(maxlags=p_max, trend=self.trend).aic)
-            else:
-                order = 1
+            order = select_order_aic(recent[:, moving], p_max, self.trend) if moving.any() else 1
         res = VAR(data).fit(order, trend=self.trend)
         p = int(res.k_ar)
         b = np.asarray(res.coefs, dtype=np.float64).reshape(p, indep.size, indep.size)  # (p, r, r)
