@@ -56,10 +56,12 @@ def _cold_start_s() -> float:
 
 
 def _fresh_outputs(args: tuple) -> tuple:
-    """The same loop arguments with zeroed output arrays (the last eight)."""
+    """The same loop arguments with zeroed output arrays (the last N_OUTPUTS)."""
     import numpy as np
 
-    return (*args[:-8], *(np.zeros_like(a) for a in args[-8:]))
+    from lefo.sim.loop import N_OUTPUTS
+
+    return (*args[:-N_OUTPUTS], *(np.zeros_like(a) for a in args[-N_OUTPUTS:]))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,8 +2,10 @@
 
 :func:`run` returns a :class:`SimResult`: the trace plus what the loop knows and a trace
 does not carry (the robot's received goal, the proxy's constraint count and stick/slip
-state, both deadbands' send masks, the arrival schedules), which tests and studies use.
-:func:`lefo.sim.simulate` is ``run(...).trace``.
+state, both directions' packet kinds and the receivers' states, the remote rows each receiver
+used, the arrival schedules), which tests and studies use. :func:`lefo.sim.simulate` is
+``run(...).trace``. ``transport`` (default: the plain deadband) and ``kernels`` (the receivers'
+concealers, default: hold) are what :mod:`lefo.conceal.loop` varies.
 
 The random draws happen in a fixed order from one ``numpy.random.default_rng(seed)``:
 the scenario's plan, the tremor, then the two channel seeds. Same seed, same trace, bit for bit.
@@ -20,12 +22,14 @@ from typing import Any
 
 import numpy as np
 
+from ..conceal.kernel import ConcealKernel, hold_kernel
 from ..errors import ConfigError
 from ..network.deadband import packet_rate_reduction
+from ..network.transport import DATA, RESEND, TransportConfig, slack_ticks
 from ..trace import Trace
 from .device import FalconParams, velocity_window_samples
 from .link import LinkParams, Schedules, draw_schedules
-from .loop import closed_loop
+from .loop import N_OUTPUTS, closed_loop
 from .operator import OperatorParams, tremor
 from .proxy import ContactParams
 from .scenarios import Scenario
@@ -49,9 +53,20 @@ class SimResult:
     intent_m: np.ndarray  # the operator's intended position (plan + tremor)
     constraints: np.ndarray  # int8: proxy constraint planes this tick (0 = free air)
     slipping: np.ndarray  # bool: friction state (meaningful where constraints == 1)
-    sent_forward: np.ndarray  # bool: forward deadband sent position+velocity at t
-    sent_backward: np.ndarray  # bool: backward deadband sent the force at t
+    sent_forward: np.ndarray  # bool: a forward data packet (position+velocity) left at t
+    sent_backward: np.ndarray  # bool: a backward data packet (force) left at t
     schedules: Schedules
+    transport: TransportConfig
+    kind_forward: np.ndarray  # int8: packet kind of each forward slot (lefo.network.transport)
+    kind_backward: np.ndarray
+    held_forward: np.ndarray  # int64: the forward update index the robot holds at t (-1: none yet)
+    held_backward: np.ndarray  # int64: the backward update index the human holds at t
+    state_forward: np.ndarray  # int8: the robot receiver's state (current / stale / superseded)
+    state_backward: np.ndarray  # int8: the human receiver's state
+    heard_forward: np.ndarray  # bool: a forward packet arrived at t
+    heard_backward: np.ndarray
+    used_human: np.ndarray  # (n, 9): the robot row the human receiver used at t (held or concealed)
+    used_robot: np.ndarray  # (n, 9): the human row the robot receiver used at t
 
     @property
     def in_contact(self) -> np.ndarray:
@@ -80,14 +95,21 @@ def _check_duration(duration: object, default: float) -> float:
 
 def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
         operator: OperatorParams | None = None, device: FalconParams | None = None,
-        contact: ContactParams | None = None, link: LinkParams | None = None) -> SimResult:
-    """Simulate ``scenario`` for ``duration`` seconds (default: its own) at 1 kHz."""
+        contact: ContactParams | None = None, link: LinkParams | None = None,
+        transport: TransportConfig | None = None,
+        kernels: dict[str, ConcealKernel] | None = None) -> SimResult:
+    """Simulate ``scenario`` for ``duration`` seconds (default: its own) at 1 kHz.
+
+    ``kernels`` maps a receiving side ("human" conceals robot rows, "robot" human rows) to its
+    concealer; a side left out holds."""
     seed = _check_seed(seed)
     duration_s = _check_duration(duration, scenario.default_duration_s)
     operator = operator or OperatorParams()
     device = device or FalconParams()
     contact = contact or ContactParams()
     link = link or LinkParams()
+    transport = transport or TransportConfig()
+    kernels = _check_kernels(kernels)
     n = int(round(duration_s / DT_S))
     rng = np.random.default_rng(seed)
 
@@ -103,14 +125,7 @@ def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
     planes, boxes = scenario.scene.arrays()
     window = velocity_window_samples(device, DT_S)
 
-    human = np.zeros((n, 9))
-    robot = np.zeros((n, 9))
-    goal = np.zeros((n, 3))
-    hand = np.zeros((n, 3))
-    constraints = np.zeros(n, dtype=np.int8)
-    slipping = np.zeros(n, dtype=np.bool_)
-    sent_f = np.zeros(n, dtype=np.bool_)
-    sent_b = np.zeros(n, dtype=np.bool_)
+    out = _outputs(n)
     closed_loop(
         intent, intent_v, np.ascontiguousarray(grip),
         np.array([operator.mass_kg, operator.damping_ns_per_m, operator.stiffness_n_per_m,
@@ -121,8 +136,12 @@ def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
         *schedules.forward_table,
         np.array([link.force_deadband.k, link.force_deadband.floor]),
         *schedules.backward_table,
-        DT_S, human, robot, goal, hand, constraints, slipping, sent_f, sent_b,
+        DT_S, transport.vector(), *_slacks(link), *_kernel_args(kernels["human"]),
+        *_kernel_args(kernels["robot"]), *out,
     )
+    human, robot, goal, hand, constraints, slipping = out[:6]
+    sent_f = np.isin(out[6], (DATA, RESEND))
+    sent_b = np.isin(out[7], (DATA, RESEND))
     contact_mask = constraints > 0
     on_plane = constraints == 1
     stats = {
@@ -146,6 +165,8 @@ def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
         "contact": contact.to_dict(),
         "scene": scenario.scene.to_dict(),
         "link": link_info,
+        "transport": transport.to_dict(),
+        "concealers": {side: k.name for side, k in kernels.items()},
         "plan": plan_info,
         "tremor": tremor_info,
         "stats": stats,
@@ -156,4 +177,50 @@ def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
               scenario.name, seed, n, stats["contact_fraction"],
               stats["packet_rate_reduction"]["forward"], stats["packet_rate_reduction"]["backward"])
     return SimResult(trace=trace, goal_m=goal, hand_m=hand, intent_m=intent, constraints=constraints,
-                     slipping=slipping, sent_forward=sent_f, sent_backward=sent_b, schedules=schedules)
+                     slipping=slipping, sent_forward=sent_f, sent_backward=sent_b, schedules=schedules,
+                     transport=transport, kind_forward=out[6], kind_backward=out[7], held_forward=out[8],
+                     held_backward=out[9], state_forward=out[10], state_backward=out[11],
+                     heard_forward=out[12], heard_backward=out[13], used_human=out[14], used_robot=out[15])
+
+
+def _outputs(n: int) -> tuple[np.ndarray, ...]:
+    """Zeroed output arrays of :func:`closed_loop`, in its order (N_OUTPUTS of them)."""
+    outs = (np.zeros((n, 9)), np.zeros((n, 9)), np.zeros((n, 3)), np.zeros((n, 3)),
+            np.zeros(n, dtype=np.int8), np.zeros(n, dtype=np.bool_),
+            np.zeros(n, dtype=np.int8), np.zeros(n, dtype=np.int8),
+            np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=np.int8), np.zeros(n, dtype=np.int8),
+            np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_),
+            np.zeros((n, 9)), np.zeros((n, 9)))
+    assert len(outs) == N_OUTPUTS
+    return outs
+
+
+def _slacks(link: LinkParams) -> tuple[int, int]:
+    return (slack_ticks(link.forward.delay_ms, link.forward.jitter_ms, link.forward.jitter),
+            slack_ticks(link.backward.delay_ms, link.backward.jitter_ms, link.backward.jitter))
+
+
+def _check_kernels(kernels: dict[str, ConcealKernel] | None) -> dict[str, ConcealKernel]:
+    given = dict(kernels or {})
+    unknown = set(given) - {"human", "robot"}
+    if unknown:
+        raise ConfigError(f"kernels: unknown receiving side(s) {sorted(unknown)}; expected 'human' "
+                          "(conceals robot rows) and/or 'robot' (conceals human rows)")
+    out = {}
+    for side in ("human", "robot"):
+        k = given.get(side) or hold_kernel(side)
+        if not isinstance(k, ConcealKernel):
+            raise ConfigError(f"kernels[{side!r}] must be a ConcealKernel (a predictor's .kernel()); "
+                              f"got {type(k).__name__}")
+        if k.side != side:
+            raise ConfigError(f"kernels[{side!r}] is a {k.side}-side concealer ({k.name}); it must "
+                              f"be fitted for the {side} side")
+        out[side] = k
+    return out
+
+
+def _kernel_args(k: ConcealKernel) -> tuple:
+    """(kind, ip, fp, wp, st, sw, si) with fresh mutable buffers for one run."""
+    st, sw, si = k.buffers()
+    return (k.kind, k.ip, k.fp, k.wp, st, sw, si)
