@@ -73,10 +73,11 @@ def test_refresh_bounds_the_silence():
     assert np.diff(slots).max() <= 7
 
 
-def test_phantom_counts_from_the_first_packet_heard():
-    wrong = np.array([0, 1, 1, 1, 1, 0, 1, 1, 0], bool)
-    heard = np.array([1, 0, 0, 1, 0, 0, 0, 0, 1], bool)
-    assert phantom_ticks(wrong, heard).tolist() == [2]  # second run: nothing heard in it
+def test_phantom_counts_the_ticks_the_channel_was_up():
+    wrong = np.array([0, 1, 1, 1, 1, 0, 1, 1, 0, 1], bool)
+    up = np.array([1, 0, 0, 1, 1, 0, 0, 0, 1, 1], bool)
+    assert phantom_ticks(wrong, up).tolist() == [2, 0, 1]
+    assert phantom_ticks(np.zeros(3, bool), up[:3]).size == 0
 
 
 def test_transport_config_is_checked_and_parsed():

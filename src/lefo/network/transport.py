@@ -58,11 +58,12 @@ NONE, DATA, RESEND, KEEPALIVE, ACK = 0, 1, 2, 3, 4
 # receiver states of a tick
 CURRENT, STALE, SUPERSEDED = 0, 1, 2
 # layout of the int64 parameter vector the loop reads (all in ticks)
-_SCHEME, _KEEPALIVE, _REFRESH, _GAP, _COPIES, _TIMEOUT = 0, 1, 2, 3, 4, 5
-TP_SIZE = 6
+_SCHEME, _KEEPALIVE, _REFRESH, _GAP, _COPIES, _TIMEOUT, _ACKDELAY = 0, 1, 2, 3, 4, 5, 6
+TP_SIZE = 7
 # sender state (int64): newest update u, last packet slot, newest ack received, re-sends in a row
 S_U, S_LAST, S_ACKED, S_RUN = 0, 1, 2, 3
-# receiver state (int64): held update h, newest update announced, newest slot heard, ack due
+# receiver state (int64): held update h, newest update announced, newest slot heard, the tick
+# + 1 since which an acknowledgement is due (0: none)
 R_HELD, R_NEWEST, R_HEARD, R_ACKDUE = 0, 1, 2, 3
 
 
@@ -77,6 +78,8 @@ class TransportConfig:
     gap_ms, copies: ``model``: the first re-send after ``gap_ms`` of silence, each next one after
         twice the previous gap, ``copies`` of them.
     ack_timeout_ms: ``ack``: re-send when the newest update is unacknowledged this long.
+    ack_delay_ms: ``ack``: a receiver with an acknowledgement due sends it in its side's next
+        packet, or in an ``ACK`` header once this long passed without one (0: at once).
     """
 
     scheme: str = "plain"
@@ -84,14 +87,15 @@ class TransportConfig:
     refresh_ms: int = 20
     gap_ms: int = 4
     copies: int = 3
-    ack_timeout_ms: int = 5
+    ack_timeout_ms: int = 7
+    ack_delay_ms: int = 2
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
             raise ConfigError(f"TransportConfig.scheme must be one of {', '.join(SCHEMES)}; got {self.scheme!r}")
-        for name in ("keepalive_ms", "refresh_ms", "gap_ms", "copies", "ack_timeout_ms"):
+        for name in ("keepalive_ms", "refresh_ms", "gap_ms", "copies", "ack_timeout_ms", "ack_delay_ms"):
             v = getattr(self, name)
-            low = 0 if name == "keepalive_ms" else 1
+            low = 0 if name in ("keepalive_ms", "ack_delay_ms") else 1
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise ConfigError(f"TransportConfig.{name} must be an integer >= {low} (ms); got {v!r}")
             object.__setattr__(self, name, int(v))
@@ -118,7 +122,7 @@ class TransportConfig:
         tp = np.zeros(TP_SIZE, dtype=np.int64)
         tp[_SCHEME] = SCHEMES.index(self.scheme)
         tp[_KEEPALIVE], tp[_REFRESH], tp[_GAP] = self.keepalive_ms, self.refresh_ms, self.gap_ms
-        tp[_COPIES], tp[_TIMEOUT] = self.copies, self.ack_timeout_ms
+        tp[_COPIES], tp[_TIMEOUT], tp[_ACKDELAY] = self.copies, self.ack_timeout_ms, self.ack_delay_ms
         return tp
 
     def to_dict(self) -> dict[str, Any]:
@@ -160,7 +164,7 @@ def tx_decide(t, trigger, tp, ss):  # pragma: no cover - compiled
 def tx_header(t, kind, tp, ss, rs):  # pragma: no cover - compiled
     """With no data at slot t: a header-only packet (ACK, KEEPALIVE) or NONE; records the slot."""
     if kind == NONE:
-        if tp[_SCHEME] == 3 and rs[R_ACKDUE] != 0:
+        if tp[_SCHEME] == 3 and rs[R_ACKDUE] != 0 and t + 1 - rs[R_ACKDUE] >= tp[_ACKDELAY]:
             kind = ACK
         elif tp[_KEEPALIVE] > 0 and t - ss[S_LAST] >= tp[_KEEPALIVE]:
             kind = KEEPALIVE
@@ -171,8 +175,8 @@ def tx_header(t, kind, tp, ss, rs):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def rx_packet(j, kinds, upd, acks, rs, ss_back):  # pragma: no cover - compiled
-    """Slot j arrived; return True when it is a newer update to hold (the caller copies row j).
+def rx_packet(t, j, kinds, upd, acks, rs, ss_back):  # pragma: no cover - compiled
+    """Slot j arrived at tick t; return True when it is a newer update to hold (the caller copies row j).
 
     ``rs`` is this direction's receiver, ``ss_back`` the co-located sender of the other direction
     (it learns the acknowledgement ``acks[j]``)."""
@@ -187,7 +191,8 @@ def rx_packet(j, kinds, upd, acks, rs, ss_back):  # pragma: no cover - compiled
         ss_back[S_ACKED] = acks[j]
     if (kind == DATA or kind == RESEND) and j > rs[R_HELD]:
         rs[R_HELD] = j
-        rs[R_ACKDUE] = 1
+        if rs[R_ACKDUE] == 0:
+            rs[R_ACKDUE] = t + 1
         return True
     return False
 
@@ -203,33 +208,27 @@ def rx_state(t, tp, slack, rs):  # pragma: no cover - compiled
 
 
 # ---- after the run ------------------------------------------------------------------------------
-def phantom_ticks(wrong: np.ndarray, heard: np.ndarray) -> np.ndarray:
+def phantom_ticks(wrong: np.ndarray, up: np.ndarray) -> np.ndarray:
     """Lengths (ticks) of the phantoms: in each run of ``wrong`` ticks (the receiver shows a value
-    the sender's deadband would correct), the ticks from the first packet heard in the run on
-    (while nothing arrives, no sender could correct anything)."""
-    out = []
-    n = wrong.size
-    t = 0
-    while t < n:
-        if not wrong[t]:
-            t += 1
-            continue
-        end = t
-        while end < n and wrong[end]:
-            end += 1
-        hits = np.flatnonzero(heard[t:end])
-        if hits.size:
-            out.append(end - t - int(hits[0]))
-        t = end
-    return np.asarray(out, dtype=np.int64)
+    the sender's deadband would correct), the ticks at which the channel was up (a packet sent in
+    that slot would have arrived). While the channel is down no sender can correct anything, so a
+    loss burst itself does not count; a sender that never re-sends lets the phantom run on."""
+    w = np.asarray(wrong, dtype=np.bool_)
+    if not w.any():
+        return np.zeros(0, dtype=np.int64)
+    idx = np.arange(w.size)
+    starts = np.flatnonzero(w & ~np.r_[False, w[:-1]])
+    run_id = np.searchsorted(starts, idx, side="right") - 1
+    counts = np.bincount(run_id[w & np.asarray(up, dtype=np.bool_)], minlength=starts.size)
+    return counts.astype(np.int64)
 
 
 def direction_stats(kinds: np.ndarray, arrival: np.ndarray, wrong: np.ndarray,
-                    heard: np.ndarray, config: TransportConfig) -> dict[str, Any]:
-    """Packet counts and phantom lengths of one direction (JSON-able)."""
+                    config: TransportConfig) -> dict[str, Any]:
+    """Packet counts and phantom lengths (ms at the 1 ms tick) of one direction (JSON-able)."""
     sent = kinds != NONE
     lost = sent & (arrival < 0)
-    phantoms = phantom_ticks(wrong, heard)
+    phantoms = phantom_ticks(wrong, arrival >= 0)
     n = kinds.size
     data = int(np.count_nonzero((kinds == DATA) | (kinds == RESEND)))
     return {

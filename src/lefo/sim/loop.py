@@ -135,10 +135,10 @@ def closed_loop(x_int, v_int, grip, operator, device, window, planes, boxes, con
     slipping = True
     for t in range(n):
         # ---- 1. human side: backward packets arrived by t
-        heard_b[t] = b_starts[t + 1] > b_starts[t]
         for m in range(b_starts[t], b_starts[t + 1]):
             j = b_packets[m]
-            if rx_packet(j, kind_b, upd_b, ack_b, rb, sf):
+            heard_b[t] |= kind_b[j] != 0
+            if rx_packet(t, j, kind_b, upd_b, ack_b, rb, sf):
                 for f in range(9):
                     hold_h[f] = robot[j, f]
         back = t - window if t >= window else 0
@@ -194,7 +194,6 @@ def closed_loop(x_int, v_int, grip, operator, device, window, planes, boxes, con
         upd_f[t] = sf[0]
         ack_f[t] = rb[0]
         # ---- 3. robot side: forward packets arrived by t; the goal is the received position
-        heard_f[t] = f_starts[t + 1] > f_starts[t]
         if t == 0:
             for f in range(9):
                 hold_r[f] = human[0, f]
@@ -202,7 +201,8 @@ def closed_loop(x_int, v_int, grip, operator, device, window, planes, boxes, con
                 proxy[i] = human[0, i]
         for m in range(f_starts[t], f_starts[t + 1]):
             j = f_packets[m]
-            if rx_packet(j, kind_f, upd_f, ack_f, rf, sb):
+            heard_f[t] |= kind_f[j] != 0
+            if rx_packet(t, j, kind_f, upd_f, ack_f, rf, sb):
                 for f in range(9):
                     hold_r[f] = human[j, f]
         state_f[t] = rx_state(t, tp, slack_f, rf)
