@@ -25,6 +25,7 @@ from lefo.cli import main
 from lefo.errors import CheckpointError, ConfigError
 from lefo.evaluate import evaluate_runs
 from lefo.io import write_trace
+from lefo.predictors.var import VARPredictor
 from lefo.trace import Trace
 
 from _traces import smooth_trace
@@ -59,7 +60,7 @@ def test_make_predictor_validates_and_round_trips_params():
     assert est.get_params() == {"name": "var", "side": "robot", "window": 5, "leader_sees_next": True, "order": 2}
     assert lefo.make_predictor(**est.get_params()).get_params() == est.get_params()
     assert not est.fitted and "Estimator('var', side='robot', window=5, order=2)" == repr(est)
-    with pytest.raises(ConfigError, match="unknown method 'nope'; choose from hold, extrapolation"):
+    with pytest.raises(ConfigError, match="unknown method 'nope'; registered methods: lefo, mse, hold"):
         lefo.make_predictor("nope")
     with pytest.raises(ConfigError, match="kalman takes no parameter bogus; its parameters: window"):
         lefo.make_predictor("kalman", bogus=1)
@@ -115,7 +116,7 @@ def test_evaluate_puts_hold_beside_every_method_and_reports_failures(trace, monk
     def broken(self, train, val=None):
         raise ValueError("singular matrix")
 
-    monkeypatch.setattr(api.VARPredictor, "fit", broken)
+    monkeypatch.setattr(VARPredictor, "fit", broken)
     ev = lefo.evaluate(["extrapolation", "var"], trace, horizon=3)
     assert ev.methods == ("hold", "extrapolation")
     assert ev.failed["human"]["var"] == "ValueError: singular matrix"

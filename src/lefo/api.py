@@ -34,7 +34,9 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from . import registry
 from . import runs as runs_mod
+from .conceal.kernel import ConcealKernel
 from .errors import CheckpointError, ConfigError, LefoError
 from .evaluate import EvaluationResult, evaluate_predictions
 from .features import OTHER_SIDE, SIDES
@@ -42,7 +44,7 @@ from .model.checkpoint import META as CHECKPOINT_META
 from .model.checkpoint import load_checkpoint
 from .model.predictor import LefoPredictor
 from .model.train import TrainConfig
-from .predictors import HoldLast, KalmanCV, LinearExtrapolation, Predictor, VARPredictor
+from .predictors import Predictor
 from .realtime.conceal import ConcealConfig, conceal_trace
 from .realtime.lean import LeanModel
 from .realtime.methods import envelope, side_folders
@@ -59,30 +61,26 @@ log = logging.getLogger(__name__)
 #: seeded channels (the receivers conceal; the trace itself does not react to the losses).
 MODES: tuple[str, ...] = ("replay",)
 
-_NETWORKS = ("lefo", "mse")
-_CLASSES: dict[str, type[Predictor]] = {"hold": HoldLast, "extrapolation": LinearExtrapolation, "kalman": KalmanCV,
-                                         "var": VARPredictor}
-
-
 def methods() -> tuple[str, ...]:
-    """The names :func:`make_predictor`, :func:`evaluate` and :func:`conceal` accept."""
-    return (*_CLASSES, *_NETWORKS)
+    """The names :func:`make_predictor`, :func:`evaluate` and :func:`conceal` accept (the registry's)."""
+    return registry.names()
 
 
 def _method_params(name: str) -> tuple[str, ...]:
-    if name in _NETWORKS:
+    """The keyword arguments method ``name`` takes besides the window (for the error message)."""
+    if registry.get(name).needs_checkpoint:  # a network: its training configuration and seed
         return ("seed", *(f.name for f in dataclasses.fields(TrainConfig) if f.name not in ("window", "leader_sees_next")))
-    sig = inspect.signature(_CLASSES[name].__init__)
+    sig = inspect.signature(registry.get(name).build)
     return tuple(p for p in sig.parameters if p not in ("self", "spec"))
 
 
 def _build(name: str, spec: WindowSpec, params: Mapping[str, Any]) -> Predictor:
-    """An unfitted predictor of method ``name`` (the one place a name becomes a class)."""
-    if name in _NETWORKS:
+    """An unfitted predictor of method ``name``, through the registry."""
+    if registry.get(name).needs_checkpoint:
         cfg = {k: v for k, v in params.items() if k != "seed"}
         config = TrainConfig(window=spec.window, leader_sees_next=spec.leader_sees_next, **cfg)
-        return LefoPredictor(spec, method=name, config=config.to_json(), seed=int(params.get("seed", 0)))
-    return _CLASSES[name](spec, **params)
+        return registry.build(name, spec.side, spec, config=config.to_json(), seed=int(params.get("seed", 0)))
+    return registry.build(name, spec.side, spec, **params)
 
 
 class Estimator:
@@ -178,6 +176,11 @@ class Estimator:
             return StreamingPredictor.from_lean(LeanModel.from_predictor(predictor), **kw)
         return StreamingPredictor.from_predictor(predictor, **kw)
 
+    def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
+        """The compiled concealer (:class:`~lefo.conceal.kernel.ConcealKernel`) the closed loop and
+        the replay run; ``lo`` / ``hi`` (9,) the envelope it clips to (None: unguarded)."""
+        return self._require_fitted().kernel(lo, hi)
+
     def __repr__(self) -> str:
         extra = "".join(f", {k}={v!r}" for k, v in self.params.items())
         state = " (fitted)" if self.fitted else ""
@@ -191,8 +194,7 @@ def make_predictor(name: str, side: str = "human", **params: Any) -> Estimator:
     window (``window=10``, ``leader_sees_next=True``) and the method's own arguments (e.g.
     ``order`` for ``var``, ``max_iterations`` or ``seed`` for ``lefo``); checked here.
     """
-    if name not in methods():
-        raise ConfigError(f"unknown method {name!r}; choose from {', '.join(methods())}")
+    registry.get(name)  # an unknown name: a ConfigError listing the registered ones
     window = params.pop("window", 10)
     leader = params.pop("leader_sees_next", True)
     WindowSpec(side, window, leader)  # validates side and window now
@@ -285,7 +287,7 @@ def _collect(spec_methods: Any, trace: Trace, window: int | None, allow_fitted: 
         for name, ests in out[OTHER_SIDE[side]].items():
             if name in out[side] or not ests:
                 continue
-            if name in _NETWORKS:
+            if registry.get(name).needs_checkpoint:
                 raise ConfigError(f"{name} is given for the {OTHER_SIDE[side]} side only; give both sides "
                                   "(lefo.load(folder) returns both) or its name to train both here")
             out[side][name] = [Estimator(**{**ests[0].get_params(), "side": side}).fit(trace)]
