@@ -40,10 +40,6 @@ from .conceal.kernel import ConcealKernel
 from .errors import CheckpointError, ConfigError, LefoError
 from .evaluate import EvaluationResult, evaluate_predictions
 from .features import OTHER_SIDE, SIDES
-from .model.checkpoint import META as CHECKPOINT_META
-from .model.checkpoint import load_checkpoint
-from .model.predictor import LefoPredictor
-from .model.train import TrainConfig
 from .predictors import Predictor
 from .realtime.conceal import ConcealConfig, conceal_trace
 from .realtime.lean import LeanModel
@@ -66,10 +62,19 @@ def methods() -> tuple[str, ...]:
     return registry.names()
 
 
+def _train_config() -> type:
+    # PyTorch (imported by lefo.model) takes seconds to load; only the networks need it, so the
+    # baselines, the lean streaming path and `import lefo.api` do not pay for it
+    from .model.train import TrainConfig
+
+    return TrainConfig
+
+
 def _method_params(name: str) -> tuple[str, ...]:
     """The keyword arguments method ``name`` takes besides the window (for the error message)."""
     if registry.get(name).needs_checkpoint:  # a network: its training configuration and seed
-        return ("seed", *(f.name for f in dataclasses.fields(TrainConfig) if f.name not in ("window", "leader_sees_next")))
+        fields = dataclasses.fields(_train_config())
+        return ("seed", *(f.name for f in fields if f.name not in ("window", "leader_sees_next")))
     sig = inspect.signature(registry.get(name).build)
     return tuple(p for p in sig.parameters if p not in ("self", "spec"))
 
@@ -78,7 +83,7 @@ def _build(name: str, spec: WindowSpec, params: Mapping[str, Any]) -> Predictor:
     """An unfitted predictor of method ``name``, through the registry."""
     if registry.get(name).needs_checkpoint:
         cfg = {k: v for k, v in params.items() if k != "seed"}
-        config = TrainConfig(window=spec.window, leader_sees_next=spec.leader_sees_next, **cfg)
+        config = _train_config()(window=spec.window, leader_sees_next=spec.leader_sees_next, **cfg)
         return registry.build(name, spec.side, spec, config=config.to_json(), seed=int(params.get("seed", 0)))
     return registry.build(name, spec.side, spec, **params)
 
@@ -172,7 +177,7 @@ class Estimator:
         """
         predictor = self._require_fitted()
         kw: dict[str, Any] = {"name": self.name, "max_lag": max_lag, "max_early": max_early, "bounds": bounds}
-        if isinstance(predictor, LefoPredictor):
+        if registry.get(self.name).needs_checkpoint:  # a network: its lean kernel
             return StreamingPredictor.from_lean(LeanModel.from_predictor(predictor), **kw)
         return StreamingPredictor.from_predictor(predictor, **kw)
 
@@ -360,6 +365,10 @@ def load(folder: str | os.PathLike, run: int = 0) -> dict[str, Estimator]:
     ``folder``: a runs folder (``manifest.json``; ``run`` picks run-XX), a run's folder with
     ``human/`` and ``robot/``, or one side's checkpoint folder (then one side is returned).
     """
+    # PyTorch loads with the checkpoints (see _train_config)
+    from .model.checkpoint import META, load_checkpoint
+    from .model.predictor import LefoPredictor
+
     root = Path(folder)
     split_of = None
     if (root / runs_mod.MANIFEST).is_file():
@@ -368,7 +377,7 @@ def load(folder: str | os.PathLike, run: int = 0) -> dict[str, Estimator]:
             raise ConfigError(f"run must be 0 … {len(runset.runs) - 1} for {root}; got {run}")
         split_of = runset.manifest["trace"]["sha256"]
         predictors = dict(zip(SIDES, runset.runs[run][1:]))
-    elif (root / CHECKPOINT_META).is_file():
+    elif (root / META).is_file():
         p = load_checkpoint(root)
         predictors = {p.side: p}
     else:
