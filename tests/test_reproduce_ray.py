@@ -11,7 +11,7 @@ from lefo.reproduce import run_grid
 
 from test_reproduce_grid import _grid
 
-ray = pytest.importorskip("ray")
+ray = pytest.importorskip("ray", reason="needs the extra lefo[ray] (pip install 'lefo[ray]')")
 
 
 @pytest.fixture(scope="module")
