@@ -220,12 +220,16 @@ def _items(spec_methods: Any) -> list[Any]:
     return list(spec_methods)
 
 
-def _window_of(items: list[Any], window: int | None) -> int:
-    if window is not None:
-        return window
-    given = [e.window for it in items for e in (it.values() if isinstance(it, Mapping) else [it])
-             if isinstance(e, Estimator)]
-    return max(given) if given else 10
+def _spec_of(items: list[Any], window: int | None) -> tuple[int, bool]:
+    """(window, leader_sees_next) of the methods given by name: the run's, as ``lefo evaluate`` does.
+
+    ``window`` if given, else the widest estimator's (default 10); leader_sees_next from that
+    estimator (default True).
+    """
+    given = [e for it in items for e in (it.values() if isinstance(it, Mapping) else [it]) if isinstance(e, Estimator)]
+    widest = max(given, key=lambda e: e.window) if given else None
+    leader = widest.leader_sees_next if widest else True
+    return (window if window is not None else widest.window if widest else 10), leader
 
 
 def _check_fitted(est: Estimator, trace: Trace, allow_fitted: bool) -> Estimator:
@@ -244,10 +248,10 @@ def _differing(a: Estimator, b: Estimator) -> list[str]:
     return sorted(k for k in set(pa) | set(pb) if pa.get(k) != pb.get(k))
 
 
-def _fit_by_name(name: str, side: str, window: int, trace: Trace, failed: dict[str, dict[str, str]]
+def _fit_by_name(name: str, side: str, spec: tuple[int, bool], trace: Trace, failed: dict[str, dict[str, str]]
                  ) -> list[Estimator]:
     try:
-        return [make_predictor(name, side, window=window).fit(trace)]
+        return [make_predictor(name, side, window=spec[0], leader_sees_next=spec[1]).fit(trace)]
     except (LefoError, ValueError) as exc:  # numpy's LinAlgError is a ValueError
         # reported in the result, never dropped silently
         failed.setdefault(side, {})[name] = f"{type(exc).__name__}: {exc}"
@@ -272,14 +276,14 @@ def _collect(spec_methods: Any, trace: Trace, window: int | None, allow_fitted: 
     (same parameters) fitted here for the other side, so both sides compare the same methods.
     """
     items = _items(spec_methods)
-    w = _window_of(items, window)
+    spec = _spec_of(items, window)
     out: dict[str, dict[str, list[Estimator]]] = {s: {} for s in SIDES}
     failed: dict[str, dict[str, str]] = {}
     for it in ["hold", *items]:  # hold: the yardstick beside every method
         if isinstance(it, str):
             for side in SIDES:
                 if it not in out[side] and it not in failed.get(side, {}):
-                    out[side][it] = _fit_by_name(it, side, w, trace, failed)
+                    out[side][it] = _fit_by_name(it, side, spec, trace, failed)
         elif isinstance(it, (Estimator, Mapping)):
             for est in [it] if isinstance(it, Estimator) else it.values():
                 if not isinstance(est, Estimator):
