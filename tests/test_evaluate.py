@@ -86,8 +86,10 @@ def test_mean_and_std_over_runs():
     preds = [true + 0.1, true + 0.3]
     sc = evaluate_predictions(preds, true)
     np.testing.assert_allclose(sc["rmse"]["mean"], 0.2)
-    np.testing.assert_allclose(sc["rmse"]["std"], 0.1)
+    # the sample std over runs (ddof 1): sqrt((0.1² + 0.1²) / (2 − 1))
+    np.testing.assert_allclose(sc["rmse"]["std"], np.sqrt(0.02))
     np.testing.assert_allclose(sc["accuracy"]["mean"], 0.8)
+    assert evaluate_predictions([true + 0.1], true)["rmse"]["std"] == [0.0] * 9  # one run: 0
 
 
 def test_bad_folder(tmp_path, capsys):
@@ -122,3 +124,37 @@ def test_methods_come_from_the_registry(runs, capsys):
     with pytest.raises(SystemExit):
         main(["evaluate", str(runs / "lefo"), "--methods", "lefo", "nope"])
     assert "invalid choice: 'nope'" in capsys.readouterr().err
+
+
+def test_evaluate_and_reproduce_give_the_same_numbers(runs, tmp_path):
+    # The reproduce cells and assemble() on the same runs: same methods, same metric names,
+    # the same mean and std to 1e-12 (one scoring function, one aggregation, one ddof).
+    from types import SimpleNamespace
+
+    from lefo.reproduce.assemble import accuracy_rows
+    from lefo.reproduce.cells import TRACE_FILE, baseline_cell, evaluate_cell
+    from lefo.runs import read_runs
+
+    res = evaluate_runs(runs / "lefo")
+    data = SimpleNamespace(file=lambda name: runs / "lefo" / TRACE_FILE)
+    window = {"window": 3, "leader_sees_next": True}
+    items = []
+    for method in ("lefo", "mse"):
+        rs = read_runs(runs / method)
+        for r, (seed, _, _) in zip(rs.manifest["runs"], rs.runs):
+            model = SimpleNamespace(dir=runs / method / r["name"], result={"method": method, "seed": seed})
+            items.append(({"dataset": "tiny", "method": method},
+                          evaluate_cell({"horizon": 1}, {"data": data, "model": model}, None)))
+    for name in ("hold", "extrapolation", "kalman", "var"):
+        out = baseline_cell({"method": name, "horizon": 1, **window}, {"data": data}, None)
+        assert out["window"] == 3
+        items.append(({"dataset": "tiny", "method": name}, out))
+    rows = accuracy_rows(items)
+    assert {r["method"] for r in rows} == set(res.methods)
+    assert {r["metric"] for r in rows} == set(res.to_json()["metrics"])
+    for r in rows:
+        sc = res.scores[r["side"]][r["method"]][r["metric"]]
+        j = list(res.to_json()["features"]).index(r["feature"])
+        assert r["n"] == sc["runs"]
+        assert abs(r["mean"] - sc["mean"][j]) <= 1e-12 * max(1.0, abs(sc["mean"][j]))
+        assert abs(r["std"] - sc["std"][j]) <= 1e-12 * max(1.0, abs(sc["std"][j]))

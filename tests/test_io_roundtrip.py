@@ -15,7 +15,7 @@ from lefo.errors import DataError
 from lefo.features import columns
 from lefo.io import read_trace, write_trace
 from lefo.io import arrays, tabular
-from lefo.io._atomic import TEMP_SUFFIX
+from lefo._files import TEMP_SUFFIX
 from lefo.trace import Trace
 
 

@@ -38,7 +38,7 @@ def tiny_settings() -> Settings:
         runs=2, quick=True, datasets=DATASETS, duration_s=3.0,
         train={"max_iterations": 1, "max_steps_per_epoch": 4, "eval_samples": 300, "human_depth": 2,
                "robot_depth": 2, "width": 16},
-        baselines=("hold", "extrapolation"), bound={"segment": 120, "steps": 2, "steps_fig3": 3, "updates": 2},
+        methods=("lefo", "mse", "hold", "extrapolation"), bound={"segment": 120, "steps": 2, "steps_fig3": 3, "updates": 2},
         sweep=sweep, sweep_segment=120, conceal_losses=(0.1, 0.2), conceal_bursts=(1.0, 5.0),
         conceal_methods=("lefo", "hold", "extrapolation"), inference_repeats=300,
     )
@@ -96,7 +96,7 @@ def test_hold_baseline_matches_an_independent_computation(report):
             ratio = np.where(scale > 0, err / scale, np.where(err == 0, 0.0, np.inf))
         expected = np.clip(1 - ratio, 0, 1).mean(axis=0)
         got = {r["feature"]: r["mean"] for r in data["accuracy"] if r["dataset"] == DATASETS[0]
-               and r["side"] == side and r["method"] == "hold" and r["metric"] == "lefo_accuracy"}
+               and r["side"] == side and r["method"] == "hold" and r["metric"] == "accuracy"}
         np.testing.assert_allclose([got[f] for f in FEATURES], expected, rtol=1e-12, atol=1e-12)
 
 
@@ -114,7 +114,7 @@ def test_tables_mark_the_best_and_agree_with_the_data(report):
     # the per-row mean in the table is the mean over features of the run means in results.json
     ds, side = DATASETS[0], "human"
     rows = [r for r in data["accuracy"] if (r["dataset"], r["side"], r["method"], r["metric"]) ==
-            (ds, side, "lefo", "lefo_accuracy")]
+            (ds, side, "lefo", "accuracy")]
     assert len(rows) == 9 and all(r["n"] == 2 for r in rows)
     want = f"{100 * np.mean([r['mean'] for r in rows]):.2f}"
     first = next(ln for ln in lines if ln.startswith("| Drag") and "| human |" in ln)
@@ -168,7 +168,7 @@ def test_best_marks_ties_and_not_all_equal_rows():
 
 def test_accuracy_rows_aggregate_runs():
     vals = np.arange(18, dtype=float).reshape(2, 9) / 20
-    items = [({"dataset": "d", "method": "m"}, {"metrics": {"human": {"lefo_accuracy": list(v)}}}) for v in vals]
+    items = [({"dataset": "d", "method": "m"}, {"metrics": {"human": {"accuracy": list(v)}}}) for v in vals]
     rows = accuracy_rows(items)
     assert len(rows) == 9
     for r in rows:

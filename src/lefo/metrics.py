@@ -28,26 +28,17 @@ whatever the range) and −inf when the range is 0 but MSE > 0; no warning is ra
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable
+
 import numpy as np
 
 from .errors import DataError
 
 __all__ = [
-    "METRICS", "LABELS", "accuracy", "range_accuracy", "nrmse_accuracy", "psnr_db", "rmse", "mae",
-    "evaluate_all", "valid_rows",
+    "Metric", "TABLE", "METRICS", "REPORTED", "LABELS", "STD_DDOF", "accuracy", "range_accuracy",
+    "nrmse_accuracy", "psnr_db", "rmse", "mae", "evaluate_all", "score", "summarise", "valid_rows",
 ]
-
-#: Metric names in report order (keys of :func:`evaluate_all`).
-METRICS: tuple[str, ...] = ("accuracy", "range_accuracy", "nrmse_accuracy", "psnr_db", "rmse", "mae")
-#: Display names, exactly as in data-and-metrics.md.
-LABELS: dict[str, str] = {
-    "accuracy": "LeFo accuracy",
-    "range_accuracy": "range accuracy",
-    "nrmse_accuracy": "NRMSE accuracy",
-    "psnr_db": "PSNR (dB)",
-    "rmse": "RMSE",
-    "mae": "MAE",
-}
 
 
 def valid_rows(pred: object, true: object) -> tuple[np.ndarray, np.ndarray]:
@@ -143,11 +134,76 @@ def mae(pred: object, true: object) -> np.ndarray:
     return np.abs(p - t).mean(axis=0)
 
 
+@dataclass(frozen=True)
+class Metric:
+    """One metric: its name in every JSON, CSV and table, how it is shown, and which way is better.
+
+    Attributes:
+        name: the key (``accuracy``, ``rmse`` …), the same in ``lefo evaluate --json``,
+            reproduce's results.json / results.csv and the report's tables.
+        label: the display name, exactly as in data-and-metrics.md.
+        unit: ``"fraction"`` (shown in %), ``"dB"``, or ``"feature"`` (the feature's own unit:
+            m, m/s, N).
+        higher_is_better: the best value in a row is the largest (else the smallest).
+        func: ``func(pred, true) -> (d,)`` per-feature values.
+    """
+
+    name: str
+    label: str
+    unit: str
+    higher_is_better: bool
+    func: Callable[[object, object], np.ndarray]
+
+    @property
+    def percent(self) -> bool:
+        return self.unit == "fraction"
+
+
+#: Every metric, in report order.
+TABLE: dict[str, Metric] = {m.name: m for m in (
+    Metric("accuracy", "LeFo accuracy", "fraction", True, accuracy),
+    Metric("range_accuracy", "range accuracy", "fraction", True, range_accuracy),
+    Metric("nrmse_accuracy", "NRMSE accuracy", "fraction", True, nrmse_accuracy),
+    Metric("psnr_db", "PSNR (dB)", "dB", True, psnr_db),
+    Metric("rmse", "RMSE", "feature", False, rmse),
+    Metric("mae", "MAE", "feature", False, mae),
+)}
+#: Metric names in report order (keys of :func:`evaluate_all`).
+METRICS: tuple[str, ...] = tuple(TABLE)
+#: Display names, exactly as in data-and-metrics.md.
+LABELS: dict[str, str] = {name: m.label for name, m in TABLE.items()}
+#: The metrics ``lefo evaluate`` and ``lefo reproduce`` report (one-step prediction on the test part).
+REPORTED: tuple[str, ...] = ("accuracy", "range_accuracy", "nrmse_accuracy", "rmse")
+#: The std over runs is the sample standard deviation (ddof = 1: the runs are independent
+#: trainings, seeds seed … seed+N−1); one run has std 0.
+STD_DDOF = 1
+
+
 def evaluate_all(pred: object, true: object) -> dict[str, np.ndarray]:
     """Every metric of :data:`METRICS`: name -> (d,) array, on the same rows."""
+    return score(pred, true, METRICS)
+
+
+def score(pred: object, true: object, names: Iterable[str] = REPORTED) -> dict[str, np.ndarray]:
+    """The one scoring function: metric name -> (d,) per-feature values of one prediction."""
     p, t = valid_rows(pred, true)
-    funcs = {
-        "accuracy": accuracy, "range_accuracy": range_accuracy, "nrmse_accuracy": nrmse_accuracy,
-        "psnr_db": psnr_db, "rmse": rmse, "mae": mae,
-    }
-    return {name: funcs[name](p, t) for name in METRICS}
+    return {name: TABLE[name].func(p, t) for name in names}
+
+
+def summarise(values: Iterable[object]) -> dict[str, Any]:
+    """Mean and std over runs of one metric's (d,) values: {"mean": [d], "std": [d], "runs": n}.
+
+    The std has ``STD_DDOF`` (0 for a single run). A non-finite value (a null read back from
+    JSON) is left out of its feature's mean and std; ``runs`` counts the runs given.
+    """
+    a = np.asarray([np.asarray(v, dtype=np.float64) for v in values], dtype=np.float64)
+    if a.ndim != 2 or a.shape[0] == 0:
+        raise DataError(f"summarise needs one (d,) array per run and at least one run; got shape {a.shape}")
+    mean = np.full(a.shape[1], np.nan)
+    std = np.full(a.shape[1], np.nan)
+    for f in range(a.shape[1]):
+        col = a[np.isfinite(a[:, f]), f]
+        if col.size:
+            mean[f] = col.mean()
+            std[f] = col.std(ddof=STD_DDOF) if col.size > STD_DDOF else 0.0
+    return {"mean": mean.tolist(), "std": std.tolist(), "runs": int(a.shape[0])}

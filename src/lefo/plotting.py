@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ._files import atomic_file
 from .errors import DataError
 from .features import GROUPS
 from .trace import Trace
@@ -90,19 +90,10 @@ def plot_trace(trace: Trace, path: str | os.PathLike, *, title: str | None = Non
     fig.legend(loc="outside upper right", ncols=3, fontsize="small")
     fig.suptitle(title or f"{trace.name}  ({len(trace)} samples, "
                  f"contact {100 * contact.mean():.0f} %)", x=0.02, ha="left")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    umask = os.umask(0o022)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # what open() would give (mkstemp alone gives 0600)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            if fmt == "png" and compact:
-                _save_png_palette(fig, fh, dpi)
-            else:
-                fig.savefig(fh, format="jpeg" if fmt == "jpg" else fmt, dpi=dpi)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(out, "wb") as fh:
+        if fmt == "png" and compact:
+            _save_png_palette(fig, fh, dpi)
+        else:
+            fig.savefig(fh, format="jpeg" if fmt == "jpg" else fmt, dpi=dpi)
     log.debug("wrote %s", out)
     return out

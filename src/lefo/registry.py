@@ -31,7 +31,7 @@ from .predictors.var import VARPredictor
 from .trace import Trace
 from .windows import WindowSpec
 
-__all__ = ["Method", "register", "names", "get", "build", "fit", "run_spec", "parse_methods",
+__all__ = ["Method", "register", "names", "get", "title", "build", "fit", "run_spec", "parse_methods",
            "baseline_names", "checkpoint_names"]
 
 
@@ -47,6 +47,7 @@ class Method:
             (``lefo train``); :func:`fit` trains it from scratch (slow).
         fitted_on: what ``fit`` learns from: ``"nothing"`` (a fixed rule), ``"train"`` (the
             training part) or ``"train+val"`` (validation part picks the step).
+        title: the column title in reports (default: the name).
     """
 
     name: str
@@ -54,12 +55,15 @@ class Method:
     build: Callable[..., Predictor]
     needs_checkpoint: bool = False
     fitted_on: str = "train"
+    title: str = ""
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
             raise ConfigError(f"a method name must be a non-empty word (letters, digits, _ or -); got {self.name!r}")
         if self.fitted_on not in ("nothing", "train", "train+val"):
             raise ConfigError(f"Method.fitted_on must be 'nothing', 'train' or 'train+val'; got {self.fitted_on!r}")
+        if not self.title:
+            object.__setattr__(self, "title", self.name)
 
 
 _METHODS: dict[str, Method] = {}
@@ -86,6 +90,12 @@ def checkpoint_names() -> tuple[str, ...]:
 def baseline_names() -> tuple[str, ...]:
     """The methods fitted on the spot (no checkpoint), in registration order."""
     return tuple(n for n, m in _METHODS.items() if not m.needs_checkpoint)
+
+
+def title(name: str) -> str:
+    """The report title of ``name`` (the name itself for a method not registered, e.g. ``lefo-absolute``)."""
+    m = _METHODS.get(name)
+    return m.title if m is not None else name
 
 
 def get(name: str) -> Method:
@@ -148,13 +158,14 @@ def _lefo_builder(method: str) -> Callable[..., Predictor]:
 
 
 register(Method("lefo", "LeFo networks trained with the leader-follower game (KL follower, MI leader)",
-                _lefo_builder("lefo"), needs_checkpoint=True, fitted_on="train+val"))
+                _lefo_builder("lefo"), needs_checkpoint=True, fitted_on="train+val", title="LeFo"))
 register(Method("mse", "the same networks trained with MSE (the ablation)", _lefo_builder("mse"),
-                needs_checkpoint=True, fitted_on="train+val"))
-register(Method("hold", "zero-order hold: the newest sample of the other side", HoldLast, fitted_on="nothing"))
+                needs_checkpoint=True, fitted_on="train+val", title="MSE ablation"))
+register(Method("hold", "zero-order hold: the newest sample of the other side", HoldLast, fitted_on="nothing",
+                title="hold last"))
 register(Method("extrapolation", "the least-squares line through the last samples, one step on",
-                LinearExtrapolation, fitted_on="nothing"))
+                LinearExtrapolation, fitted_on="nothing", title="linear extrap."))
 register(Method("kalman", "constant-velocity Kalman filter per feature, noise ratio fitted",
-                KalmanCV))
+                KalmanCV, title="Kalman (CV)"))
 register(Method("var", "vector autoregression of both sides' 18 signals (statsmodels), order by AIC",
-                VARPredictor))
+                VARPredictor, title="VAR"))

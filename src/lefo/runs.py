@@ -5,12 +5,15 @@ The manifest records where the trace came from (a simulated dataset with its see
 duration, or a file with its SHA-256), the trace's own fingerprint, the method, the
 training config and the seeds. A copy of the trace is kept in the folder, so evaluation
 reads exactly the samples training split, whatever happens to the source later.
+
+:func:`read_manifest` is the one reader of ``manifest.json`` (the streaming receiver uses it
+too); PyTorch is imported only by the functions that train or load networks, so reading a
+manifest does not load it.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import logging
 import os
 from dataclasses import dataclass
@@ -19,11 +22,14 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import _files
 from .errors import CheckpointError, ConfigError, DataError
+from .io import read_trace, write_trace
+from .sim import simulate
 from .trace import Trace
 
 __all__ = ["MANIFEST", "TRACE_FILE", "RunSet", "load_source", "trace_fingerprint", "train_runs",
-           "read_runs", "find_siblings"]
+           "read_manifest", "read_runs", "find_siblings"]
 
 log = logging.getLogger(__name__)
 
@@ -47,12 +53,8 @@ def load_source(dataset: str | None = None, trace_path: str | os.PathLike | None
     if (dataset is None) == (trace_path is None):
         raise ConfigError("give exactly one of a dataset name (--dataset) or a trace file (--trace)")
     if dataset is not None:
-        from .sim import simulate
-
         trace = simulate(dataset, seed=sim_seed, duration=duration_s)
         return trace, {"kind": "dataset", "dataset": dataset, "seed": sim_seed, "duration_s": duration_s}
-    from .io import read_trace
-
     path = Path(trace_path).resolve()
     trace = read_trace(path)
     return trace, {"kind": "file", "path": str(path), "dataset": trace.name, "seed": trace.seed}
@@ -79,12 +81,6 @@ class RunSet:
         return name
 
 
-def _atomic_json(path: Path, data: dict[str, Any]) -> None:
-    from .model.checkpoint import atomic_write_bytes, _jsonable
-
-    atomic_write_bytes(path, json.dumps(_jsonable(data), indent=1, allow_nan=False).encode())
-
-
 def train_runs(trace: Trace, source: dict[str, Any], out: str | os.PathLike, runs: int = 1, seed: int = 0,
                method: str = "lefo", config: Any = None,
                progress: Callable[[int, int], Callable[[dict], None] | None] | None = None) -> Path:
@@ -93,8 +89,7 @@ def train_runs(trace: Trace, source: dict[str, Any], out: str | os.PathLike, run
     ``progress(run_index, seed)`` may return a per-iteration callback for that run.
     The manifest is rewritten after every finished run, so an interrupted job keeps its runs.
     """
-    from .io import write_trace
-    from .model.checkpoint import save_checkpoint
+    from .model.checkpoint import save_checkpoint  # deferred: PyTorch (see the module note)
     from .model.train import TrainConfig, train_pair
 
     if not isinstance(runs, int) or runs < 1:
@@ -120,23 +115,18 @@ def train_runs(trace: Trace, source: dict[str, Any], out: str | os.PathLike, run
                                  "best_iteration": result.history["best_iteration"],
                                  "best_value": result.history["best_value"],
                                  "stopped": result.history["stopped"]})
-        _atomic_json(out / MANIFEST, manifest)
+        _files.write_json(out / MANIFEST, manifest)
         log.info("run %d/%d (seed %d) saved to %s", i + 1, runs, s, folder)
     return out
 
 
-def _read_manifest(folder: Path) -> dict[str, Any]:
-    path = folder / MANIFEST
+def read_manifest(folder: str | os.PathLike) -> dict[str, Any]:
+    """The manifest of the runs folder ``folder`` (checked: format, version, at least one run)."""
+    path = Path(folder) / MANIFEST
     if not path.is_file():
         raise DataError(f"{path} is missing: {folder} is not a runs folder (make one with `lefo train --out {folder}`)")
-    try:
-        manifest = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{path} is corrupt (not valid JSON: {exc})") from None
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a {FORMAT} manifest")
-    if manifest.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path} has version {manifest.get('format_version')!r}; expected {FORMAT_VERSION}")
+    manifest = _files.read_versioned(path, FORMAT, FORMAT_VERSION, "runs manifest",
+                                     f"retrain with `lefo train --out {folder}`")
     if not manifest.get("runs"):
         raise CheckpointError(f"{path} lists no finished runs")
     return manifest
@@ -144,11 +134,10 @@ def _read_manifest(folder: Path) -> dict[str, Any]:
 
 def read_runs(folder: str | os.PathLike) -> RunSet:
     """Read a runs folder: manifest, trace (checked against its fingerprint), checkpoints."""
-    from .io import read_trace
-    from .model.checkpoint import load_checkpoint
+    from .model.checkpoint import load_checkpoint  # deferred: PyTorch (see the module note)
 
     folder = Path(folder)
-    manifest = _read_manifest(folder)
+    manifest = read_manifest(folder)
     trace = read_trace(folder / manifest["trace"]["file"])
     if trace_fingerprint(trace) != manifest["trace"]["sha256"]:
         raise CheckpointError(f"{folder / manifest['trace']['file']} differs from the trace the runs were trained on")
@@ -160,13 +149,13 @@ def read_runs(folder: str | os.PathLike) -> RunSet:
 def find_siblings(folder: str | os.PathLike) -> list[Path]:
     """Other runs folders beside ``folder`` trained on the same trace (e.g. the mse ablation)."""
     folder = Path(folder).resolve()
-    sha = _read_manifest(folder)["trace"]["sha256"]
+    sha = read_manifest(folder)["trace"]["sha256"]
     found = []
     for other in sorted(folder.parent.iterdir()):
         if other == folder or not (other / MANIFEST).is_file():
             continue
         try:
-            if _read_manifest(other)["trace"]["sha256"] == sha:
+            if read_manifest(other)["trace"]["sha256"] == sha:
                 found.append(other)
         except (DataError, CheckpointError, KeyError):
             continue

@@ -20,7 +20,7 @@ __all__ = ["plot_verification", "plot_parameter_space"]
 
 
 def _save(fig, path: str | os.PathLike, dpi: int) -> Path:
-    from ..io._atomic import atomic_file
+    from .._files import atomic_file
 
     path = Path(path)
     with atomic_file(path, "wb") as fh:

@@ -94,7 +94,7 @@ def _train_config(args: argparse.Namespace):
 
 
 def _write_json(path: Path, data: dict) -> None:
-    from ..io._atomic import atomic_file
+    from .._files import atomic_file
 
     with atomic_file(path, "w") as fh:
         json.dump(data, fh, indent=1, allow_nan=True)

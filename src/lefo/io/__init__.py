@@ -26,7 +26,7 @@ from pathlib import Path
 
 from ..errors import ConfigError, DataError
 from ..trace import Trace
-from ._atomic import atomic_file, atomic_files
+from .._files import atomic_file, atomic_files
 from .archive import CLIENT_SUFFIX, SERVER_SUFFIX, read_archive_pair, write_archive_recording
 from .archive_tree import (ARCHIVE_TASKS, ArchiveRecording, archive_task_name, dataset_name,
                            iter_archive, list_archive, read_archive)

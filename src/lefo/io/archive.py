@@ -46,7 +46,7 @@ import pandas as pd
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES, OTHER_SIDE, SIDES
 from ..trace import Trace
-from ._atomic import atomic_files
+from .._files import atomic_files
 from ._checks import check_finite, check_increasing, numeric_matrix
 
 __all__ = ["CLIENT_SUFFIX", "SERVER_SUFFIX", "PACKET_RATE_NAMES", "ARCHIVE_HEADER",

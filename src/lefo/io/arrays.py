@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import DataError
 from ..features import FEATURES, N_FEATURES, SIDES, TIME_COLUMN
 from ..trace import Trace
-from ._atomic import atomic_files
+from .._files import atomic_files
 from ._checks import check_finite, check_increasing, quoted
 from ._meta import metadata_json, parse_metadata
 

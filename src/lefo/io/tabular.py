@@ -27,7 +27,7 @@ import pandas as pd
 from ..errors import DataError
 from ..features import TIME_COLUMN, columns, side_columns
 from ..trace import Trace
-from ._atomic import atomic_file
+from .._files import atomic_file
 from ._checks import check_finite, check_increasing, numeric_matrix, quoted
 from ._meta import metadata_json, parse_metadata
 

@@ -9,23 +9,20 @@ Folder layout (never a pickle):
   method, architecture, tensor shapes, training config, history, seed, and the weights
   file's size and SHA-256 (so a truncated or altered weights file is caught).
 
-Both files are written atomically (temporary file in the same folder, then ``os.replace``).
+Both files are written atomically through :mod:`lefo._files`.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
-import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from .. import __version__
+from .. import __version__, _files
 from ..errors import CheckpointError, LefoError
 from ..features import FEATURES, N_FEATURES
 from ..windows import WindowSpec
@@ -33,44 +30,13 @@ from .nets import build_network, hidden_linears
 from .normalise import Normaliser
 from .predictor import LefoPredictor
 
-__all__ = ["save_checkpoint", "load_checkpoint", "FORMAT", "FORMAT_VERSION", "atomic_write_bytes"]
+__all__ = ["save_checkpoint", "load_checkpoint", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "lefo-checkpoint"
 FORMAT_VERSION = 1
 WEIGHTS = "weights.safetensors"
 META = "checkpoint.json"
 _NORM = ("in_mean", "in_std", "out_mean", "out_std")
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _jsonable(value: Any) -> Any:
-    # Strict JSON: non-finite floats become null; numpy scalars become Python numbers.
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
 
 
 def save_checkpoint(predictor: LefoPredictor, folder: str | os.PathLike) -> Path:
@@ -98,8 +64,8 @@ def save_checkpoint(predictor: LefoPredictor, folder: str | os.PathLike) -> Path
         "config": predictor.config, "history": predictor.history, "seed": predictor.seed,
         "weights_file": WEIGHTS, "weights_bytes": len(data), "weights_sha256": hashlib.sha256(data).hexdigest(),
     }
-    atomic_write_bytes(folder / WEIGHTS, data)
-    atomic_write_bytes(folder / META, json.dumps(_jsonable(meta), indent=1, allow_nan=False).encode())
+    _files.write_bytes(folder / WEIGHTS, data)
+    _files.write_json(folder / META, meta)
     return folder
 
 
@@ -108,15 +74,8 @@ def _read_meta(folder: Path) -> dict[str, Any]:
     if not path.is_file():
         raise CheckpointError(f"{path} is missing: {folder} is not a lefo checkpoint folder "
                               f"(save one with save_checkpoint or `lefo train`)")
-    try:
-        meta = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{path} is corrupt or truncated (not valid JSON: {exc}); retrain or restore it") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a {FORMAT} file (format {meta.get('format') if isinstance(meta, dict) else None!r})")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path} has format version {meta.get('format_version')!r}; this lefo "
-                              f"({__version__}) reads version {FORMAT_VERSION}: retrain with this version")
+    meta = _files.read_versioned(path, FORMAT, FORMAT_VERSION, "checkpoint metadata",
+                                 f"retrain or restore it with lefo {__version__}")
     if meta.get("features") != list(FEATURES):
         raise CheckpointError(f"{path} was trained on features {meta.get('features')}; this lefo uses "
                               f"{list(FEATURES)}: the feature layout differs, retrain on this layout")

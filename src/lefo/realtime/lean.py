@@ -29,7 +29,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -37,6 +36,7 @@ from typing import Any, Mapping
 import numba as nb
 import numpy as np
 
+from .. import _files
 from ..errors import CheckpointError, DataError
 from ..features import FEATURES, N_FEATURES, SIDES
 
@@ -332,15 +332,7 @@ class LeanModel:
                 "leader_sees_next": json.dumps(self.leader_sees_next), "residual": json.dumps(self.residual),
                 "method": self.method, "features": json.dumps(list(FEATURES))}
         blob = save({"params": self.params, "dims": self.dims, "offsets": self.offsets, "norm": self.norm}, metadata=meta)
-        fd, tmp = tempfile.mkstemp(prefix=".lean-", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(blob)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return _files.write_bytes(path, blob)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "LeanModel":

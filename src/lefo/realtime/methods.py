@@ -11,7 +11,6 @@ side's folder / lean export.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 from pathlib import Path
@@ -21,6 +20,7 @@ import numpy as np
 
 from ..errors import CheckpointError, ConfigError
 from ..features import OTHER_SIDE, SIDES
+from ..runs import MANIFEST, read_manifest
 from ..trace import Trace
 from ..windows import WindowSpec
 from .lean import LeanModel
@@ -42,12 +42,12 @@ def side_folders(checkpoint: str | os.PathLike) -> dict[str, Path]:
         raise CheckpointError(f"checkpoint {root} does not exist (give the folder lefo train wrote, or a run-XX folder)")
     if all((root / s).is_dir() for s in SIDES):
         return {s: root / s for s in SIDES}
-    manifest = root / "manifest.json"
+    manifest = root / MANIFEST
     if manifest.is_file():
+        runs = read_manifest(root)["runs"]
         try:
-            runs = json.loads(manifest.read_text())["runs"]
             first = root / runs[0]["name"]
-        except (ValueError, KeyError, IndexError, TypeError) as exc:
+        except (KeyError, IndexError, TypeError) as exc:
             raise CheckpointError(f"{manifest}: no readable list of runs ({exc})") from exc
         if len(runs) > 1:
             log.info("%s holds %d runs; using the first (%s)", root, len(runs), first.name)
@@ -59,13 +59,13 @@ def runs_trace(checkpoint: str | os.PathLike) -> Trace | None:
     """The trace a runs folder was trained on (its kept copy), or None if it has none."""
     root = Path(checkpoint)
     for folder in (root, root.parent):
-        manifest = folder / "manifest.json"
+        manifest = folder / MANIFEST
         if manifest.is_file():
             from ..io import read_trace
 
             try:
-                name = json.loads(manifest.read_text())["trace"]["file"]
-            except (ValueError, KeyError, TypeError) as exc:
+                name = read_manifest(folder)["trace"]["file"]
+            except (KeyError, TypeError) as exc:
                 raise CheckpointError(f"{manifest}: no trace entry ({exc})") from exc
             return read_trace(folder / name)
     return None

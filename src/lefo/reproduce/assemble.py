@@ -1,8 +1,8 @@
 """From the finished cells of a grid run to the report data (the layout in :mod:`lefo.reproduce.report`).
 
-Accuracy rows are aggregated over runs here: mean and sample standard deviation (ddof = 1;
-0 for a single run, e.g. the deterministic baselines) per dataset, side, method, feature and
-metric. Cells that failed or were skipped simply leave their rows out; the summary counts them.
+Accuracy rows are aggregated over runs here by :func:`lefo.metrics.summarise` (mean and std
+with :data:`lefo.metrics.STD_DDOF`; 0 for a single run, e.g. the deterministic baselines) per
+dataset, side, method, feature and metric. Cells that failed or were skipped simply leave their rows out; the summary counts them.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import metrics
 from ..features import FEATURES
 from .plan import Plan
 from .runner import GridRun
@@ -49,22 +50,24 @@ def accuracy_rows(items: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[di
     """Rows ``{dataset, side, method, feature, metric, mean, std, n}`` from ``(meta, result)`` pairs.
 
     Each result holds ``metrics[side][metric]`` = nine per-feature values; pairs with equal
-    ``(dataset, method)`` are runs of one configuration.
+    ``(dataset, method)`` are runs of one configuration, summarised by
+    :func:`lefo.metrics.summarise` (what ``lefo evaluate`` reports).
     """
-    groups: dict[tuple, list[float]] = {}
+    groups: dict[tuple, list[list[float]]] = {}
     for meta, result in items:
-        for side, metrics in result.get("metrics", {}).items():
-            for metric, values in metrics.items():
-                for feature, v in zip(FEATURES, values):
-                    groups.setdefault((meta["dataset"], side, meta["method"], feature, metric), []).append(
-                        np.nan if v is None else float(v))
+        for side, values in result.get("metrics", {}).items():
+            for metric, per_feature in values.items():
+                groups.setdefault((meta["dataset"], side, meta["method"], metric), []).append(
+                    [np.nan if v is None else float(v) for v in per_feature])
     rows = []
-    for (ds, side, method, feature, metric), vals in groups.items():
-        a = np.asarray(vals, dtype=float)
-        a = a[np.isfinite(a)]
-        rows.append({"dataset": ds, "side": side, "method": method, "feature": feature, "metric": metric,
-                     "mean": float(a.mean()) if a.size else None,
-                     "std": float(a.std(ddof=1)) if a.size > 1 else 0.0 if a.size else None, "n": int(a.size)})
+    for (ds, side, method, metric), runs in groups.items():
+        summary = metrics.summarise(runs)
+        for j, feature in enumerate(FEATURES):
+            a = np.asarray([r[j] for r in runs], dtype=float)
+            n = int(np.isfinite(a).sum())
+            rows.append({"dataset": ds, "side": side, "method": method, "feature": feature, "metric": metric,
+                         "mean": summary["mean"][j] if n else None, "std": summary["std"][j] if n else None,
+                         "n": n})
     return rows
 
 

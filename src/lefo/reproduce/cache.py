@@ -11,8 +11,6 @@ the cells that have no ``done``.
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import shutil
 import tempfile
@@ -20,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .. import _files
 from ..errors import DataError
 from .grid import Cell
 
@@ -32,61 +31,24 @@ CONFIG = "cell.json"
 TMP_PREFIX = ".tmp-"
 
 
-def to_jsonable(value: Any) -> Any:
-    """A JSON-ready copy: numpy arrays/scalars to lists/numbers, non-finite floats to ``None``."""
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, (str, bool, int)) or value is None:
-        return value
-    if isinstance(value, Path):
-        return str(value)
-    tolist = getattr(value, "tolist", None)  # numpy array or scalar
-    if callable(tolist):
-        return to_jsonable(tolist())
-    if hasattr(value, "__dataclass_fields__"):
-        from dataclasses import asdict
-
-        return to_jsonable(asdict(value))
-    raise TypeError(f"cannot store a {type(value).__name__} in a JSON result: {value!r:.80}")
+to_jsonable = _files.jsonable
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are meant to be read
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``data`` to ``path`` atomically (:mod:`lefo._files`), creating its folder."""
+    _files.write_bytes(path, data, parents=True)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
+    _files.write_text(path, text, parents=True)
 
 
 def write_json(path: Path, value: Any) -> None:
-    atomic_write_text(path, json.dumps(to_jsonable(value), indent=1, sort_keys=True, allow_nan=False) + "\n")
+    _files.write_json(path, value, sort_keys=True, parents=True)
 
 
 def read_json(path: Path) -> Any:
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise DataError(f"{path}: missing (the cache entry is incomplete; delete its folder to recompute)") from exc
-    except json.JSONDecodeError as exc:
-        raise DataError(f"{path}: not valid JSON ({exc}); delete its folder to recompute") from exc
+    return _files.read_json(path, "cache entry", DataError, "delete its folder to recompute")
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ the parts' public library functions; nothing here re-implements them:
 - ``dataset_cell``: :func:`lefo.simulate` or :func:`lefo.read_trace` → ``trace.parquet``;
 - ``train_cell``: :func:`lefo.model.train_pair` → ``human/`` and ``robot/`` checkpoints;
 - ``evaluate_cell`` / ``baseline_cell``: predictions at horizon H over the chronological
-  test part, scored with :func:`lefo.metrics.evaluate_all` (every metric, per feature);
+  test part, scored by :func:`lefo.evaluate.score_test_part` (what ``lefo evaluate`` runs:
+  the metrics of :data:`lefo.metrics.REPORTED`, per feature);
 - ``inference_cell``: per-prediction time, batch 1, one thread, through the lean streaming
   path and through PyTorch eager (:mod:`lefo.realtime`).
 """
@@ -19,19 +20,17 @@ from typing import Any
 import numpy as np
 
 from .. import registry
+from ..evaluate import score_test_part as score_one
 from ..features import FEATURES, OTHER_SIDE, SIDES
 from ..trace import Trace
 from ..windows import WindowSpec
 
 __all__ = ["dataset_cell", "train_cell", "evaluate_cell", "baseline_cell", "inference_cell",
-           "load_trace", "score_test_part", "constant_features", "REPORTED_METRICS"]
+           "load_trace", "score_test_part", "constant_features"]
 
 log = logging.getLogger(__name__)
 
 TRACE_FILE = "trace.parquet"
-#: Metric names of :func:`lefo.metrics.evaluate_all` kept in the report, and their report names.
-REPORTED_METRICS = {"accuracy": "lefo_accuracy", "range_accuracy": "range_accuracy",
-                    "nrmse_accuracy": "nrmse_accuracy", "rmse": "rmse"}
 
 
 def load_trace(inputs: dict[str, Any], name: str = "data") -> Trace:
@@ -101,23 +100,10 @@ def constant_features(trace: Trace) -> dict[str, list[str]]:
 
 
 def score_test_part(predictors: dict[str, Any], trace: Trace, horizon: int = 1) -> dict[str, dict[str, list]]:
-    """Per side, every reported metric (nine per-feature values) on the chronological test part.
-
-    Predictions run over the whole trace (a prediction only uses samples before its row, or
-    the leader's own next sample), and only the test rows (the last 20 %) are scored, so the
-    first test rows have their full window of history.
-    """
-    from ..metrics import evaluate_all
-
-    _, b = trace.split_indices()
-    out = {}
-    for side, predictor in predictors.items():
-        pred = predictor.predict_series(trace, horizon=horizon)[b:]
-        true = trace.side(predictor.spec.target_side)[b:]
-        metrics = evaluate_all(pred, true)
-        out[side] = {REPORTED_METRICS[k]: np.asarray(v, dtype=float).tolist()
-                     for k, v in metrics.items() if k in REPORTED_METRICS}
-    return out
+    """Per side, every reported metric (nine per-feature values) on the chronological test part,
+    by :func:`lefo.evaluate.score_test_part` (the scoring of ``lefo evaluate``)."""
+    return {side: {k: np.asarray(v, dtype=float).tolist() for k, v in score_one(p, trace, horizon).items()}
+            for side, p in predictors.items()}
 
 
 def evaluate_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:

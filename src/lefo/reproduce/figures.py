@@ -50,7 +50,7 @@ def title(dataset: str) -> str:
 
 def fig2_accuracy(rows: list[dict[str, Any]], datasets: list[str]) -> bytes | None:
     """Fig. 2: LeFo accuracy ± std per feature, human side beside robot side, one panel per dataset."""
-    rows = [r for r in rows if r["method"] == "lefo" and r["metric"] == "lefo_accuracy"]
+    rows = [r for r in rows if r["method"] == "lefo" and r["metric"] == "accuracy"]
     if not rows:
         return None
     plt = _plt()

@@ -10,7 +10,7 @@ The report data (also ``results.json``) is a dict:
   ``runs``, ``quick``, ``cells`` (``total``, ``computed``, ``cached``, ``failed``), ``created``,
   ``notes`` (list of str);
 - ``accuracy``: rows ``{dataset, side, method, feature, metric, mean, std, n}``, ``metric`` one
-  of ``lefo_accuracy``, ``range_accuracy``, ``nrmse_accuracy``, ``rmse`` (physical units);
+  of ``accuracy`` (the LeFo accuracy), ``range_accuracy``, ``nrmse_accuracy``, ``rmse`` (physical units);
 - ``inference``: rows ``{dataset, side, path, median_us, p99_us}``;
 - ``bound``: ``{"dataset": name, "verification": {dataset: {side, steps: [{L, second_order,
   bound, first_order}], fraction_held, why}}, "sweep": [{setting, lambda_max, dtheta_sq, L,
@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from ..features import GROUPS
+from ..metrics import REPORTED, TABLE
 from . import figures, tables
 from .cache import atomic_write_bytes, atomic_write_text, to_jsonable
 from .tables import Table
@@ -104,8 +105,7 @@ def _sections(data: dict[str, Any]) -> list[tuple[str, list[Any]]]:
     b = [tables.bound_table(bound.get("verification", {}), datasets), "fig3_bound.png",
          "fig4_parameter_space.png", tables.sweep_table(bound.get("sweep", []))]
     sections.append(("Fig. 3 and Fig. 4: the Taylor-expansion bound", b))
-    comp: list[Any] = [tables.comparison_table(acc, datasets, m) for m in ("lefo_accuracy", "range_accuracy",
-                                                                          "nrmse_accuracy")]
+    comp: list[Any] = [tables.comparison_table(acc, datasets, m) for m in REPORTED if TABLE[m].percent]
     comp.append(tables.comparison_table(acc, datasets, "rmse", GROUPS["force"]))
     sections.append(("LeFo against the baselines and the MSE ablation", comp))
     settings = sorted({(r["loss"], r["burst"]) for r in conceal})

@@ -11,20 +11,16 @@ from typing import Any
 
 import numpy as np
 
+from .. import registry
 from ..features import FEATURES
+from ..metrics import TABLE
 from .figures import title
 from .published import FIG2_RANGE_PERCENT, LATER_WORK, TABLE1_MS
 
-__all__ = ["Table", "METHOD_ORDER", "METRICS", "fig2_tables", "table1", "inference_detail", "comparison_table",
+__all__ = ["Table", "fig2_tables", "table1", "inference_detail", "comparison_table",
            "bound_table", "sweep_table", "conceal_table", "conceal_dataset_table", "published_table",
            "later_work_table", "ordered_methods"]
 
-METHOD_ORDER = ("lefo", "mse", "hold", "extrapolation", "kalman", "var")
-METHOD_TITLES = {"lefo": "LeFo", "mse": "MSE ablation", "hold": "hold last", "extrapolation": "linear extrap.",
-                 "kalman": "Kalman (CV)", "var": "VAR"}
-#: metric -> (title, higher is better)
-METRICS = {"lefo_accuracy": ("LeFo accuracy (%)", True), "range_accuracy": ("range accuracy (%)", True),
-           "nrmse_accuracy": ("NRMSE accuracy (%)", True), "rmse": ("RMSE", False)}
 
 
 @dataclass
@@ -60,7 +56,8 @@ def best_of(vals, higher: bool = True) -> list[int]:
 
 def ordered_methods(names) -> list[str]:
     names = set(names)
-    return [m for m in METHOD_ORDER if m in names] + sorted(names - set(METHOD_ORDER))
+    order = registry.names()
+    return [m for m in order if m in names] + sorted(names - set(order))
 
 
 def _index(rows: list[dict[str, Any]], metric: str) -> dict[tuple, dict[str, Any]]:
@@ -69,7 +66,7 @@ def _index(rows: list[dict[str, Any]], metric: str) -> dict[tuple, dict[str, Any
 
 def fig2_tables(rows: list[dict[str, Any]], datasets: list[str]) -> list[Table]:
     """Fig. 2 as numbers: LeFo accuracy mean ± std (%) per dataset and feature, one table per side."""
-    idx = _index(rows, "lefo_accuracy")
+    idx = _index(rows, "accuracy")
     out = []
     for side, what in (("human", "robot's"), ("robot", "human's")):
         body = []
@@ -132,7 +129,8 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
     if not methods:
         return None
     feats = FEATURES[feature_group] if feature_group is not None else FEATURES
-    name, higher = METRICS[metric]
+    higher = TABLE[metric].higher_is_better
+    name = TABLE[metric].label + (" (%)" if TABLE[metric].percent else "")
     body, bold = [], set()
     wins = ties = 0
     for ds in datasets:
@@ -159,7 +157,7 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
             f" of mean ± std over runs; best in each row in bold (ties all bold); LeFo alone is best in {wins} of "
             f"{len(body)} rows" + (f"; every method ties in {ties}." if ties else "."))
     return Table(f"{name}{scope}: LeFo against the baselines", ["dataset", "side"] +
-                 [METHOD_TITLES.get(m, m) for m in methods], body, bold, note)
+                 [registry.title(m) for m in methods], body, bold, note)
 
 
 def bound_table(verification: dict[str, Any], datasets: list[str]) -> Table | None:
@@ -207,7 +205,7 @@ def conceal_table(rows: list[dict[str, Any]], metric: str = "accuracy_concealed"
         bold.update((len(body), 2 + j) for j in best_of(vals))
         body.append([f"{100 * loss:g} %", f"{burst:g}"] + [_pct(v) for v in vals])
     return Table("loss concealment: LeFo accuracy on the lost samples (%), mean over datasets and sides",
-                 ["loss", "mean burst", *[METHOD_TITLES.get(m, m) for m in methods]], body, bold,
+                 ["loss", "mean burst", *[registry.title(m) for m in methods]], body, bold,
                  note="each side's received stream on the chronological test part through a lossy channel (Bernoulli "
                       "loss at mean burst 1, Gilbert–Elliott above, same seeded losses for every method); every "
                       "method conceals through the same streaming interface; best per row in bold.")
@@ -229,7 +227,7 @@ def conceal_dataset_table(rows: list[dict[str, Any]], datasets: list[str], loss:
             bold.update((len(body), 2 + j) for j in best_of(vals))
             body.append([title(ds), side] + [_pct(v) for v in vals])
     return Table(f"loss concealment per dataset at {100 * loss:g} % loss, mean burst {burst:g}: accuracy on the "
-                 "lost samples (%)", ["dataset", "side", *[METHOD_TITLES.get(m, m) for m in methods]], body, bold)
+                 "lost samples (%)", ["dataset", "side", *[registry.title(m) for m in methods]], body, bold)
 
 
 def published_table(rows: list[dict[str, Any]], inference: list[dict[str, Any]],
@@ -242,7 +240,7 @@ def published_table(rows: list[dict[str, Any]], inference: list[dict[str, Any]],
     skip = {tuple(c) for c in constant or []}
     body = []
     for side in ("human", "robot"):
-        sel = [r for r in rows if r["metric"] == "lefo_accuracy" and r["method"] == "lefo"
+        sel = [r for r in rows if r["metric"] == "accuracy" and r["method"] == "lefo"
                and r["side"] == side and r["mean"] is not None]
         vals = [r["mean"] for r in sel]
         kept = [r["mean"] for r in sel if (r["dataset"], side, r["feature"]) not in skip]
