@@ -34,11 +34,11 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from . import registry
+from . import metrics, registry
 from . import runs as runs_mod
 from .conceal.kernel import ConcealKernel
 from .errors import CheckpointError, ConfigError, LefoError
-from .evaluate import EvaluationResult, evaluate_predictions
+from .evaluate import EvaluationResult, score_test_part
 from .features import OTHER_SIDE, SIDES
 from .predictors import Predictor
 from .realtime.conceal import ConcealConfig, conceal_trace
@@ -317,20 +317,20 @@ def evaluate(predictors: Any, trace: Trace, horizon: int = 1, *, window: int | N
     if not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ConfigError(f"horizon must be an integer >= 1; got {horizon!r}")
     fitted, failed = _collect(predictors, trace, window, allow_fitted)
-    _, b = trace.split_indices()
-    test = trace.slice(b, len(trace))
-    widest = max(e.window for per in fitted.values() for ests in per.values() for e in ests)
-    start = b - (widest + horizon - 1)
-    if start < 0:
-        raise ConfigError(f"trace {trace.name!r} is too short to evaluate windows of {widest} at horizon {horizon}")
-    context = trace.slice(start, len(trace), name=f"{trace.name}[test+history]")
     scores: dict[str, dict[str, Any]] = {}
-    for side in SIDES:
-        true = test.side(OTHER_SIDE[side])
-        scores[side] = {name: evaluate_predictions([e.predict_series(context, horizon)[-len(test):] for e in ests], true)
+    specs: dict[str, dict[str, Any]] = {}
+    for side in SIDES:  # the scoring lefo evaluate runs: score_test_part, mean ± std over runs
+        scores[side] = {name: _over_runs([score_test_part(e.predictor_, trace, horizon) for e in ests])
                         for name, ests in fitted[side].items()}
+        specs[side] = {name: {"window": ests[0].window, "leader_sees_next": ests[0].leader_sees_next}
+                       for name, ests in fitted[side].items()}
     names = tuple(n for n in dict.fromkeys(n for s in SIDES for n in fitted[s]) if all(n in scores[s] for s in SIDES))
-    return Evaluation(EvaluationResult(trace.name, int(horizon), len(test), names, scores, {}, failed))
+    n_test = len(trace) - trace.split_indices()[1]
+    return Evaluation(EvaluationResult(trace.name, int(horizon), n_test, names, scores, {}, failed, specs))
+
+
+def _over_runs(per_run: list[dict[str, np.ndarray]]) -> dict[str, dict[str, Any]]:
+    return {m: metrics.summarise([r[m] for r in per_run]) for m in metrics.REPORTED}
 
 
 def conceal(trace: Trace, methods: Any = ("extrapolation", "kalman"), *, loss: float = 0.1, burst: float = 1.0,

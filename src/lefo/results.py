@@ -15,9 +15,9 @@ import numpy as np
 import pandas as pd
 
 from .errors import ConfigError
-from .evaluate import HIGHER_IS_BETTER, REPORTED, EvaluationResult
+from .evaluate import EvaluationResult
 from .features import FEATURES, GROUPS, OTHER_SIDE, SIDES, UNITS, feature_index
-from .metrics import LABELS
+from .metrics import REPORTED, TABLE
 from .realtime.conceal import ConcealResult, run_lengths
 
 __all__ = ["Evaluation", "Concealment"]
@@ -109,7 +109,7 @@ class Evaluation:
             ax.set_yscale("log")
             ax.set_ylabel(f"RMSE ({_GROUP_UNITS})")
         else:
-            ax.set_ylabel(LABELS[metric] + (" (higher is better)" if HIGHER_IS_BETTER[metric] else ""))
+            ax.set_ylabel(TABLE[metric].label + (" (higher is better)" if TABLE[metric].higher_is_better else ""))
         ax.set_title(f"{self.result.dataset}: {side} side predicts the {OTHER_SIDE[side]}, "
                      f"horizon {self.result.horizon}")
         ax.legend(fontsize="small")
