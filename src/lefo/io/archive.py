@@ -47,7 +47,7 @@ import pandas as pd
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES, OTHER_SIDE, SIDES
 from ..trace import Trace
-from ._atomic import atomic_files
+from .._files import atomic_files
 from ._checks import (MAX_ROWS, TIME_UNITS, ReadOptions, check_finite, check_gaps, check_increasing,
                       check_plausible, infer_time_unit, numeric_matrix)
 from ._csv import read_first_line, read_numeric_csv

@@ -27,7 +27,7 @@ import pandas as pd
 from ..errors import DataError
 from ..features import TIME_COLUMN, columns, side_columns
 from ..trace import Trace
-from ._atomic import atomic_file
+from .._files import atomic_file
 from ._checks import ReadOptions, check_finite, check_gaps, check_increasing, check_plausible, numeric_matrix, quoted
 from ._csv import read_first_line, read_numeric_csv
 from ._meta import metadata_json, parse_metadata
