@@ -20,7 +20,8 @@ import pytest
 from lefo.errors import ConfigError
 from lefo.io import write_trace
 from lefo.realtime import packet as pk
-from lefo.realtime.endpoint import EndpointConfig, _Link, is_loopback
+from lefo.realtime.endpoint import EndpointConfig, is_loopback
+from lefo.realtime.link import Link
 from lefo.realtime.teleop import TeleopConfig, TeleopSession
 
 from _traces import smooth_trace
@@ -58,7 +59,7 @@ def test_forged_replayed_and_foreign_datagrams_are_never_used(tmp_path):
     assert np.abs(used).max() < 5.0 < np.abs(far).min()
 
 
-def _receive_all(link: _Link, timeout_s: float = 1.0) -> list[tuple[int, int]]:
+def _receive_all(link: Link, timeout_s: float = 1.0) -> list[tuple[int, int]]:
     got, end = [], time.monotonic() + timeout_s
     while time.monotonic() < end:
         select.select([link.sock], [], [], 0.05)
@@ -71,7 +72,7 @@ def _receive_all(link: _Link, timeout_s: float = 1.0) -> list[tuple[int, int]]:
 
 def test_a_replayed_datagram_from_the_pinned_peer_is_refused(tmp_path):
     cfg = EndpointConfig(role="remote", side="robot", own="-", out=str(tmp_path), lag=0, session_id=3)
-    link = _Link(cfg, KEY)
+    link = Link(cfg, KEY)
     try:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
             peer.bind(("127.0.0.1", 0))

@@ -52,17 +52,15 @@ from typing import Any, TextIO
 import numpy as np
 
 from ..errors import ConfigError, LefoError
-from ..features import N_FEATURES, OTHER_SIDE, SIDES
+from ..features import N_FEATURES, SIDES
 from ..network import Channel, ChannelConfig, arrival_table
 from . import packet as pk
+from .link import Link
 from ._files import read_npy, write_json, write_npy
 from .methods import baseline_predictor
 from .streaming import ACCEPTED, DUPLICATE, EARLY, LATE, STALE, TOO_EARLY, StreamingPredictor
 
 __all__ = ["EndpointConfig", "run_endpoint", "main", "is_loopback"]
-
-_RECV_SIZE = 2048  # larger than any valid packet, so oversize datagrams are seen (and dropped)
-
 
 def is_loopback(host: str) -> bool:
     """True when ``host`` (an address or a name, resolved once) is a loopback address."""
@@ -169,67 +167,6 @@ def _predictor(cfg: EndpointConfig) -> StreamingPredictor:
     return sp
 
 
-class _Link:
-    """The socket and everything per datagram: encode + tag, check, replay window, pinning."""
-
-    def __init__(self, cfg: EndpointConfig, key: bytes | None) -> None:
-        self.side, self.peer_side = cfg.side, OTHER_SIDE[cfg.side]
-        self.key, self.session = key, cfg.session_id
-        self.window = pk.ReplayWindow(cfg.replay_window)
-        self.stats = pk.PacketStats()
-        self.sbuf, self.rbuf = bytearray(pk.PACKET_SIZE), bytearray(_RECV_SIZE)
-        self.feat = np.zeros(N_FEATURES)
-        self.counter = 0
-        self.peer: tuple[str, int] = ("", 0)
-        self.source: Any = None  # the peer's address, pinned by the first authentic datagram
-        self.send_errors = self.recv_errors = 0
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)  # ride out scheduling stalls
-        self.sock.bind((cfg.bind, cfg.port))
-        self.sock.setblocking(False)
-
-    def send(self, seq: int, time_us: int, features: np.ndarray, flags: int = 0) -> None:
-        pk.encode_into(self.sbuf, self.side, seq, time_us, features, flags, session=self.session,
-                       counter=self.counter, key=self.key)
-        self.counter += 1
-        try:
-            self.sock.sendto(self.sbuf, self.peer)
-        except OSError:  # peer gone (ICMP port unreachable) or buffer full: keep ticking
-            self.send_errors += 1
-
-    def receive(self) -> int:
-        """The next authentic datagram's status: OK (fields in ``last``), -1 when none is waiting."""
-        while True:
-            try:
-                nbytes, source = self.sock.recvfrom_into(self.rbuf)
-            except (BlockingIOError, InterruptedError):
-                return -1
-            except OSError:  # e.g. ECONNREFUSED from an earlier send: an error, not a packet
-                self.recv_errors += 1
-                return -1
-            status, seq, _, flags, counter = pk.decode_into(self.rbuf, nbytes, self.peer_side, self.feat,
-                                                            session=self.session, key=self.key)
-            if status != pk.OK:
-                self.stats.count(status)
-                continue
-            if self.source is not None and source != self.source:
-                self.stats.rejected["wrong_source"] += 1
-                continue
-            if not self.window.accept(counter):
-                self.stats.rejected["replayed"] += 1
-                continue
-            self.source = source
-            self.last = (seq, flags)
-            return pk.OK
-
-    def close(self, features: np.ndarray) -> None:
-        """Say BYE (best effort) and close the socket."""
-        try:
-            self.send(0, time.perf_counter_ns() // 1000, features, pk.FLAG_BYE)
-        finally:
-            self.sock.close()
-
-
 @dataclass
 class _Record:
     """What the loop writes per row and per tick (preallocated)."""
@@ -249,7 +186,7 @@ class _Record:
         self.longest_silence = 0
 
 
-def _handshake(link: _Link, cfg: EndpointConfig, ready_out: TextIO, go_in: TextIO) -> int:
+def _handshake(link: Link, cfg: EndpointConfig, ready_out: TextIO, go_in: TextIO) -> int:
     """READY <port> → GO <peer_host> <peer_port> <t0_ns>; returns t0_ns."""
     print(f"READY {link.sock.getsockname()[1]}", file=ready_out, flush=True)
     ready, _, _ = select.select([go_in], [], [], cfg.ready_timeout_s)
@@ -260,7 +197,7 @@ def _handshake(link: _Link, cfg: EndpointConfig, ready_out: TextIO, go_in: TextI
     return int(line[3])
 
 
-def _drain(link: _Link, sp: StreamingPredictor, rec: _Record, k: int) -> None:
+def _drain(link: Link, sp: StreamingPredictor, rec: _Record, k: int) -> None:
     """Step 2 of a tick: every authentic datagram waiting into the predictor (or a counter)."""
     stats = link.stats
     while link.receive() == pk.OK:
@@ -292,7 +229,7 @@ def _drain(link: _Link, sp: StreamingPredictor, rec: _Record, k: int) -> None:
                 stats.on_time += 1
 
 
-def _loop(cfg: EndpointConfig, link: _Link, sp: StreamingPredictor, own: np.ndarray, rec: _Record,
+def _loop(cfg: EndpointConfig, link: Link, sp: StreamingPredictor, own: np.ndarray, rec: _Record,
           schedule: tuple[np.ndarray, np.ndarray, np.ndarray], t0: int, stop: _Stop) -> None:
     """The 1 kHz loop (see the module docstring); allocates no arrays."""
     starts, packets, dup = schedule
@@ -343,7 +280,7 @@ def _percentiles(ns: np.ndarray) -> dict[str, float]:
     return {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)), "max": float(us.max())}
 
 
-def _report(cfg: EndpointConfig, sp: StreamingPredictor, link: _Link, rec: _Record, stop: _Stop,
+def _report(cfg: EndpointConfig, sp: StreamingPredictor, link: Link, rec: _Record, stop: _Stop,
             scheduled_sends: int) -> dict[str, Any]:
     t = rec.ticks_run
     rows = max(0, min(rec.n, t - cfg.lag))
@@ -385,7 +322,7 @@ def run_endpoint(cfg: EndpointConfig, ready_out: TextIO = sys.stdout, go_in: Tex
     for i in range(min(n, sp.spec.window + 3)):  # warm the kernels before the clock starts
         sp.step(own[i], None)
     sp.reset()
-    link = _Link(cfg, key)
+    link = Link(cfg, key)
     rec = _Record(n, n + drain)
     try:
         t0 = _handshake(link, cfg, ready_out, go_in)
