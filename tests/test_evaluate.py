@@ -121,8 +121,7 @@ def test_methods_come_from_the_registry(runs, capsys):
         evaluate_runs(runs / "lefo", methods=["lefo", "arima"])
     with pytest.raises(Exception, match="no runs folder of 'mse'"):
         evaluate_runs(runs / "lefo", siblings=False, methods=["mse", "hold"])
-    with pytest.raises(SystemExit):
-        main(["evaluate", str(runs / "lefo"), "--methods", "lefo", "nope"])
+    assert main(["evaluate", str(runs / "lefo"), "--methods", "lefo", "nope"]) == 2  # a usage error's status
     assert "invalid choice: 'nope'" in capsys.readouterr().err
 
 
