@@ -32,6 +32,14 @@ class Trace:
         sample_rate_hz: nominal sample rate (1000 Hz for every lefo trace).
         seed: the seed that made a simulated trace, ``None`` for recordings.
         params: the parameters that made it (scenario, physics, network), JSON-serialisable.
+            Three keys have a meaning here (all optional, all kept by I/O and :meth:`slice`):
+            ``"present"``: ``{"human": [feature names], "robot": [...]}``, the features the
+            recording has (the others were declared absent: constant 0, never scored, see
+            :meth:`present_mask`); ``"segments"``: the trials a dataset of many trials was joined
+            from, ``[{"trial", "condition", "part", "start", "stop", ...}]`` in rows of this trace
+            (history does not reach across a segment start, see :meth:`continuous_rows`);
+            ``"split_rows"``: ``[a, b]``, the dataset's own train / validation / test boundaries
+            (a split by trial), used by :meth:`split_indices` in place of the 70/10/20 fractions.
     """
 
     time: np.ndarray
@@ -88,6 +96,25 @@ class Trace:
         object.__setattr__(self, "human", arrays["human"])
         object.__setattr__(self, "robot", arrays["robot"])
         object.__setattr__(self, "params", dict(self.params))
+        self._check_layout(where, n)
+
+    def _check_layout(self, where: str, n: int) -> None:
+        present = self.params.get("present")
+        if present is not None:
+            if not isinstance(present, dict) or set(present) != set(SIDES):
+                raise DataError(f"{where}: params['present'] must map both sides to feature names; got {present!r}")
+            for side, names in present.items():
+                bad = [f for f in names if f not in FEATURES] if isinstance(names, list) else [names]
+                if bad or not names:
+                    raise DataError(f"{where}: params['present'][{side!r}] must be a non-empty list of "
+                                    f"{', '.join(FEATURES)}; got {names!r}")
+        split = self.params.get("split_rows")
+        if split is not None and not (isinstance(split, list) and len(split) == 2 and 0 < split[0] < split[1] < n):
+            raise DataError(f"{where}: params['split_rows'] must be [a, b] with 0 < a < b < {n}; got {split!r}")
+        for seg in self.params.get("segments", []):
+            if not (0 <= seg["start"] < seg["stop"] <= n):
+                raise DataError(f"{where}: segment {seg.get('trial')!r} rows {seg['start']}:{seg['stop']} "
+                                f"lie outside the trace's {n} rows")
 
     def __len__(self) -> int:
         return int(self.time.shape[0])
@@ -106,16 +133,49 @@ class Trace:
             raise DataError(f"side must be one of {SIDES}; got {side!r}")
         return self.human if side == "human" else self.robot
 
+    def present_mask(self, side: str) -> np.ndarray:
+        """(9,) bool: the features of ``side`` the recording has (all of them unless declared absent)."""
+        self.side(side)  # checks the name
+        names = self.params.get("present", {}).get(side)
+        if names is None:
+            return np.ones(N_FEATURES, dtype=bool)
+        return np.array([f in names for f in FEATURES], dtype=bool)
+
+    def continuous_rows(self, lookback: int) -> np.ndarray:
+        """(n,) bool: rows whose ``lookback`` previous rows lie in their own segment.
+
+        All true for a trace of one piece (no ``"segments"``); for a dataset joined from trials,
+        the first ``lookback`` rows of each segment are false: their history would reach into
+        another trial. Training windows and scored rows keep to the true rows.
+        """
+        ok = np.ones(len(self), dtype=bool)
+        for seg in self.params.get("segments", []):
+            ok[seg["start"]:min(seg["start"] + lookback, seg["stop"])] = False
+        return ok
+
     def slice(self, start: int, stop: int, name: str | None = None) -> "Trace":
-        """Rows ``start:stop`` as a new trace (metadata kept)."""
+        """Rows ``start:stop`` as a new trace (metadata kept; segments re-counted, the split dropped)."""
+        start, stop, _ = slice(start, stop).indices(len(self))
+        params = {k: v for k, v in self.params.items() if k != "split_rows"}
+        if "segments" in params:
+            params["segments"] = [{**seg, "start": max(seg["start"], start) - start,
+                                   "stop": min(seg["stop"], stop) - start}
+                                  for seg in params["segments"] if seg["stop"] > start and seg["start"] < stop]
         return Trace(
             time=self.time[start:stop], human=self.human[start:stop], robot=self.robot[start:stop],
             name=name or self.name, sample_rate_hz=self.sample_rate_hz, seed=self.seed,
-            params=self.params,
+            params=params,
         )
 
     def split_indices(self, fractions: tuple[float, float, float] = SPLIT_FRACTIONS) -> tuple[int, int]:
-        """Row indices (a, b) where train = [0, a), validation = [a, b), test = [b, n)."""
+        """Row indices (a, b) where train = [0, a), validation = [a, b), test = [b, n).
+
+        A dataset split by trial (``params["split_rows"]``) returns its own boundaries when the
+        default fractions are asked for.
+        """
+        split = self.params.get("split_rows")
+        if split is not None and tuple(fractions) == SPLIT_FRACTIONS:
+            return int(split[0]), int(split[1])
         if len(fractions) != 3 or any(f <= 0 for f in fractions) or abs(sum(fractions) - 1) > 1e-9:
             raise DataError(f"split fractions must be three positive numbers summing to 1; got {fractions}")
         n = len(self)

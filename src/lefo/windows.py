@@ -135,6 +135,16 @@ class WindowSpec:
             target=np.ascontiguousarray(target), index=index, target_side=self.target_side,
         )
 
+    def build_trace(self, trace) -> Windows:
+        """:meth:`build` on a :class:`~lefo.trace.Trace`, without the windows whose history would
+        reach across a segment start (a dataset joined from trials; :meth:`Trace.continuous_rows`)."""
+        win = self.build(trace.human, trace.robot)
+        if "segments" not in trace.params:
+            return win
+        keep = trace.continuous_rows(self.window)[win.index]
+        return Windows(human=win.human[keep], robot=win.robot[keep], target=win.target[keep],
+                       index=win.index[keep], target_side=win.target_side)
+
     def flatten(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
         """(m, input_dim) flat inputs: human rows then robot rows, each row-major (time, feature)."""
         m = human_win.shape[0]

@@ -114,7 +114,7 @@ class TrainResult:
 def prepare_side(part: Trace, spec: WindowSpec, normaliser: Normaliser) -> tuple[torch.Tensor, torch.Tensor]:
     """Normalised (X (m, input_dim), Y (m, 9)) float32 tensors of one side over a trace part."""
     part.require_length(spec.first_target + 1, f"windows of {spec.window} samples ({spec.side} side)")
-    win = spec.build(part.human, part.robot)
+    win = spec.build_trace(part)
     z, ref = preprocess(win.human, win.robot, spec, normaliser)
     y = (win.target - ref - normaliser.out_mean) / normaliser.out_std
     return torch.from_numpy(z), torch.from_numpy(y.astype(np.float32))
@@ -126,7 +126,7 @@ def _setup_side(side: str, train: Trace, val: Trace | None, config: TrainConfig,
 
     spec = config.spec(side)
     train.require_length(spec.first_target + 2, f"training the {side} side with a window of {spec.window}")
-    win = spec.build(train.human, train.robot)
+    win = spec.build_trace(train)
     normaliser = Normaliser.fit(win, spec, config.target)
     x, y = prepare_side(train, spec, normaliser)
     xv, yv = prepare_side(val, spec, normaliser) if val is not None and len(val) > spec.first_target else (None, None)

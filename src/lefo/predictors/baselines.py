@@ -193,7 +193,7 @@ class KalmanCV(Predictor):
 
     def fit(self, train: Trace, val: Trace | None = None) -> "KalmanCV":
         _check_train(self, train)
-        win = self.spec.build(train.human, train.robot)
+        win = self.spec.build_trace(train)
         past, target = win.target_window, win.target  # (m, w, 9), (m, 9)
         if len(win) > self.max_fit_windows:
             pick = np.linspace(0, len(win) - 1, self.max_fit_windows).round().astype(int)
