@@ -51,10 +51,15 @@ class EvaluationResult:
     scores: dict[str, dict[str, dict[str, dict[str, Any]]]]
     sources: dict[str, Any] = field(default_factory=dict)
     failed: dict[str, dict[str, str]] = field(default_factory=dict)  # side -> {baseline: why it failed}
+    absent: dict[str, list[str]] = field(default_factory=dict)  # side -> target features the recording lacks
+    constant: dict[str, list[str]] = field(default_factory=dict)  # side -> target features constant when scored
+    groups: dict[str, Any] = field(default_factory=dict)  # side -> method -> "trial"|"condition" -> name -> scores
 
     def best(self, side: str, metric: str, feature: int) -> list[str]:
-        """The methods with the best mean on one row (all of them on a tie), in table order."""
+        """The methods with the best mean on one row (all of them on a tie), in table order; none if not scored."""
         vals = [self.scores[side][m][metric]["mean"][feature] for m in self.methods]
+        if any(v is None for v in vals):
+            return []
         top = max(vals) if HIGHER_IS_BETTER[metric] else min(vals)
         return [m for m, v in zip(self.methods, vals) if v == top]
 
@@ -62,7 +67,7 @@ class EvaluationResult:
         return {"dataset": self.dataset, "horizon": self.horizon, "test_samples": self.test_samples,
                 "features": list(FEATURES), "methods": list(self.methods), "metrics": list(REPORTED),
                 "higher_is_better": HIGHER_IS_BETTER, "scores": self.scores, "sources": self.sources,
-                "failed": self.failed,
+                "failed": self.failed, "absent": self.absent, "constant": self.constant, "groups": self.groups,
                 "best": {s: {m: [self.best(s, m, f) for f in range(len(FEATURES))] for m in REPORTED}
                          for s in self.scores}}
 
@@ -83,6 +88,11 @@ class EvaluationResult:
             for name, msg in why.items():
                 lines += [f"- {name} could not be fitted for the {side} side and is left out: {msg}", ""]
         for side in self.scores:
+            left = [f"{f} (absent)" for f in self.absent.get(side, [])] + \
+                [f"{f} (constant over the scored rows)" for f in self.constant.get(side, [])]
+            if left:
+                lines += [f"- {side} side: not scored and in no mean: {', '.join(left)}", ""]
+        for side in self.scores:
             for metric in REPORTED:
                 pct = metric != "rmse"
                 lines.append(f"## {side} side (predicts the {'robot' if side == 'human' else 'human'}): {LABELS[metric]}")
@@ -90,16 +100,56 @@ class EvaluationResult:
                 lines.append("| feature | " + " | ".join(self.methods) + " |")
                 lines.append("|---|" + "---|" * len(self.methods))
                 for f, name in enumerate(FEATURES):
+                    if name in self.absent.get(side, []):
+                        continue
                     best = self.best(side, metric, f)
                     cells = []
                     for m in self.methods:
                         sc = self.scores[side][m][metric]
-                        mean, std = sc["mean"][f], sc["std"][f]
-                        cell = f"{100 * mean:.2f} ± {100 * std:.2f}" if pct else f"{mean:.3g} ± {std:.2g}"
+                        cell = _cell(sc["mean"][f], sc["std"][f], pct)
                         cells.append(f"**{cell}**" if m in best else cell)
                     lines.append(f"| {name} | " + " | ".join(cells) + " |")
                 lines.append("")
-        return "\n".join(lines)
+        return "\n".join(lines + self._group_markdown())
+
+    def _group_markdown(self) -> list[str]:
+        """RMSE per condition and per trial (datasets joined from trials)."""
+        lines: list[str] = []
+        for side, by_method in self.groups.items():
+            for kind in ("condition", "trial"):
+                names = sorted({n for g in by_method.values() for n in g.get(kind, {})})
+                if not names:
+                    continue
+                lines += [f"## {side} side: RMSE per {kind} (m, m/s, N; mean over runs)", "",
+                          f"| {kind} | feature | " + " | ".join(self.methods) + " |",
+                          "|---|---|" + "---|" * len(self.methods)]
+                for n in names:
+                    for f, feat in enumerate(FEATURES):
+                        vals = [by_method.get(m, {}).get(kind, {}).get(n, {}).get("rmse", {}).get("mean", [None] * 9)[f]
+                                for m in self.methods]
+                        if all(v is None for v in vals):
+                            continue
+                        ok = [v for v in vals if v is not None]
+                        cells = [("–" if v is None else f"**{v:.3g}**" if v == min(ok) else f"{v:.3g}") for v in vals]
+                        lines.append(f"| {n} | {feat} | " + " | ".join(cells) + " |")
+                lines.append("")
+        return lines
+
+
+def _cell(mean: float | None, std: float | None, pct: bool) -> str:
+    if mean is None:
+        return "constant (not scored)"
+    return f"{100 * mean:.2f} ± {100 * std:.2f}" if pct else f"{mean:.3g} ± {std:.2g}"
+
+
+def _over_runs(per_run: list[dict[str, list]]) -> dict[str, dict[str, Any]]:
+    """Mean and std over runs of per-feature lists; ``None`` (not scored) stays ``None``."""
+    out = {}
+    for metric in per_run[0]:
+        cols = list(zip(*(r[metric] for r in per_run)))
+        out[metric] = {"mean": [None if None in c else float(np.mean(c)) for c in cols],
+                       "std": [None if None in c else float(np.std(c)) for c in cols], "runs": len(per_run)}
+    return out
 
 
 def _metric_arrays(pred: np.ndarray, true: np.ndarray) -> dict[str, np.ndarray]:
@@ -139,16 +189,49 @@ def _collect(dirs: str | os.PathLike | Iterable[str | os.PathLike], siblings: bo
     return sets
 
 
+def _score_runs(preds: list[np.ndarray], trace, target: str, b: int, lookback: int) -> tuple[dict, dict, Any]:
+    """(scores over runs, groups over runs, the first run's PartScores) of test predictions (rows b:)."""
+    from .scored import score_part
+
+    names = {m: m for m in REPORTED}
+    for pred in preds:
+        if not np.isfinite(pred).all():
+            raise DataError("a predictor produced non-finite test predictions; cannot score it")
+    parts = [score_part(p, trace, target, b, lookback, names) for p in preds]
+    groups = {kind: {n: _over_runs([p.groups[kind][n] for p in parts]) for n in by_name}
+              for kind, by_name in parts[0].groups.items()}
+    return _over_runs([p.metrics for p in parts]), groups, parts[0]
+
+
+def _with_absent(trace, mapping: str | os.PathLike | None):
+    """The trace, with the features a mapping file declares absent marked absent too."""
+    if mapping is None:
+        return trace
+    from .io.mapping import read_mapping
+    from .trace import Trace
+
+    m = read_mapping(mapping)
+    present = {side: [f for f, p in zip(FEATURES, trace.present_mask(side)) if p and f not in m.sides[side].absent]
+               for side in SIDES}
+    return Trace(time=trace.time, human=trace.human, robot=trace.robot, name=trace.name,
+                 sample_rate_hz=trace.sample_rate_hz, seed=trace.seed, params={**trace.params, "present": present})
+
+
 def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon: int = 1,
-                  siblings: bool = True) -> EvaluationResult:
-    """Score the runs folder(s) ``dirs`` (one trace) and every baseline on the test part."""
+                  siblings: bool = True, mapping: str | os.PathLike | None = None) -> EvaluationResult:
+    """Score the runs folder(s) ``dirs`` (one trace) and every baseline on the test part.
+
+    Scored rows and features follow :mod:`lefo.scored` (absent and constant features are listed,
+    never scored); ``mapping``: a mapping file whose absent features are left out as well.
+    Datasets joined from trials are also scored per trial and per condition.
+    """
     from .predictors.baselines import BASELINES
     from .windows import WindowSpec
 
     if not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ConfigError(f"horizon must be an integer >= 1; got {horizon!r}")
     sets = _collect(dirs, siblings)
-    trace = sets[0].trace
+    trace = _with_absent(sets[0].trace, mapping)
     train, val, test = trace.split()
     a, b = trace.split_indices()
     n_test = len(test)
@@ -162,13 +245,18 @@ def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon
     context = trace.slice(start, len(trace), name=f"{trace.name}[test+history]")
     methods = tuple(trained) + tuple(BASELINES)
     scores: dict[str, dict[str, dict[str, dict[str, Any]]]] = {}
+    groups: dict[str, dict[str, Any]] = {}
     failed: dict[str, dict[str, str]] = {}
+    absent: dict[str, list[str]] = {}
+    constant: dict[str, list[str]] = {}
+    lookback = window + horizon - 1
     for side in SIDES:
-        true = test.side("robot" if side == "human" else "human")
-        scores[side] = {}
+        target = "robot" if side == "human" else "human"
+        scores[side], groups[side] = {}, {}
         for method, runs in trained.items():
             preds = [(h if side == "human" else r).predict_series(context, horizon)[-n_test:] for _, h, r in runs]
-            scores[side][method] = evaluate_predictions(preds, true)
+            scores[side][method], groups[side][method], part = _score_runs(preds, trace, target, b, lookback)
+            absent[side], constant[side] = part.absent, part.constant
         spec0 = next(iter(trained.values()))[0][1 if side == "human" else 2].spec
         for name, cls in BASELINES.items():
             spec = WindowSpec(side, spec0.window, spec0.leader_sees_next)
@@ -179,9 +267,11 @@ def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon
                 failed.setdefault(side, {})[name] = f"{type(exc).__name__}: {exc}"
                 log.warning("baseline %s (%s side) failed on %s: %s", name, side, trace.name, exc)
                 continue
-            scores[side][name] = evaluate_predictions([pred], true)
+            scores[side][name], groups[side][name], _ = _score_runs([pred], trace, target, b, lookback)
         log.info("evaluated the %s side of %s on %d test samples", side, trace.name, n_test)
     sources = {s.method: {"folder": str(s.folder), "seeds": [r[0] for r in s.runs], "source": s.manifest["source"]}
                for s in sets}
     methods = tuple(m for m in methods if all(m in scores[side] for side in SIDES))
-    return EvaluationResult(trace.name, int(horizon), n_test, methods, scores, sources, failed)
+    groups = {side: g for side, g in groups.items() if any(v for v in g.values())}
+    return EvaluationResult(trace.name, int(horizon), n_test, methods, scores, sources, failed, absent, constant,
+                            groups)

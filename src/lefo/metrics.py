@@ -34,7 +34,7 @@ from .errors import DataError
 
 __all__ = [
     "METRICS", "LABELS", "accuracy", "range_accuracy", "nrmse_accuracy", "psnr_db", "rmse", "mae",
-    "evaluate_all", "valid_rows",
+    "evaluate_all", "valid_rows", "scored_features", "masked",
 ]
 
 #: Metric names in report order (keys of :func:`evaluate_all`).
@@ -151,3 +151,23 @@ def evaluate_all(pred: object, true: object) -> dict[str, np.ndarray]:
         "psnr_db": psnr_db, "rmse": rmse, "mae": mae,
     }
     return {name: funcs[name](p, t) for name in METRICS}
+
+
+def scored_features(true: object, present: object = None) -> np.ndarray:
+    """(d,) bool: the features a table scores and averages.
+
+    A feature is scored when it is present in the recording (``present``, (d,) bool; all by
+    default) and not constant over the evaluated (non-NaN) rows of ``true``: over a constant
+    signal every accuracy is the zero-scale limit above (the fraction of exact matches), which
+    says nothing about a predictor, so such features are listed, never averaged.
+    """
+    t = np.asarray(true, dtype=np.float64)
+    t = t[:, None] if t.ndim == 1 else t
+    rows = t[~np.isnan(t).any(axis=1)]
+    varies = np.ptp(rows, axis=0) > 0 if len(rows) else np.zeros(t.shape[1], dtype=bool)
+    return varies if present is None else varies & np.asarray(present, dtype=bool)
+
+
+def masked(values: object, keep: np.ndarray) -> list[float | None]:
+    """Per-feature values as a list, ``None`` where a feature is not scored (:func:`scored_features`)."""
+    return [float(v) if k else None for v, k in zip(np.asarray(values, dtype=np.float64), keep)]

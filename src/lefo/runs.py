@@ -42,10 +42,24 @@ def trace_fingerprint(trace: Trace) -> str:
 
 
 def load_source(dataset: str | None = None, trace_path: str | os.PathLike | None = None,
-                sim_seed: int = 0, duration_s: float | None = None) -> tuple[Trace, dict[str, Any]]:
-    """The trace to train on and a JSON description of its source (exactly one of the two)."""
+                sim_seed: int = 0, duration_s: float | None = None, mapping: str | os.PathLike | None = None,
+                window: int = 10) -> tuple[Trace, dict[str, Any]]:
+    """The trace to train on and a JSON description of its source (exactly one of the two).
+
+    ``mapping``: a mapping file (:mod:`lefo.io.mapping`) to read ``trace_path`` (a recording,
+    or a folder of trials) through; ``window`` the history its trial parts must hold.
+    """
     if (dataset is None) == (trace_path is None):
         raise ConfigError("give exactly one of a dataset name (--dataset) or a trace file (--trace)")
+    if mapping is not None:
+        if trace_path is None:
+            raise ConfigError("--map reads a recording: give it with --trace FILE_OR_FOLDER, not --dataset")
+        from .io.mapped import read_mapped
+
+        path, map_path = Path(trace_path).resolve(), Path(mapping).resolve()
+        trace = read_mapped(path, map_path, window=window)
+        return trace, {"kind": "file", "path": str(path), "dataset": trace.name, "seed": None,
+                       "mapping": str(map_path), "mapping_sha256": hashlib.sha256(map_path.read_bytes()).hexdigest()}
     if dataset is not None:
         from .sim import simulate
 

@@ -8,6 +8,8 @@ import shlex
 import sys
 from typing import Any
 
+from ._mapping import add_map_option
+
 __all__ = ["register"]
 
 
@@ -18,6 +20,7 @@ def _add_source(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim-seed", type=int, default=0, help="simulator seed for --dataset (default 0)")
     p.add_argument("--sim-duration", type=float, default=None,
                    help="simulated seconds for --dataset (default: the dataset's)")
+    add_map_option(p)
 
 
 def _add_loss(p: argparse.ArgumentParser, loss_default: float) -> None:
@@ -43,7 +46,7 @@ def _trace(args: argparse.Namespace, checkpoint: str | None) -> Any:
     from ..runs import load_source
 
     if args.dataset or args.trace:
-        return load_source(args.dataset, args.trace, args.sim_seed, args.sim_duration)[0]
+        return load_source(args.dataset, args.trace, args.sim_seed, args.sim_duration, mapping=args.map)[0]
     trace = runs_trace(checkpoint) if checkpoint else None
     if trace is None:
         raise ConfigError("give --dataset NAME or --trace FILE (the checkpoint folder keeps no trace)")

@@ -8,6 +8,8 @@ import os
 import sys
 import time
 
+from ._mapping import add_map_option
+
 __all__ = ["register"]
 
 
@@ -23,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--data", metavar="DIR", help="read traces from DIR (the recorded archive's layout, or CSV / "
                                                   "Parquet / npy files) instead of simulating the seven datasets")
+    add_map_option(p)
     p.add_argument("--runs", type=int, default=None, help="trainings per method and dataset (default 10; 3 with --quick)")
     p.add_argument("--quick", action="store_true", help="a few runs and short trainings, all datasets and figures "
                                                          "(under 10 minutes on 2 cores)")
@@ -44,6 +47,8 @@ def _command_line(args: argparse.Namespace) -> str:
     parts = ["lefo reproduce"]
     if args.data:
         parts.append(f"--data {args.data}")
+    if args.map:
+        parts.append(f"--map {args.map}")
     if args.quick:
         parts.append("--quick")
     if args.runs is not None:
@@ -77,13 +82,15 @@ def _run(args: argparse.Namespace) -> int:
         changes["runs"] = args.runs
     notes: list[str] = []
     if args.data:
-        sources, notes = data_sources(args.data)
+        sources, notes = data_sources(args.data, args.map)
         names = tuple(args.datasets) if args.datasets else tuple(sources)
         missing = [n for n in names if n not in sources]
         if missing:
             raise ConfigError(f"--datasets {' '.join(missing)}: not found under {args.data}; found: {', '.join(sources)}")
         changes.update(datasets=names, data=str(args.data))
     else:
+        if args.map:
+            raise ConfigError("--map reads the recordings of --data DIR; give --data too")
         names = tuple(args.datasets) if args.datasets else DATASETS
         sources = simulated_sources(names, args.seed, None)
         changes["datasets"] = names

@@ -7,6 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ._mapping import add_map_option
+
 __all__ = ["register"]
 
 
@@ -36,6 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--tiny", action="store_true", help="2-layer networks of 16 units (smoke tests only)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--out", default=None, help="output folder (default runs/<dataset>-<method>)")
+    add_map_option(p)
     p.set_defaults(func=_train)
 
     e = subparsers.add_parser(
@@ -48,6 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--json", default=None, metavar="FILE", help="also write the numbers as JSON")
     e.add_argument("--no-siblings", action="store_true", help="do not add runs folders beside DIR on the same trace")
     e.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    add_map_option(e)
     e.set_defaults(func=_evaluate)
 
 
@@ -78,7 +82,8 @@ def _train(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(max(1, args.threads))
     config = _config(args)
-    trace, source = load_source(args.dataset, args.trace, args.sim_seed, args.duration)
+    trace, source = load_source(args.dataset, args.trace, args.sim_seed, args.duration, mapping=args.map,
+                                window=config.window)
     out = Path(args.out or f"runs/{(args.dataset or Path(args.trace).stem)}-{args.method}")
     bars: list = []
 
@@ -109,7 +114,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from ..evaluate import evaluate_runs
 
     torch.set_num_threads(max(1, args.threads))
-    result = evaluate_runs(args.dirs, horizon=args.horizon, siblings=not args.no_siblings)
+    result = evaluate_runs(args.dirs, horizon=args.horizon, siblings=not args.no_siblings, mapping=args.map)
     print(result.to_markdown())
     if args.json:
         result.write_json(args.json)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..features import FEATURES, GROUPS, OTHER_SIDE, SIDES
+from ..metrics import scored_features
 from .cells import load_trace
 
 __all__ = ["bound_cell", "sweep_cell", "conceal_cell", "stretch_window"]
@@ -85,7 +86,8 @@ def stretch_window(concealed: np.ndarray, rows: int = STRETCH_ROWS) -> slice:
     return slice(a, a + rows)
 
 
-def _rows(res, loss: float, burst: float) -> list[dict[str, Any]]:
+def _rows(res, loss: float, burst: float, keep: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """``keep[side]``: (9,) bool, the features of its target that are averaged (present, not constant)."""
     rows = []
     for side, methods in res.scores.items():
         for method, subsets in methods.items():
@@ -93,9 +95,10 @@ def _rows(res, loss: float, burst: float) -> list[dict[str, Any]]:
                    "concealed_rows": subsets["concealed"]["rows"]}
             for subset, key in (("all", "accuracy"), ("concealed", "accuracy_concealed")):
                 m = subsets[subset].get("metrics")
-                row[key] = float(np.mean(m["accuracy"])) if m else None
+                row[key] = float(np.mean(np.asarray(m["accuracy"])[keep[side]])) if m and keep[side].any() else None
             m = subsets["concealed"].get("metrics")
-            row["nrmse_accuracy_concealed"] = float(np.mean(m["nrmse_accuracy"])) if m else None
+            row["nrmse_accuracy_concealed"] = (float(np.mean(np.asarray(m["nrmse_accuracy"])[keep[side]]))
+                                               if m and keep[side].any() else None)
             row["rmse_force_concealed_n"] = subsets["concealed"].get("rmse_group", {}).get("force")
             rows.append(row)
     return rows
@@ -129,6 +132,8 @@ def conceal_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
     train, val, test = trace.split()
     fitted = {(side, m): BASELINES[m](WindowSpec(side)).fit(train, val)
               for side in SIDES for m in params["methods"] if m != "lefo"}
+    keep_features = {side: scored_features(test.side(OTHER_SIDE[side]), test.present_mask(OTHER_SIDE[side]))
+                     for side in SIDES}
     settings = [(float(lo), float(b)) for lo in params["losses"] for b in params["bursts"]]
     stretch_at = tuple(params["stretch"]) if params.get("stretch") else None
     rows, channel, out = [], {}, {}
@@ -145,7 +150,7 @@ def conceal_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
                 predictors[side][method] = sp
         keep = stretch_at == (loss, burst)
         res = conceal_trace(test, predictors, config, keep_signals=keep)
-        rows += _rows(res, loss, burst)
+        rows += _rows(res, loss, burst, keep_features)
         channel[f"loss={loss:g} burst={burst:g}"] = res.channel
         if keep:
             out["stretch"] = {**_stretch(res, test), "loss": loss, "burst": burst}

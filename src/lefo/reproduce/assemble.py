@@ -105,9 +105,15 @@ def assemble(plan: Plan, run: GridRun, *, command: str, wall_s: float, machine: 
             groups.setdefault((d, side), []).append(f)
         listed = "; ".join(f"{d} ({side} side's target): {', '.join(fs)}" for (d, side), fs in groups.items())
         all_notes.append(f"Features constant over the test part: {listed}. Their scale is zero, so every accuracy "
-                         "there is the fraction of exactly matched samples (lefo.metrics' zero-scale limit): holding "
-                         "the last sample scores 100 %, a prediction off by any rounding error 0 %. The per-row means "
-                         "include them.")
+                         "there would be the fraction of exactly matched samples (lefo.metrics' zero-scale limit): "
+                         "holding the last sample 100 %, a prediction off by any rounding error 0 %. They are not "
+                         "scored (–) and left out of every mean.")
+    absent = sorted({(m["dataset"], side, tuple(feats)) for m, r in evals + base
+                     for side, feats in r.get("absent_features", {}).items() if feats})
+    if absent:
+        listed = "; ".join(f"{d} ({side} side's target): {', '.join(fs)}" for d, side, fs in absent)
+        all_notes.append(f"Features the recordings do not have (declared absent in the mapping file): {listed}. "
+                         "They are kept out of the networks' targets, never scored (–) and left out of every mean.")
     if train_s:
         all_notes.append(f"training: {len(train_s)} pairs, {np.mean(train_s):.1f} s each on average "
                          f"(one thread), {sum(train_s) / 60:.1f} min of compute in all (cached ones included).")

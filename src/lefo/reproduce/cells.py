@@ -22,7 +22,7 @@ from ..features import FEATURES, OTHER_SIDE, SIDES
 from ..trace import Trace
 
 __all__ = ["dataset_cell", "train_cell", "evaluate_cell", "baseline_cell", "inference_cell",
-           "load_trace", "score_test_part", "constant_features", "REPORTED_METRICS"]
+           "load_trace", "score_test_part", "constant_features", "absent_features", "REPORTED_METRICS"]
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +52,10 @@ def dataset_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
         trace = read_trace(params["client"])
     elif source == "file":
         trace = read_trace(params["path"])
+    elif source == "mapped":
+        from ..io.mapped import read_mapped
+
+        trace = read_mapped(params["path"], params["mapping"], condition=params.get("condition"))
     else:
         raise ValueError(f"unknown dataset source {source!r}")
     trace = Trace(time=trace.time, human=trace.human, robot=trace.robot, name=params["name"],
@@ -84,37 +88,51 @@ def train_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str,
 
 
 def constant_features(trace: Trace) -> dict[str, list[str]]:
-    """Per predicting side, the target features that are constant over the test part.
+    """Per predicting side, the present target features that are constant over the test part.
 
-    There every accuracy has zero scale and :mod:`lefo.metrics` scores the fraction of exactly
-    matched samples (hold scores 1, any model that is off by a rounding error 0): the report
-    names them.
+    There every accuracy has zero scale (the fraction of exactly matched samples: hold scores
+    1, any model off by a rounding error 0), so they are listed and never scored or averaged
+    (:mod:`lefo.scored`).
     """
     _, b = trace.split_indices()
     out = {}
     for side in SIDES:
-        true = trace.side(OTHER_SIDE[side])[b:]
-        out[side] = [FEATURES[j] for j in np.flatnonzero(np.ptp(true, axis=0) == 0)]
+        target = OTHER_SIDE[side]
+        true = trace.side(target)[b:]
+        present = trace.present_mask(target)
+        out[side] = [FEATURES[j] for j in np.flatnonzero((np.ptp(true, axis=0) == 0) & present)]
     return out
+
+
+def absent_features(trace: Trace) -> dict[str, list[str]]:
+    """Per predicting side, the target features the recording does not have (declared absent)."""
+    return {side: [f for f, p in zip(FEATURES, trace.present_mask(OTHER_SIDE[side])) if not p] for side in SIDES}
 
 
 def score_test_part(predictors: dict[str, Any], trace: Trace, horizon: int = 1) -> dict[str, dict[str, list]]:
     """Per side, every reported metric (nine per-feature values) on the chronological test part.
 
     Predictions run over the whole trace (a prediction only uses samples before its row, or
-    the leader's own next sample), and only the test rows (the last 20 %) are scored, so the
-    first test rows have their full window of history.
+    the leader's own next sample), and only the test rows (the last 20 %, or the test trials)
+    are scored by :func:`lefo.scored.score_part`: rows with their full window of history in
+    their own trial, features present and not constant (others ``None``). Per trial and per
+    condition scores of a dataset of trials go under the key ``"groups"``.
     """
-    from ..metrics import evaluate_all
+    from ..scored import score_part
 
     _, b = trace.split_indices()
-    out = {}
+    out: dict[str, Any] = {}
+    groups: dict[str, Any] = {}
     for side, predictor in predictors.items():
         pred = predictor.predict_series(trace, horizon=horizon)[b:]
-        true = trace.side(predictor.spec.target_side)[b:]
-        metrics = evaluate_all(pred, true)
-        out[side] = {REPORTED_METRICS[k]: np.asarray(v, dtype=float).tolist()
-                     for k, v in metrics.items() if k in REPORTED_METRICS}
+        part = score_part(pred, trace, predictor.spec.target_side, b, predictor.spec.window + horizon - 1,
+                          REPORTED_METRICS)
+        out[side] = part.metrics
+        for kind, by_name in part.groups.items():
+            for name, metrics in by_name.items():
+                groups.setdefault(kind, {}).setdefault(name, {})[side] = metrics
+    if groups:
+        out["groups"] = groups
     return out
 
 
@@ -126,8 +144,7 @@ def evaluate_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[s
     model = inputs["model"]
     predictors = {side: load_checkpoint(model.dir / side) for side in SIDES}
     return {"method": model.result["method"], "seed": model.result["seed"],
-            "metrics": score_test_part(predictors, trace, params.get("horizon", 1)),
-            "constant_features": constant_features(trace)}
+            **_scored(score_test_part(predictors, trace, params.get("horizon", 1)), trace)}
 
 
 def baseline_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
@@ -140,8 +157,16 @@ def baseline_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[s
     predictors = {}
     for side in SIDES:
         predictors[side] = BASELINES[params["method"]](WindowSpec(side)).fit(train, val)
-    return {"method": params["method"], "metrics": score_test_part(predictors, trace, params.get("horizon", 1)),
-            "constant_features": constant_features(trace)}
+    return {"method": params["method"], **_scored(score_test_part(predictors, trace, params.get("horizon", 1)), trace)}
+
+
+def _scored(scores: dict[str, Any], trace: Trace) -> dict[str, Any]:
+    """A cell's scores: per side metrics, per trial / condition groups, the features left out."""
+    groups = scores.pop("groups", None)
+    out = {"metrics": scores, "constant_features": constant_features(trace), "absent_features": absent_features(trace)}
+    if groups:
+        out["groups"] = groups
+    return out
 
 
 def inference_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:

@@ -31,14 +31,14 @@ _A = "lefo.reproduce.analysis"
 #: Every kind of cell; ``cost_s``: single-thread seconds of one --quick cell as measured on the
 #: 2-core development machine (the progress bar's and --dry-run's time estimates; not in the key).
 KINDS = {
-    "dataset": Kind("dataset", f"{_C}:dataset_cell", version=1, cost_s=2.0),
+    "dataset": Kind("dataset", f"{_C}:dataset_cell", version=2, cost_s=2.0),
     "train": Kind("train", f"{_C}:train_cell", version=1, cost_s=6.0),
-    "evaluate": Kind("evaluate", f"{_C}:evaluate_cell", version=2, cost_s=0.5),
-    "baseline": Kind("baseline", f"{_C}:baseline_cell", version=2, cost_s=4.0),
+    "evaluate": Kind("evaluate", f"{_C}:evaluate_cell", version=3, cost_s=0.5),
+    "baseline": Kind("baseline", f"{_C}:baseline_cell", version=3, cost_s=4.0),
     "inference": Kind("inference", f"{_C}:inference_cell", version=1, cost_s=3.0),
     "bound": Kind("bound", f"{_A}:bound_cell", version=1, cost_s=15.0),
     "bound_sweep": Kind("bound_sweep", f"{_A}:sweep_cell", version=1, cost_s=8.0),
-    "conceal": Kind("conceal", f"{_A}:conceal_cell", version=1, cost_s=15.0),
+    "conceal": Kind("conceal", f"{_A}:conceal_cell", version=2, cost_s=15.0),
 }
 
 FULL_TRAIN_COST_S = 30.0

@@ -87,11 +87,40 @@ def _file_sources(root: Path) -> dict[str, dict[str, Any]]:
     return out
 
 
-def data_sources(folder: str | os.PathLike) -> tuple[dict[str, dict[str, Any]], list[str]]:
-    """Sources found under ``folder`` and notes for the report; a :class:`DataError` if none."""
+def _mapped_sources(root: Path, map_file: str | os.PathLike) -> tuple[dict[str, dict[str, Any]], list[str]]:
+    """One dataset per condition of the mapping (its trials joined and split by the mapping)."""
+    import hashlib
+
+    from ..io.mapped import list_trials
+    from ..io.mapping import read_mapping
+
+    mapping = read_mapping(map_file)
+    by_condition: dict[str, list[Path]] = {}
+    for f in list_trials(root, mapping):
+        by_condition.setdefault(mapping.condition_of(f.name), []).append(f)
+    digest = hashlib.sha256(Path(map_file).read_bytes()).hexdigest()
+    out = {}
+    for condition, files in sorted(by_condition.items()):
+        out[condition] = {"source": "mapped", "name": condition, "path": str(root), "condition": condition,
+                          "mapping": str(Path(map_file).resolve()), "mapping_sha256": digest,
+                          "recording": ", ".join(f.name for f in files), "files": {f.name: _stamp(f) for f in files}}
+    notes = [f"{root}: read through the mapping {Path(map_file).name}; one dataset per condition "
+             f"({mapping.split_mode} split): " + "; ".join(f"{c}: {len(v)} trial(s)" for c, v in sorted(by_condition.items()))]
+    return out, notes
+
+
+def data_sources(folder: str | os.PathLike, map_file: str | os.PathLike | None = None,
+                 ) -> tuple[dict[str, dict[str, Any]], list[str]]:
+    """Sources found under ``folder`` and notes for the report; a :class:`DataError` if none.
+
+    With ``map_file`` (a mapping, :mod:`lefo.io.mapping`) the folder's trials are read through
+    it: one dataset per condition.
+    """
     root = Path(folder)
     if not root.is_dir():
         raise DataError(f"--data {root}: no such folder (give a folder of traces or the archive's Dataset/ folder)")
+    if map_file is not None:
+        return _mapped_sources(root, map_file)
     has_archive = any(root.rglob("*Client.csv"))
     if has_archive:
         return _archive_sources(root)
