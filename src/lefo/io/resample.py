@@ -67,13 +67,16 @@ def source_rate_hz(time_s: np.ndarray) -> tuple[float, bool, float]:
 
 def _mean_rule(t: np.ndarray, v: np.ndarray, grid: np.ndarray, period: float) -> np.ndarray:
     eps = 1e-6 * period
-    csum = np.concatenate([np.zeros((1, v.shape[1])), np.cumsum(v, axis=0)])  # (n+1, k)
     hi = np.searchsorted(t, grid + eps, side="right")  # samples at or before t
     lo = np.searchsorted(t, grid - period + eps, side="right")  # samples at or before t − T
     count = hi - lo
+    total = np.zeros((grid.shape[0], v.shape[1]))
+    last = v.shape[0] - 1
+    for i in range(int(count.max(initial=0))):  # a few passes (2 at 2 kHz → 1 kHz): sums in sample order
+        total += np.where((i < count)[:, None], v[np.minimum(lo + i, last)], 0.0)
     out = v[hi - 1].copy()  # none in the period: hold the last sample
     some = count > 0
-    out[some] = (csum[hi[some]] - csum[lo[some]]) / count[some, None]
+    out[some] = total[some] / count[some, None]
     return out
 
 
