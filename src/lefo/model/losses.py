@@ -24,7 +24,7 @@ value of I and of the MiniMax value L (Eq. 9). MI is invariant to any invertible
 from __future__ import annotations
 
 import math
-from typing import Callable
+from typing import Callable, Sequence
 
 import torch
 
@@ -94,7 +94,7 @@ def gaussian_mi_grouped(s: torch.Tensor, s_hat: torch.Tensor, ridge: float = 1e-
 
 
 def side_loss(side: str, method: str, measurement_std: float = 0.1, fidelity: float = 1.0,
-              ridge: float = 1e-3) -> LossFn:
+              ridge: float = 1e-3, present: Sequence[bool] | None = None) -> LossFn:
     """The training loss of one side: ``loss(output, target) -> scalar`` on normalised tensors.
 
     - ``method="lefo"``, robot side: mean over batch and the 9 dimensions of the Gaussian KL
@@ -102,6 +102,11 @@ def side_loss(side: str, method: str, measurement_std: float = 0.1, fidelity: fl
     - ``method="lefo"``, human side: −mean_g I_g (Gaussian MI per group, Eq. 7) + β·MSE, the
       fidelity term fixing the scale / offset MI cannot see (β = ``fidelity``);
     - ``method="mse"``: mean squared error of the (b, 9) output, both sides (the ablation).
+
+    ``present``: (9,) bool, the target features the recording has (all by default). Absent ones
+    are kept out of the loss: the means run over present features only, and for the MI the
+    absent outputs are replaced by their (constant) targets, so they carry no information and
+    get no gradient.
     """
     if method not in ("lefo", "mse"):
         raise ConfigError(f"method must be 'lefo' or 'mse'; got {method!r}")
@@ -110,18 +115,23 @@ def side_loss(side: str, method: str, measurement_std: float = 0.1, fidelity: fl
     if fidelity < 0:
         raise ConfigError(f"fidelity (β) must be >= 0; got {fidelity!r}")
 
+    keep = torch.ones(N_FEATURES, dtype=torch.bool) if present is None else torch.as_tensor(list(present), dtype=torch.bool)
+    if keep.shape != (N_FEATURES,) or not keep.any():
+        raise ConfigError(f"present must be {N_FEATURES} booleans with at least one true; got {present!r}")
+
     if method == "mse":
         def mse_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-            return torch.mean((output - target) ** 2)
+            return torch.mean((output[:, keep] - target[:, keep]) ** 2)
         return mse_loss
 
     if side == "robot":
         def kl_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
             mu, log_var = split_gaussian(output)
-            return gaussian_kl(target, mu, log_var, measurement_std).mean()
+            return gaussian_kl(target[:, keep], mu[:, keep], log_var[:, keep], measurement_std).mean()
         return kl_loss
 
     def mi_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        output = torch.where(keep, output, target)  # (b, 9): absent outputs = their constant targets
         mi = gaussian_mi_grouped(target, output, ridge)
-        return -torch.stack(list(mi.values())).mean() + fidelity * torch.mean((output - target) ** 2)
+        return -torch.stack(list(mi.values())).mean() + fidelity * torch.mean((output[:, keep] - target[:, keep]) ** 2)
     return mi_loss

@@ -140,8 +140,9 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
             vals = []
             for m in methods:
                 cells = [idx.get((ds, side, m, f)) for f in feats]
+                # not scored (absent, or constant over the test part: None for every method) stays out of the mean
                 ok = [c for c in cells if c and c["mean"] is not None]
-                if len(ok) != len(feats):
+                if not ok or any(c is None for c in cells):
                     vals.append((None, None))
                     continue
                 stds = [c["std"] or 0.0 for c in ok]
@@ -156,7 +157,7 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
     units = {"position": "m", "velocity": "m/s", "force": "N"}
     scope = "" if feature_group is None else f" of the {group} features ({units.get(group, '')})"
     note = (f"mean over {'features' if feature_group is None else 'the ' + feats[0].split('_')[0] + ' features'}"
-            f" of mean ± std over runs; best in each row in bold (ties all bold); LeFo alone is best in {wins} of "
+            f" that are scored (present and not constant over the test part) of mean ± std over runs; best in each row in bold (ties all bold); LeFo alone is best in {wins} of "
             f"{len(body)} rows" + (f"; every method ties in {ties}." if ties else "."))
     return Table(f"{name}{scope}: LeFo against the baselines", ["dataset", "side"] +
                  [METHOD_TITLES.get(m, m) for m in methods], body, bold, note)
