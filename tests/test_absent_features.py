@@ -52,3 +52,16 @@ def test_absent_inputs_are_exact_zeros_and_predictions_hold():
     cols = np.tile(~PRESENT, 2 * spec.window)  # (input_dim,): absent columns of every window row
     assert torch.all(x[:, torch.as_tensor(cols)] == 0) and torch.all(y[:, torch.as_tensor(~PRESENT)] == 0)
     assert np.all(norm.out_scale[~PRESENT] == 0)  # so a network's absent outputs are never used
+
+
+def test_a_trained_pair_ignores_absent_features():
+    from lefo.model.train import TrainConfig, train_pair
+
+    trace = one_axis_trace(n=600)
+    config = TrainConfig(window=4, human_depth=2, robot_depth=2, width=16, max_iterations=1, eval_samples=200)
+    result = train_pair(trace, config, seed=0)
+    for side, player in (("human", result.human), ("robot", result.robot)):
+        pred = player.predict_series(trace, horizon=1)[10:]
+        assert np.all(pred[:, ~PRESENT] == 0.0)  # absent features: exactly the held constant
+        assert np.isfinite(pred[:, PRESENT]).all()
+    assert all(np.isfinite(v) for v in result.history["KL"])  # the measurement sees present features only

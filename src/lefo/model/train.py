@@ -131,9 +131,9 @@ def _setup_side(side: str, train: Trace, val: Trace | None, config: TrainConfig,
     x, y = prepare_side(train, spec, normaliser)
     xv, yv = prepare_side(val, spec, normaliser) if val is not None and len(val) > spec.first_target else (None, None)
     net = build_network(spec.input_dim, output_dim(side, method), config.depth(side), config.width, config.dropout)
-    loss = side_loss(side, method, config.measurement_std, config.fidelity, config.mi_ridge,
-                     present=train.present_mask(spec.target_side))  # absent features: out of the loss
-    trainer = SideTrainer(side, net, loss, x, y, xv, yv, config, seed)
+    present = train.present_mask(spec.target_side)  # absent features: out of the loss and the measurements
+    loss = side_loss(side, method, config.measurement_std, config.fidelity, config.mi_ridge, present=present)
+    trainer = SideTrainer(side, net, loss, x, y, xv, yv, config, seed, absent=~present)
     return spec, normaliser, trainer
 
 

@@ -41,12 +41,17 @@ class SideTrainer:
         x_val, y_val: validation tensors, or ``None`` (then the training part stands in).
         config: the :class:`~lefo.model.train.TrainConfig`.
         seed: seeds the minibatch shuffling.
+        absent: (9,) bool, target features the recording does not have, or ``None``. Their
+            outputs are set to what their (constant, zero) normalised target makes exact (mean
+            0, log-variance ln σ₀²) in :meth:`outputs`, so the game's measurements ignore them
+            as the loss does.
     """
 
     def __init__(self, side: str, net: nn.Sequential, loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
                  x: torch.Tensor, y: torch.Tensor, x_val: torch.Tensor | None, y_val: torch.Tensor | None,
-                 config: "TrainConfig", seed: int) -> None:
+                 config: "TrainConfig", seed: int, absent: np.ndarray | None = None) -> None:
         self.side = side
+        self.absent = None if absent is None or not np.any(absent) else torch.as_tensor(np.asarray(absent, bool))
         self.net = net
         self.loss = loss
         self.x, self.y = x, y
@@ -97,7 +102,13 @@ class SideTrainer:
         """Network outputs in eval mode without gradient."""
         self.net.eval()
         with torch.no_grad():
-            return self.net(x)
+            out = self.net(x)
+        if self.absent is not None:
+            n = len(FEATURES)
+            out[:, :n][:, self.absent] = 0.0
+            if out.shape[1] == 2 * n:  # the LeFo follower's log-variances
+                out[:, n:][:, self.absent] = 2.0 * math.log(self.config.measurement_std)
+        return out
 
     def eval_set(self, part: str) -> tuple[torch.Tensor, torch.Tensor]:
         """(outputs, targets) on ≤ eval_samples evenly spaced windows of ``"train"`` or ``"val"``."""
