@@ -226,3 +226,21 @@ def test_cli_info_and_convert_with_map(tmp_path, capsys):
     assert main(["info", str(TUE), "--map", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "human.position_x.column = 'x_master' is not a column" in err and "Traceback" not in err
+
+
+def test_reproduce_reads_one_dataset_per_condition(tmp_path):
+    from types import SimpleNamespace
+
+    from lefo.reproduce.cells import dataset_cell
+    from lefo.reproduce.sources import data_sources
+
+    sources, notes = data_sources(TUE, TUE_MAP)
+    assert sorted(sources) == ["foam", "free_motion", "rigid", "spring"]
+    assert "one dataset per condition (chronological split)" in notes[0] and "rigid: 2 trial(s)" in notes[0]
+    out = dataset_cell(sources["rigid"], {}, SimpleNamespace(workdir=tmp_path))
+    trace = read_trace(tmp_path / "trace.parquet")
+    assert out["name"] == "rigid" and out["split"] == trace.params["split_rows"]
+    assert {s["trial"] for s in trace.params["segments"]} == {"m2_question1a_rigid", "m2_question1b_rigid"}
+    assert trace.present_mask("human").sum() == 3
+    with pytest.raises(ConfigError, match="--map .*no such file"):
+        data_sources(TUE, tmp_path / "missing.toml")

@@ -15,6 +15,8 @@ a folder holding one Client/Server pair    that archive recording
 :func:`write_trace` writes by suffix: ``.csv``, ``.parquet`` (or ``.pq``), or no suffix for an
 npy folder. Every write is atomic (temporary file in the same folder, then ``os.replace``).
 Whole archive trees: :func:`read_archive`, :func:`list_archive`, :func:`iter_archive`.
+Any other layout (columns, units, signs, rate, absent axes, many trials): a mapping file,
+:func:`read_mapped` (:mod:`lefo.io.mapping`, :mod:`lefo.io.mapped`).
 Other modules write their own outputs atomically with :func:`atomic_file` / :func:`atomic_files`.
 """
 
@@ -31,12 +33,15 @@ from .archive import CLIENT_SUFFIX, SERVER_SUFFIX, read_archive_pair, write_arch
 from .archive_tree import (ARCHIVE_TASKS, ArchiveRecording, archive_task_name, dataset_name,
                            iter_archive, list_archive, read_archive)
 from .arrays import read_npy_trace, write_npy_trace
+from .mapped import read_mapped
+from .mapping import read_mapping
 from .tabular import read_csv_trace, read_parquet_trace, write_csv_trace, write_parquet_trace
 
 __all__ = [
     "ARCHIVE_FIXTURE", "read_trace", "write_trace", "read_archive", "iter_archive", "list_archive",
     "read_archive_pair", "write_archive_recording", "ArchiveRecording", "ARCHIVE_TASKS",
     "dataset_name", "archive_task_name", "SUPPORTED", "atomic_file", "atomic_files",
+    "TUE_1DOF", "read_mapped", "read_mapping",
 ]
 
 #: What :func:`read_trace` and :func:`write_trace` accept, for messages and ``--help``.
@@ -47,6 +52,8 @@ _PARQUET = (".parquet", ".pq")
 
 #: The small archive-layout fixture shipped with lefo (``Dataset/NoViscocity/…``); see its README.
 ARCHIVE_FIXTURE = Path(__file__).resolve().parent.parent / "data" / "archive_fixture"
+#: Real 2 kHz 1-DOF recordings shipped with lefo (MIT, see its README and LICENSE), with ``mapping.toml``.
+TUE_1DOF = Path(__file__).resolve().parent.parent / "data" / "tue_1dof"
 
 
 def _is_archive_name(path: Path) -> bool:
