@@ -97,7 +97,10 @@ def test_hold_baseline_matches_an_independent_computation(report):
         expected = np.clip(1 - ratio, 0, 1).mean(axis=0)
         got = {r["feature"]: r["mean"] for r in data["accuracy"] if r["dataset"] == DATASETS[0]
                and r["side"] == side and r["method"] == "hold" and r["metric"] == "lefo_accuracy"}
-        np.testing.assert_allclose([got[f] for f in FEATURES], expected, rtol=1e-12, atol=1e-12)
+        constant = np.ptp(true, axis=0) == 0  # not scored: listed, None, in no mean
+        assert [got[f] is None for f in FEATURES] == constant.tolist()
+        np.testing.assert_allclose([got[f] for f, c in zip(FEATURES, constant) if not c], expected[~constant],
+                                   rtol=1e-12, atol=1e-12)
 
 
 def test_tables_mark_the_best_and_agree_with_the_data(report):
@@ -115,8 +118,8 @@ def test_tables_mark_the_best_and_agree_with_the_data(report):
     ds, side = DATASETS[0], "human"
     rows = [r for r in data["accuracy"] if (r["dataset"], r["side"], r["method"], r["metric"]) ==
             (ds, side, "lefo", "lefo_accuracy")]
-    assert len(rows) == 9 and all(r["n"] == 2 for r in rows)
-    want = f"{100 * np.mean([r['mean'] for r in rows]):.2f}"
+    assert len(rows) == 9 and all(r["n"] == (0 if r["mean"] is None else 2) for r in rows)
+    want = f"{100 * np.mean([r['mean'] for r in rows if r['mean'] is not None]):.2f}"  # the scored features
     first = next(ln for ln in lines if ln.startswith("| Drag") and "| human |" in ln)
     assert want in first
 
