@@ -103,24 +103,25 @@ def test_scored_rows_features_and_groups():
     _, b = ds.split_indices()
     true = ds.robot[b:]
     pred = true + 0.1
-    names = {"rmse": "rmse", "accuracy": "accuracy"}
+    names = ("rmse", "accuracy")
     part = score_part(pred, ds, "robot", b, 5, names)
     assert part.absent == [f for f in FEATURES if f not in ("position_x", "force_x")]
-    assert part.metrics["rmse"][0] == pytest.approx(0.1) and part.metrics["rmse"][1] is None
+    assert part.metrics["rmse"][0] == pytest.approx(0.1) and np.isnan(part.metrics["rmse"][1])
     assert part.rows == len(true) - 5 * 5  # five test pieces, five warm-up rows each
     # predictions on the warm-up rows (history in another trial) are never scored ...
     warm = ~ds.continuous_rows(5)[b:]
     bad = pred.copy()
     bad[warm] += 100.0
-    assert score_part(bad, ds, "robot", b, 5, names).metrics == part.metrics
+    again = score_part(bad, ds, "robot", b, 5, names).metrics
+    for k in names:
+        np.testing.assert_array_equal(again[k], part.metrics[k])
     # ... the others are
-    bad[~warm][:3] += 1.0
     moved = pred.copy()
     moved[np.flatnonzero(~warm)[:3]] += 1.0
     assert score_part(moved, ds, "robot", b, 5, names).metrics["rmse"][0] != part.metrics["rmse"][0]
     # the human force is constant: listed, not scored
     hp = score_part(ds.human[b:] + 0.1, ds, "human", b, 5, names)
-    assert hp.constant == ["force_x"] and hp.metrics["accuracy"][6] is None
+    assert hp.constant == ["force_x"] and np.isnan(hp.metrics["accuracy"][6])
     # per condition: the rows of that condition's test pieces
     rigid = group_rows(ds, b)["condition"]["rigid"]
     keep = rigid[~warm[rigid]]
@@ -133,7 +134,7 @@ def test_scored_features_known_answers():
     true = np.array([[0.0, 1.0, 5.0], [0.0, 2.0, 5.0], [np.nan, 3.0, 9.0]])
     assert scored_features(true).tolist() == [False, True, False]  # the NaN row is not evaluated
     assert scored_features(true, [True, False, True]).tolist() == [False, False, False]
-    assert masked([1.0, 2.0, 3.0], np.array([True, False, True])) == [1.0, None, 3.0]
+    np.testing.assert_array_equal(masked([1.0, 2.0, 3.0], np.array([True, False, True])), [1.0, np.nan, 3.0])
 
 
 def test_slice_recounts_segments():

@@ -6,7 +6,8 @@ the parts' public library functions; nothing here re-implements them:
 - ``dataset_cell``: :func:`lefo.simulate` or :func:`lefo.read_trace` → ``trace.parquet``;
 - ``train_cell``: :func:`lefo.model.train_pair` → ``human/`` and ``robot/`` checkpoints;
 - ``evaluate_cell`` / ``baseline_cell``: predictions at horizon H over the chronological
-  test part, scored with :func:`lefo.metrics.evaluate_all` (every metric, per feature);
+  test part, scored by :func:`lefo.evaluate.score_test_part` (what ``lefo evaluate`` runs:
+  the metrics of :data:`lefo.metrics.REPORTED`, per feature);
 - ``inference_cell``: per-prediction time, batch 1, one thread, through the lean streaming
   path and through PyTorch eager (:mod:`lefo.realtime`).
 """
@@ -18,18 +19,18 @@ from typing import Any
 
 import numpy as np
 
+from .. import registry
+from ..evaluate import score_test_part as score_one
 from ..features import FEATURES, OTHER_SIDE, SIDES
 from ..trace import Trace
+from ..windows import WindowSpec
 
 __all__ = ["dataset_cell", "train_cell", "evaluate_cell", "baseline_cell", "inference_cell",
-           "load_trace", "score_test_part", "constant_features", "absent_features", "REPORTED_METRICS"]
+           "load_trace", "score_test_part", "constant_features", "absent_features"]
 
 log = logging.getLogger(__name__)
 
 TRACE_FILE = "trace.parquet"
-#: Metric names of :func:`lefo.metrics.evaluate_all` kept in the report, and their report names.
-REPORTED_METRICS = {"accuracy": "lefo_accuracy", "range_accuracy": "range_accuracy",
-                    "nrmse_accuracy": "nrmse_accuracy", "rmse": "rmse"}
 
 
 def load_trace(inputs: dict[str, Any], name: str = "data") -> Trace:
@@ -52,7 +53,7 @@ def dataset_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
         trace = read_trace(params["client"])
     elif source == "file":
         trace = read_trace(params["path"])
-    elif source == "mapped":
+    elif source == "mapped":  # the trials of one condition, through a mapping file
         from ..io.mapped import read_mapped
 
         trace = read_mapped(params["path"], params["mapping"], condition=params.get("condition"))
@@ -91,16 +92,15 @@ def constant_features(trace: Trace) -> dict[str, list[str]]:
     """Per predicting side, the present target features that are constant over the test part.
 
     There every accuracy has zero scale (the fraction of exactly matched samples: hold scores
-    1, any model off by a rounding error 0), so they are listed and never scored or averaged
-    (:mod:`lefo.scored`).
+    1, any model off by a rounding error 0), so they are not scored and in no mean
+    (:mod:`lefo.scored`); the report names them.
     """
     _, b = trace.split_indices()
     out = {}
     for side in SIDES:
         target = OTHER_SIDE[side]
         true = trace.side(target)[b:]
-        present = trace.present_mask(target)
-        out[side] = [FEATURES[j] for j in np.flatnonzero((np.ptp(true, axis=0) == 0) & present)]
+        out[side] = [FEATURES[j] for j in np.flatnonzero((np.ptp(true, axis=0) == 0) & trace.present_mask(target))]
     return out
 
 
@@ -110,30 +110,11 @@ def absent_features(trace: Trace) -> dict[str, list[str]]:
 
 
 def score_test_part(predictors: dict[str, Any], trace: Trace, horizon: int = 1) -> dict[str, dict[str, list]]:
-    """Per side, every reported metric (nine per-feature values) on the chronological test part.
-
-    Predictions run over the whole trace (a prediction only uses samples before its row, or
-    the leader's own next sample), and only the test rows (the last 20 %, or the test trials)
-    are scored by :func:`lefo.scored.score_part`: rows with their full window of history in
-    their own trial, features present and not constant (others ``None``). Per trial and per
-    condition scores of a dataset of trials go under the key ``"groups"``.
-    """
-    from ..scored import score_part
-
-    _, b = trace.split_indices()
-    out: dict[str, Any] = {}
-    groups: dict[str, Any] = {}
-    for side, predictor in predictors.items():
-        pred = predictor.predict_series(trace, horizon=horizon)[b:]
-        part = score_part(pred, trace, predictor.spec.target_side, b, predictor.spec.window + horizon - 1,
-                          REPORTED_METRICS)
-        out[side] = part.metrics
-        for kind, by_name in part.groups.items():
-            for name, metrics in by_name.items():
-                groups.setdefault(kind, {}).setdefault(name, {})[side] = metrics
-    if groups:
-        out["groups"] = groups
-    return out
+    """Per side, every reported metric (nine per-feature values) on the chronological test part,
+    by :func:`lefo.evaluate.score_test_part` (the scoring of ``lefo evaluate``; NaN / null
+    where a feature is not scored: absent, or constant over the test part)."""
+    return {side: {k: np.asarray(v, dtype=float).tolist() for k, v in score_one(p, trace, horizon).items()}
+            for side, p in predictors.items()}
 
 
 def evaluate_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
@@ -144,29 +125,20 @@ def evaluate_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[s
     model = inputs["model"]
     predictors = {side: load_checkpoint(model.dir / side) for side in SIDES}
     return {"method": model.result["method"], "seed": model.result["seed"],
-            **_scored(score_test_part(predictors, trace, params.get("horizon", 1)), trace)}
+            "metrics": score_test_part(predictors, trace, params.get("horizon", 1)),
+            "constant_features": constant_features(trace), "absent_features": absent_features(trace)}
 
 
 def baseline_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
-    """A baseline fitted on the training part (validation part where it uses one), scored on the test part."""
-    from ..predictors.baselines import BASELINES
-    from ..windows import WindowSpec
-
+    """A registered method built with the run's window (``window``, ``leader_sees_next``), fitted
+    on the training part (validation part where it uses one), scored on the test part."""
     trace = load_trace(inputs)
     train, val, _ = trace.split()
-    predictors = {}
-    for side in SIDES:
-        predictors[side] = BASELINES[params["method"]](WindowSpec(side)).fit(train, val)
-    return {"method": params["method"], **_scored(score_test_part(predictors, trace, params.get("horizon", 1)), trace)}
-
-
-def _scored(scores: dict[str, Any], trace: Trace) -> dict[str, Any]:
-    """A cell's scores: per side metrics, per trial / condition groups, the features left out."""
-    groups = scores.pop("groups", None)
-    out = {"metrics": scores, "constant_features": constant_features(trace), "absent_features": absent_features(trace)}
-    if groups:
-        out["groups"] = groups
-    return out
+    spec = WindowSpec("human", int(params.get("window", 10)), bool(params.get("leader_sees_next", True)))
+    predictors = {side: registry.fit(params["method"], side, train, val, spec) for side in SIDES}
+    return {"method": params["method"], "metrics": score_test_part(predictors, trace, params.get("horizon", 1)),
+            "window": spec.window, "constant_features": constant_features(trace),
+            "absent_features": absent_features(trace)}
 
 
 def inference_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
