@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 from ._mapping import add_map_option
+from ._args import int_in
 
 __all__ = ["register"]
 
@@ -124,11 +125,16 @@ def _teleop(args: argparse.Namespace) -> int:
     config = TeleopConfig(duration_s=args.session, start_row=start, loss_rate=args.loss,
                           burst_mean=args.burst, delay_ms=args.delay, jitter_ms=args.jitter,
                           duplicate=args.duplicate, seed=args.seed, method=args.method, bind=args.bind,
-                          guard=args.guard)
+                          guard=args.guard, key_file=args.key_file, authenticate=not args.no_auth)
     models = lean_models(args.checkpoint) if args.checkpoint else {}
     report = run_teleop(trace, models, config)
     print(json.dumps(report, indent=2) if args.json else format_report(report))
-    return 130 if report.get("interrupted") else 0
+    if report.get("interrupted"):
+        return 130
+    if not report["complete"]:
+        print("lefo teleop: the session did not complete: " + "; ".join(report["problems"]), file=sys.stderr)
+        return 1
+    return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -136,7 +142,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Per-prediction latency, batch 1, one thread, of both networks through the "
                                    "streaming path, the bare lean kernel, NumPy, onnxruntime and PyTorch eager.")
     p.add_argument("--checkpoint", help="time this checkpoint's networks (default: freshly initialised default-size ones)")
-    p.add_argument("--repeats", type=int, default=20000, help="timed calls per path (default 20000)")
+    p.add_argument("--repeats", type=int_in(10, 10_000_000), default=20000, help="timed calls per path (default 20000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_bench)
@@ -171,10 +177,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint", help="LeFo checkpoint (needed for --method lefo)")
     _add_source(p)
     p.add_argument("--duration", dest="session", type=float, default=10.0, help="session length, s (default 10)")
-    p.add_argument("--start-row", type=int, default=None, help="first trace row replayed (default: the test part)")
+    p.add_argument("--start-row", type=int_in(0, 10**12), default=None, help="first trace row replayed (default: the test part)")
     _add_loss(p, 0.0)
     p.add_argument("--duplicate", type=float, default=0.0, help="probability a packet is sent twice (default 0)")
     p.add_argument("--method", default="lefo", help="lefo, hold or extrapolation (default lefo)")
     p.add_argument("--bind", default="127.0.0.1", help="address both endpoints bind (default loopback)")
+    p.add_argument("--key-file", default=None,
+                   help="session key, hex (default: $LEFO_SESSION_KEY, else a fresh random key per session)")
+    p.add_argument("--no-auth", action="store_true",
+                   help="send untagged datagrams (loopback only; every datagram is HMAC-SHA-256 tagged by default)")
     _add_guard(p)
     p.set_defaults(func=_teleop)
