@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from .. import registry
+from ._mapping import add_map_option
 from ..errors import ConfigError
 from ._args import float_in, int_in
 
@@ -41,6 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--tiny", action="store_true", help="2-layer networks of 16 units (smoke tests only)")
     p.add_argument("--threads", type=int_in(1, 1024), default=1, help="torch CPU threads (default 1)")
     p.add_argument("--out", default=None, help="output folder (default runs/<dataset>-<method>)")
+    add_map_option(p)
     p.set_defaults(func=_train)
 
     e = subparsers.add_parser(
@@ -57,6 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="methods to score, from the registry: " + ", ".join(registry.names())
                         + " (default: every trained method found and every baseline)")
     e.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    add_map_option(e)
     e.set_defaults(func=_evaluate)
 
 
@@ -87,7 +90,8 @@ def _train(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(max(1, args.threads))
     config = _config(args)
-    trace, source = load_source(args.dataset, args.trace, args.sim_seed, args.duration)
+    trace, source = load_source(args.dataset, args.trace, args.sim_seed, args.duration, mapping=args.map,
+                                window=config.window)
     out = Path(args.out or f"runs/{(args.dataset or Path(args.trace).stem)}-{args.method}")
     bars: list = []
 
@@ -128,7 +132,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     from ..evaluate import evaluate_runs
 
     torch.set_num_threads(max(1, args.threads))
-    result = evaluate_runs(args.dirs, horizon=args.horizon, siblings=not args.no_siblings, methods=args.methods)
+    result = evaluate_runs(args.dirs, horizon=args.horizon, siblings=not args.no_siblings, methods=args.methods,
+                           mapping=args.map)
     print(result.to_markdown())
     if args.json:
         result.write_json(args.json)
