@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from .. import _files
+
 __all__ = ["register"]
 
 
@@ -94,11 +96,7 @@ def _train_config(args: argparse.Namespace):
 
 
 def _write_json(path: Path, data: dict) -> None:
-    from .._files import atomic_file
-
-    with atomic_file(path, "w") as fh:
-        json.dump(data, fh, indent=1, allow_nan=True)
-        fh.write("\n")
+    _files.write_json(path, data)  # strict JSON: a non-finite number is written as null
 
 
 def _bound(args: argparse.Namespace) -> int:
@@ -132,7 +130,8 @@ def _bound(args: argparse.Namespace) -> int:
         payloads[trace.name] = {"trace": trace.name, "sides": {s: r.to_json() for s, r in results.items()}}
         rows += [(trace.name, side, r) for side, r in results.items()]
     if args.json:
-        json.dump(payloads if args.dataset == "all" else next(iter(payloads.values())), sys.stdout, indent=1)
+        json.dump(_files.jsonable(payloads if args.dataset == "all" else next(iter(payloads.values()))), sys.stdout,
+                  indent=1, allow_nan=False)
         sys.stdout.write("\n")
         return 0
     print(f"Taylor bound L ≤ ½ λ_max ‖Δθ‖² (segments of {args.segment_len} samples, {args.update_steps} updates each)")
@@ -201,7 +200,7 @@ def _sweep(args: argparse.Namespace) -> int:
         _write_json(args.out / f"bound_sweep_{stem}.json", result.to_json())
         plot_parameter_space(result, args.out / f"bound_parameter_space_{stem}.png", dpi=args.dpi)
     if args.json:
-        json.dump(result.to_json(), sys.stdout, indent=1)
+        json.dump(_files.jsonable(result.to_json()), sys.stdout, indent=1, allow_nan=False)
         sys.stdout.write("\n")
         return 0
     print(f"bound parameter space on {trace.name}, {args.side} side: {len(result.points)} trainings in "

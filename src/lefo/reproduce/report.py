@@ -25,14 +25,13 @@ import base64
 import csv
 import html
 import io
-import json
 from pathlib import Path
 from typing import Any
 
+from .. import _files
 from ..features import GROUPS
 from ..metrics import REPORTED, TABLE
 from . import figures, tables
-from .cache import atomic_write_bytes, atomic_write_text, to_jsonable
 from .tables import Table
 
 __all__ = ["write_report", "render_html", "render_markdown", "results_csv", "FIGURES"]
@@ -251,16 +250,16 @@ def results_csv(data: dict[str, Any]) -> str:
 def write_report(data: dict[str, Any], out: str | Path) -> dict[str, Path]:
     """Write the four report files and ``figures/*.png`` under ``out``; returns their paths."""
     out = Path(out)
-    data = to_jsonable(data)
+    data = _files.jsonable(data)
     figs = _figures(data)
     for name, png in figs.items():
-        atomic_write_bytes(out / "figures" / name, png)
+        _files.write_bytes(out / "figures" / name, png, parents=True)
     paths = {"html": out / "report.html", "md": out / "report.md", "csv": out / "results.csv",
              "json": out / "results.json"}
-    atomic_write_text(paths["html"], render_html(data, figs))
-    atomic_write_text(paths["md"], render_markdown(data, figs))
-    atomic_write_text(paths["csv"], results_csv(data))
-    atomic_write_text(paths["json"], json.dumps(data, indent=1, allow_nan=False) + "\n")
+    _files.write_text(paths["html"], render_html(data, figs), parents=True)
+    _files.write_text(paths["md"], render_markdown(data, figs))
+    _files.write_text(paths["csv"], results_csv(data))
+    _files.write_json(paths["json"], data)
     return paths
 
 
