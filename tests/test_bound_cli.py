@@ -12,7 +12,7 @@ import pytest
 
 from lefo.bound.sweep import SweepSetting, run_sweep
 from lefo.io import write_trace
-from lefo.model.train import TrainConfig
+from lefo.model.config import TrainConfig
 
 from test_bound_verify import synthetic_trace
 

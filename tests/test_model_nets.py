@@ -7,7 +7,7 @@ from torch import nn
 
 from lefo.errors import ConfigError
 from lefo.model.nets import DEFAULT_DEPTH, build_network, hidden_linears
-from lefo.model.train import TrainConfig
+from lefo.model.config import TrainConfig
 
 
 @pytest.mark.parametrize("side, depth", [("human", 12), ("robot", 8)])

@@ -90,7 +90,8 @@ def train_runs(trace: Trace, source: dict[str, Any], out: str | os.PathLike, run
     The manifest is rewritten after every finished run, so an interrupted job keeps its runs.
     """
     from .model.checkpoint import save_checkpoint  # deferred: PyTorch (see the module note)
-    from .model.train import TrainConfig, train_pair
+    from .model.config import TrainConfig
+    from .model.train import train_pair
 
     if not isinstance(runs, int) or runs < 1:
         raise ConfigError(f"runs must be an integer >= 1; got {runs!r}")

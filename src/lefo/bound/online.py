@@ -28,6 +28,8 @@ import torch
 
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
+from ..model.losses import side_loss
+from ..model.trainer import prepare_side, sgd_step
 from ..predictors.base import Predictor
 from ..trace import Trace
 
@@ -104,8 +106,6 @@ class SegmentData:
 
 def side_loss_of(predictor) -> LossFn:
     """The training loss of a LefoPredictor's side, with the settings it was trained with."""
-    from ..model.losses import side_loss
-
     cfg = dict(predictor.config or {})
     names = {"measurement_std": "measurement_std", "fidelity": "fidelity", "mi_ridge": "ridge"}
     kwargs = {arg: float(cfg[key]) for key, arg in names.items() if key in cfg}
@@ -116,6 +116,8 @@ def sgd_steps(net: torch.nn.Module, loss_fn: LossFn, data: SegmentData, optimize
               steps: int, batch_size: int | None, generator: torch.Generator, dropout: bool = True,
               grad_clip: float | None = None) -> float:
     """``steps`` optimiser steps on ``data``; returns the mean training loss over the steps.
+
+    Each step is :func:`lefo.model.trainer.sgd_step`, the step of every training in lefo.
 
     A step uses ``batch_size`` windows drawn without replacement (the whole segment when
     ``batch_size`` is None or not smaller than it); gradients are clipped to ``grad_clip`` (L2).
@@ -132,15 +134,8 @@ def sgd_steps(net: torch.nn.Module, loss_fn: LossFn, data: SegmentData, optimize
         else:
             pick = torch.randperm(m, generator=generator)[:batch_size]
             xb, yb = data.x[pick], data.y[pick]
-        optimizer.zero_grad(set_to_none=True)
-        loss = loss_fn(net(xb), yb)
-        if not torch.isfinite(loss):
-            raise DataError("the online update diverged (non-finite loss); lower the learning rate or update_steps")
-        loss.backward()
-        if grad_clip is not None:
-            torch.nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
-        optimizer.step()
-        total += float(loss.detach())
+        total += sgd_step(net, loss_fn, optimizer, xb, yb, grad_clip,
+                          "the online update diverged (loss {value}); lower the learning rate or update_steps")
     net.eval()
     return total / steps
 
@@ -194,8 +189,6 @@ class OnlineUpdater(Predictor):
 
     def prepare(self, segment: Trace) -> SegmentData:
         """Normalised pairs whose targets lie in ``segment`` (earlier rows come from the carried tail)."""
-        from ..model.train import prepare_side
-
         part, offset = segment, 0
         if self._tail is not None:
             offset = self._tail[0].shape[0]

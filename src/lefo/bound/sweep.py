@@ -32,8 +32,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..errors import ConfigError
+import torch
+
+from ..errors import ConfigError, DataError
+from ..model.config import TrainConfig
+from ..model.trainer import prepare_side, setup_side
 from ..trace import Trace
+from .hessian import flat_parameters, lambda_max
+from .online import SegmentData
+from .verify import segment_loss, segment_operator, taylor_terms
 
 __all__ = ["SweepSetting", "SweepResult", "default_settings", "run_sweep", "sweep_point"]
 
@@ -115,8 +122,7 @@ class SweepResult:
 
 
 def _init_worker() -> None:
-    import torch
-    torch.set_num_threads(1)
+    torch.set_num_threads(1)  # one thread per worker process (they run in parallel)
 
 
 def sweep_point(setting: dict[str, Any], trace_path: str, side: str, segment_len: int, base: dict[str, Any],
@@ -125,8 +131,6 @@ def sweep_point(setting: dict[str, Any], trace_path: str, side: str, segment_len
 
     A training that diverges is a result too: the point carries ``error`` and NaN values.
     """
-    from ..errors import DataError
-
     try:
         return _measure_point(setting, trace_path, side, segment_len, base, seed, tol)
     except DataError as exc:
@@ -139,48 +143,30 @@ def sweep_point(setting: dict[str, Any], trace_path: str, side: str, segment_len
 
 def _measure_point(setting: dict[str, Any], trace_path: str, side: str, segment_len: int, base: dict[str, Any],
                    seed: int, tol: float) -> dict[str, Any]:
-    import torch
-
-    from ..model.losses import output_dim, side_loss
-    from ..model.nets import build_network
-    from ..model.normalise import Normaliser
-    from ..model.train import TrainConfig, prepare_side
-    from ..model.trainer import SideTrainer
-    from .hessian import flat_parameters, lambda_max
-    from .online import SegmentData
-    from .verify import segment_loss, segment_operator, taylor_terms
-
     t_start = time.perf_counter()
     st = SweepSetting(**setting)
     with np.load(trace_path, allow_pickle=False) as z:
         trace = Trace(time=z["time"], human=z["human"], robot=z["robot"], name=str(z["name"]))
     cfg = TrainConfig.from_json({**base, "dropout": st.dropout, "lr": st.lr, "lr_decay": st.lr_decay,
                                  "batch_size": st.batch_size})
-    spec = cfg.spec(side)
-    w = spec.window
+    w = cfg.window
     prev_part = trace.slice(0, segment_len)                       # S_{n−1}
     next_part = trace.slice(segment_len - w, 2 * segment_len)     # S_n (targets at rows segment_len …)
-    norm = Normaliser.fit(spec.build(prev_part.human, prev_part.robot), spec, cfg.target)
-    x_prev, y_prev = prepare_side(prev_part, spec, norm)
+    torch.manual_seed(seed)  # He init, as in training
+    spec, norm, trainer = setup_side(side, prev_part, None, cfg, "lefo", seed)
+    net, loss_fn = trainer.net, trainer.loss
+    x_prev, y_prev = trainer.x, trainer.y
     x_next, y_next = prepare_side(next_part, spec, norm)
-    torch.manual_seed(seed)
-    net = build_network(spec.input_dim, output_dim(side, "lefo"), cfg.depth(side), cfg.width, cfg.dropout)
-    loss_fn = side_loss(side, "lefo", cfg.measurement_std, cfg.fidelity, cfg.mi_ridge)
-    trainer = SideTrainer(side, net, loss_fn, x_prev, y_prev, None, None, cfg, seed)
-    epoch = 0
-    for _ in range(st.epochs):                                    # θ_{n−1}: trained on S_{n−1}
-        trainer.set_lr(st.lr * st.lr_decay ** epoch)
-        train_loss = trainer.run_epochs(1)
-        epoch += 1
+    # One round = one epoch here: the schedule lr · lr_decay^k runs on across both segments.
+    for epoch in range(st.epochs):                                # θ_{n−1}: trained on S_{n−1}
+        train_loss = trainer.run_round(epoch, 1)
     prev = SegmentData(x_prev, y_prev, np.arange(len(x_prev)))
     op = segment_operator(net, loss_fn, prev)
     top = lambda_max(op, tol=tol, maxiter=2000)
     theta_prev = flat_parameters(list(net.parameters()))
-    trainer.x, trainer.y = x_next, y_next                         # continue on S_n → θ_n
-    for _ in range(st.epochs):
-        trainer.set_lr(st.lr * st.lr_decay ** epoch)
-        train_loss = trainer.run_epochs(1)
-        epoch += 1
+    trainer.set_data(x_next, y_next)                              # continue on S_n → θ_n
+    for epoch in range(st.epochs, 2 * st.epochs):
+        train_loss = trainer.run_round(epoch, 1)
     delta = flat_parameters(list(net.parameters())) - theta_prev
     terms = taylor_terms(op, delta, top.value, op.loss, segment_loss(net, loss_fn, prev))
     return {**setting, **terms, "lambda_max": top.value, "lambda_residual": top.residual,
@@ -198,8 +184,6 @@ def run_sweep(trace: Trace, settings: list[SweepSetting] | None = None, jobs: in
     paper's networks). The two segments are the first 2 × ``segment_len`` samples of the
     training part (70 % of the trace).
     """
-    from ..model.train import TrainConfig
-
     settings = list(settings) if settings is not None else default_settings()
     if not settings:
         raise ConfigError("run_sweep needs at least one setting")

@@ -255,7 +255,7 @@ def verify_bound(trace: Trace, predictor=None, side: str = "human", online: Onli
     settings (:meth:`OnlineConfig.from_train`).
     """
     from ..model.predictor import LefoPredictor
-    from ..model.train import TrainConfig
+    from ..model.config import TrainConfig
 
     a, b = trace.split_indices()
     seg = (online.segment_len if online is not None else OnlineConfig().segment_len)

@@ -79,7 +79,7 @@ def _load(args: argparse.Namespace):
 def _train_config(args: argparse.Namespace):
     import dataclasses
 
-    from ..model.train import TrainConfig
+    from ..model.config import TrainConfig
 
     over = {}
     if args.iterations is not None:

@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _config(args: argparse.Namespace):
     import dataclasses
 
-    from ..model.train import TrainConfig
+    from ..model.config import TrainConfig
 
     cfg = TrainConfig()
     changes = {}

@@ -31,19 +31,25 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import numpy as np
 import torch
 
+from ..errors import ConfigError
 from ..features import GROUPS, N_FEATURES
+from ..mi import mutual_information
+from ..trace import Trace
+from ..windows import WindowSpec
+from .config import TrainConfig
 from .losses import gaussian_kl, split_gaussian
-from .trainer import SideTrainer
+from .normalise import Normaliser
+from .trainer import SideTrainer, learning_rate, setup_side
 
-if TYPE_CHECKING:
-    from .train import TrainConfig
+__all__ = ["run_game", "play", "ksg_information", "follower_kl", "METHODS"]
 
-__all__ = ["run_game", "ksg_information", "follower_kl"]
+#: The training methods: the game (``lefo``) and the MSE ablation (``mse``).
+METHODS: tuple[str, str] = ("lefo", "mse")
 
 log = logging.getLogger(__name__)
 
@@ -51,8 +57,6 @@ log = logging.getLogger(__name__)
 def ksg_information(s: np.ndarray, s_hat: np.ndarray, k: int = 11) -> dict[str, float]:
     """KSG I(S^g; Ŝ^g) per group (nats) and ``"total"``; constant columns carry no information
     and are left out (a group with nothing left on either side has I_g = 0)."""
-    from ..mi import mutual_information
-
     s = np.asarray(s, dtype=np.float64)
     s_hat = np.asarray(s_hat, dtype=np.float64)
     varying_s = s.std(axis=0) > 1e-12 * (1 + np.abs(s).max(axis=0))
@@ -79,7 +83,7 @@ def follower_kl(trainer: SideTrainer, out: torch.Tensor, target: torch.Tensor, m
     return float(gaussian_kl(target, mu, log_var, measurement_std).sum(dim=1).mean())
 
 
-def _measure(trainers: dict[str, SideTrainer], part: str, config: "TrainConfig", method: str) -> dict[str, float]:
+def _measure(trainers: dict[str, SideTrainer], part: str, config: TrainConfig, method: str) -> dict[str, float]:
     rec: dict[str, float] = {}
     if "human" in trainers:
         out, y = trainers["human"].eval_set(part)
@@ -91,7 +95,7 @@ def _measure(trainers: dict[str, SideTrainer], part: str, config: "TrainConfig",
     return rec
 
 
-def run_game(trainers: dict[str, SideTrainer], config: "TrainConfig", method: str,
+def run_game(trainers: dict[str, SideTrainer], config: TrainConfig, method: str,
              progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
     """Play Algorithm 1 with the given players (both, or one for single-side training).
 
@@ -109,13 +113,11 @@ def run_game(trainers: dict[str, SideTrainer], config: "TrainConfig", method: st
     best = {side: (-math.inf, 0) for side in trainers}  # side -> (own utility, iteration)
     previous, stopped = None, "max_iterations"
     for it in range(1, config.max_iterations + 1):
-        lr = config.lr * config.lr_decay ** (it - 1)
-        rec: dict[str, Any] = {"iteration": it, "lr": lr}
+        rec: dict[str, Any] = {"iteration": it, "lr": learning_rate(config.lr, config.lr_decay, it - 1)}
         # Follower's best response first (Algorithm 1, line "U_R ← argmin Utility_Robot").
         for side, epochs in (("robot", config.follower_epochs), ("human", config.leader_epochs)):
             if side in trainers:
-                trainers[side].set_lr(lr)
-                rec[f"loss_{side}"] = trainers[side].run_epochs(epochs)
+                rec[f"loss_{side}"] = trainers[side].run_round(it - 1, epochs)
         rec.update(_measure(trainers, "val", config, method))
         rec.update({f"{k}_train": v for k, v in _measure(trainers, "train", config, method).items()})
         for side, t in trainers.items():
@@ -146,3 +148,18 @@ def run_game(trainers: dict[str, SideTrainer], config: "TrainConfig", method: st
                    best_value=sum(u for u, _ in best.values()), stopped=stopped,
                    method=method, has_validation=all(t.has_val for t in trainers.values()))
     return history
+
+
+def play(sides: tuple[str, ...], train: Trace, val: Trace | None, config: TrainConfig, seed: int, method: str,
+         progress: Callable[[dict], None] | None = None
+         ) -> tuple[dict[str, tuple[WindowSpec, Normaliser, torch.nn.Sequential]], dict[str, Any]]:
+    """Set up ``sides`` on ``train`` (``val`` picks the step) and play the game (or the ablation).
+
+    Returns per side (spec, normaliser, trained network) and the history of :func:`run_game`.
+    """
+    if method not in METHODS:
+        raise ConfigError(f"method must be one of {METHODS}; got {method!r}")
+    torch.manual_seed(seed)  # He init of both networks (build order: human, then robot)
+    setups = {side: setup_side(side, train, val, config, method, seed) for side in sides}
+    history = run_game({s: t for s, (_, _, t) in setups.items()}, config, method, progress)
+    return {side: (spec, norm, trainer.net) for side, (spec, norm, trainer) in setups.items()}, history

@@ -1,14 +1,20 @@
-"""One player's optimisation: SGD with momentum over shuffled minibatches of its windows.
+"""One player's optimisation: its tensors, its network, SGD with momentum, and the one
+training step and learning-rate schedule every training in lefo uses.
 
-The game (game.py) moves each player by calling :meth:`SideTrainer.run_epochs`; the
-learning-rate schedule (×``lr_decay`` per game iteration) and gradient clipping live here.
+- :func:`prepare_side` / :func:`setup_side`: a trace part → normalised tensors → a
+  :class:`SideTrainer` (network, loss, optimiser) for one side;
+- :func:`sgd_step`: one optimiser step (forward, loss, divergence check, backward, clip, step):
+  the game and the MSE ablation (:meth:`SideTrainer.run_epochs`), the bound's parameter sweep
+  and online updating (:func:`lefo.bound.online.sgd_steps`) all step through it;
+- :func:`learning_rate`: the schedule, lr · lr_decay^k after k rounds (a round is one game
+  iteration in the game, one epoch in the bound's sweep), set by :meth:`SideTrainer.run_round`.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-from typing import TYPE_CHECKING, Callable
+from typing import Callable
 
 import numpy as np
 import torch
@@ -16,11 +22,40 @@ from torch import nn
 
 from ..errors import DataError
 from ..features import FEATURES
+from ..trace import Trace
+from ..windows import WindowSpec
+from .config import TrainConfig
+from .forward import preprocess
+from .losses import output_dim, side_loss
+from .nets import build_network
+from .normalise import Normaliser
 
-if TYPE_CHECKING:
-    from .train import TrainConfig
+__all__ = ["SideTrainer", "evenly_spaced", "sgd_step", "learning_rate", "prepare_side", "setup_side"]
 
-__all__ = ["SideTrainer", "evenly_spaced"]
+LossFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def learning_rate(lr: float, lr_decay: float, rounds: int) -> float:
+    """The step schedule: ``lr · lr_decay^rounds`` after ``rounds`` finished rounds."""
+    return lr * lr_decay ** rounds
+
+
+def sgd_step(net: nn.Module, loss_fn: LossFn, optimizer: torch.optim.Optimizer, x: torch.Tensor,
+             y: torch.Tensor, grad_clip: float | None, diverged: str) -> float:
+    """One optimiser step on the minibatch (x, y); returns its loss.
+
+    ``diverged`` is the error message (``{value}`` is filled in) when the loss is not finite.
+    """
+    loss = loss_fn(net(x), y)
+    value = float(loss.detach())
+    if not math.isfinite(value):
+        raise DataError(diverged.format(value=value))
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if grad_clip is not None:
+        nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
+    optimizer.step()
+    return value
 
 
 def evenly_spaced(m: int, k: int) -> np.ndarray:
@@ -45,7 +80,7 @@ class SideTrainer:
 
     def __init__(self, side: str, net: nn.Sequential, loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
                  x: torch.Tensor, y: torch.Tensor, x_val: torch.Tensor | None, y_val: torch.Tensor | None,
-                 config: "TrainConfig", seed: int) -> None:
+                 config: TrainConfig, seed: int) -> None:
         self.side = side
         self.net = net
         self.loss = loss
@@ -63,6 +98,15 @@ class SideTrainer:
         for group in self.optimizer.param_groups:
             group["lr"] = lr
 
+    def set_data(self, x: torch.Tensor, y: torch.Tensor) -> None:
+        """Train on other windows from now on (the bound's sweep moves on to the next segment)."""
+        self.x, self.y = x, y
+
+    def run_round(self, rounds_done: int, epochs: int) -> float:
+        """Set the scheduled learning rate after ``rounds_done`` rounds, then :meth:`run_epochs`."""
+        self.set_lr(learning_rate(self.config.lr, self.config.lr_decay, rounds_done))
+        return self.run_epochs(epochs)
+
     def run_epochs(self, epochs: int) -> float:
         """Train ``epochs`` passes over shuffled minibatches; mean training loss (nan if none)."""
         m = self.x.shape[0]
@@ -76,18 +120,9 @@ class SideTrainer:
             order = torch.randperm(m, generator=self.generator)
             for i in range(n_batches):
                 idx = order[i * b:(i + 1) * b]
-                out = self.net(self.x[idx])
-                loss = self.loss(out, self.y[idx])
-                value = float(loss.detach())
-                if not math.isfinite(value):
-                    raise DataError(
-                        f"the {self.side}-side loss became {value} at step {self.steps} (minibatch {i}); "
-                        "training diverged: lower TrainConfig.lr or check the trace for outliers"
-                    )
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
-                self.optimizer.step()
+                value = sgd_step(self.net, self.loss, self.optimizer, self.x[idx], self.y[idx], self.config.grad_clip,
+                                 f"the {self.side}-side loss became {{value}} at step {self.steps} (minibatch {i}); "
+                                 "training diverged: lower TrainConfig.lr or check the trace for outliers")
                 self.steps += 1
                 total += value
                 count += 1
@@ -120,3 +155,27 @@ class SideTrainer:
         if self._best_state is not None:
             self.net.load_state_dict(self._best_state)
         self.net.eval()
+
+
+def prepare_side(part: Trace, spec: WindowSpec, normaliser: Normaliser) -> tuple[torch.Tensor, torch.Tensor]:
+    """Normalised (X (m, input_dim), Y (m, 9)) float32 tensors of one side over a trace part."""
+    part.require_length(spec.first_target + 1, f"windows of {spec.window} samples ({spec.side} side)")
+    win = spec.build(part.human, part.robot)
+    z, ref = preprocess(win.human, win.robot, spec, normaliser)
+    y = (win.target - ref - normaliser.out_mean) / normaliser.out_std
+    return torch.from_numpy(z), torch.from_numpy(y.astype(np.float32))
+
+
+def setup_side(side: str, train: Trace, val: Trace | None, config: TrainConfig, method: str,
+               seed: int) -> tuple[WindowSpec, Normaliser, SideTrainer]:
+    """One side ready to train: its window spec, the normaliser of its training windows, and a
+    :class:`SideTrainer` (a fresh network: seed torch before calling for a reproducible init)."""
+    spec = config.spec(side)
+    train.require_length(spec.first_target + 2, f"training the {side} side with a window of {spec.window}")
+    win = spec.build(train.human, train.robot)
+    normaliser = Normaliser.fit(win, spec, config.target)
+    x, y = prepare_side(train, spec, normaliser)
+    xv, yv = prepare_side(val, spec, normaliser) if val is not None and len(val) > spec.first_target else (None, None)
+    net = build_network(spec.input_dim, output_dim(side, method), config.depth(side), config.width, config.dropout)
+    loss = side_loss(side, method, config.measurement_std, config.fidelity, config.mi_ridge)
+    return spec, normaliser, SideTrainer(side, net, loss, x, y, xv, yv, config, seed)
