@@ -89,9 +89,7 @@ def train_runs(trace: Trace, source: dict[str, Any], out: str | os.PathLike, run
     ``progress(run_index, seed)`` may return a per-iteration callback for that run.
     The manifest is rewritten after every finished run, so an interrupted job keeps its runs.
     """
-    from .model.checkpoint import save_checkpoint  # deferred: PyTorch (see the module note)
-    from .model.config import TrainConfig
-    from .model.train import train_pair
+    from .model import TrainConfig, save_checkpoint, train_pair  # deferred: PyTorch (see the module note)
 
     if not isinstance(runs, int) or runs < 1:
         raise ConfigError(f"runs must be an integer >= 1; got {runs!r}")
@@ -135,7 +133,7 @@ def read_manifest(folder: str | os.PathLike) -> dict[str, Any]:
 
 def read_runs(folder: str | os.PathLike) -> RunSet:
     """Read a runs folder: manifest, trace (checked against its fingerprint), checkpoints."""
-    from .model.checkpoint import load_checkpoint  # deferred: PyTorch (see the module note)
+    from .model import load_checkpoint  # deferred: PyTorch (see the module note)
 
     folder = Path(folder)
     manifest = read_manifest(folder)

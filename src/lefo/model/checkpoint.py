@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from safetensors.torch import load, save
 
 from .. import __version__, _files
 from ..errors import CheckpointError, LefoError
@@ -41,8 +42,6 @@ _NORM = ("in_mean", "in_std", "out_mean", "out_std")
 
 def save_checkpoint(predictor: LefoPredictor, folder: str | os.PathLike) -> Path:
     """Save a trained side to ``folder`` (created if missing); returns the folder."""
-    from safetensors.torch import save
-
     net, norm = predictor._require_fitted()
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -88,8 +87,6 @@ def _read_meta(folder: Path) -> dict[str, Any]:
 
 def load_checkpoint(folder: str | os.PathLike) -> LefoPredictor:
     """Load a side saved by :func:`save_checkpoint`; every mismatch is a :class:`CheckpointError`."""
-    from safetensors.torch import load
-
     folder = Path(folder)
     meta = _read_meta(folder)
     wpath = folder / WEIGHTS

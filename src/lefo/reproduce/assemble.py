@@ -7,6 +7,7 @@ dataset, side, method, feature and metric. Cells that failed or were skipped sim
 
 from __future__ import annotations
 
+import importlib.metadata
 import os
 import platform
 import time
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics
+from .. import __version__, metrics
 from ..features import FEATURES
 from .plan import Plan
 from .runner import GridRun
@@ -33,17 +34,8 @@ def machine_info(jobs: int, backend: str) -> dict[str, Any]:
                     break
     except OSError:
         pass
-    from .. import __version__
-
-    info = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "lefo": __version__,
-            "backend": backend, "jobs": jobs}
-    try:
-        import torch
-
-        info["torch"] = torch.__version__
-    except ImportError:
-        pass
-    return info
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "lefo": __version__,
+            "torch": importlib.metadata.version("torch"), "backend": backend, "jobs": jobs}
 
 
 def accuracy_rows(items: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[dict[str, Any]]:

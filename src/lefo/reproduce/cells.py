@@ -21,7 +21,11 @@ import numpy as np
 
 from .. import registry
 from ..evaluate import score_test_part as score_one
+from ..io import read_trace, write_trace
+from ..model import TrainConfig, load_checkpoint, save_checkpoint, train_pair
+from ..realtime.bench import run_bench
 from ..features import FEATURES, OTHER_SIDE, SIDES
+from ..sim import simulate
 from ..trace import Trace
 from ..windows import WindowSpec
 
@@ -35,19 +39,13 @@ TRACE_FILE = "trace.parquet"
 
 def load_trace(inputs: dict[str, Any], name: str = "data") -> Trace:
     """The trace a ``dataset`` dependency wrote."""
-    from ..io import read_trace
-
     return read_trace(inputs[name].file(TRACE_FILE))
 
 
 def dataset_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
     """Simulate a dataset (``source: sim``) or read a file / archive recording; save it."""
-    from ..io import read_trace, write_trace
-
     source = params["source"]
     if source == "sim":
-        from ..sim import simulate
-
         trace = simulate(params["name"], seed=params["seed"], duration=params.get("duration_s"))
     elif source == "archive":
         trace = read_trace(params["client"])
@@ -66,8 +64,6 @@ def dataset_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
 
 def train_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
     """Train both players (``method`` lefo or mse, one seed) and save their checkpoints."""
-    from ..model import TrainConfig, save_checkpoint, train_pair
-
     trace = load_trace(inputs)
     config = TrainConfig(**params["config"])
     total = config.max_iterations
@@ -108,8 +104,6 @@ def score_test_part(predictors: dict[str, Any], trace: Trace, horizon: int = 1) 
 
 def evaluate_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
     """A trained pair's metrics on the test part."""
-    from ..model import load_checkpoint
-
     trace = load_trace(inputs)
     model = inputs["model"]
     predictors = {side: load_checkpoint(model.dir / side) for side in SIDES}
@@ -136,8 +130,6 @@ def inference_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[
     "stream tick" (a full concealing row of the streaming predictor), ``torch`` its PyTorch
     eager forward; every path it times is kept in ``paths``.
     """
-    from ..realtime.bench import run_bench
-
     bench = run_bench(str(inputs["model"].dir), repeats=int(params["repeats"]))
     rows = bench.to_json()["rows"]
     out: dict[str, Any] = {}

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .. import registry
+from ..bound.sweep import default_settings
 from ..errors import ConfigError
 from ..windows import WindowSpec
 from .grid import Cell, Kind
@@ -54,8 +55,6 @@ QUICK_SWEEP = ("paper: dropout, lr 0.01, batch 32", "no dropout", "lr decay 0.7"
 def _default_sweep(epochs: int = 3) -> tuple[dict[str, Any], ...]:
     """Fig. 4's settings, the bound part's own list (:func:`lefo.bound.sweep.default_settings`):
     dropout on/off, learning-rate decay on/off and values, initial learning rates, batch sizes."""
-    from ..bound.sweep import default_settings
-
     return tuple(dataclasses.asdict(s) for s in default_settings(epochs))
 
 
