@@ -33,12 +33,15 @@ def test_history_is_recorded_and_best_step_kept():
     for key in ("L", "I", "KL", "L_train", "I_train", "KL_train", "mse_human", "mse_robot", "lr"):
         assert len(h[key]) == 3 and all(math.isfinite(v) for v in h[key]), key
     np.testing.assert_allclose(h["L"], np.array(h["I"]) - np.array(h["KL"]))  # Eq. 9
-    assert all(kl >= 0 for kl in h["KL"]) and h["lr"][1] < h["lr"][0]
+    assert all(kl >= 0 for kl in h["KL"])
+    # the step schedule: lr · lr_decay^(iteration − 1)
+    cfg = TrainConfig()
+    assert h["lr"] == pytest.approx([cfg.lr * cfg.lr_decay ** k for k in range(3)], rel=1e-15)
     # each player keeps its own best step: the pair with the highest L among the recorded states
     assert h["best_iteration_human"] == int(np.argmax(h["I"])) + 1
     assert h["best_iteration_robot"] == int(np.argmin(h["KL"])) + 1
     assert h["best_iteration"] == max(h["best_iteration_human"], h["best_iteration_robot"])
-    assert h["best_value"] == pytest.approx(max(h["I"]) - min(h["KL"])) and h["best_value"] >= max(h["L"])
+    assert h["best_value"] == pytest.approx(max(h["I"]) - min(h["KL"]))
     # the returned networks are those states: their validation MSE is the recorded one
     _, val, _ = trace.split()
     for side in ("human", "robot"):

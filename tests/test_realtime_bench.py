@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
+import pytest
 
 from lefo.cli import main
 from lefo.realtime.bench import run_bench, time_calls
@@ -24,13 +24,16 @@ def test_bench_paths_and_agreement():
         assert set(rows) == paths
         for name in ("lean forward", "numpy", "onnxruntime"):  # same network output as PyTorch
             assert rows[name].max_abs_diff < 1e-4
-        assert rows["torch eager"].ratio_vs_torch == 1.0
         assert all(r.median_us > 0 and r.p99_us >= r.median_us for r in rows.values())
+        # every ratio is the torch median over that path's median (measured in the same run)
+        for r in rows.values():
+            assert r.ratio_vs_torch == pytest.approx(rows["torch eager"].median_us / r.median_us, rel=1e-9)
     assert result.floors["human"]["dense_macs"] == 180 * 100 + 11 * 100 * 100 + 100 * 9
     assert result.floors["robot"]["dense_macs"] == 180 * 100 + 7 * 100 * 100 + 100 * 9
     assert "freshly initialised" in result.source and result.gemm_gflops > 0
     assert "flop floor" in result.to_text()
-    assert np.isfinite(json.dumps(result.to_json(), allow_nan=True).count("median_us"))
+    data = json.loads(json.dumps(result.to_json(), allow_nan=False))  # strict JSON: no NaN token
+    assert [r["median_us"] for r in data["rows"]] == [r.median_us for r in result.rows]
 
 
 def test_bench_command_json(capsys):

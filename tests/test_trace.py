@@ -67,5 +67,7 @@ def test_require_length_names_purpose():
 
 def test_callers_arrays_stay_writable():
     h = np.zeros((5, 9))
-    Trace(np.arange(5) / 1000.0, h, np.zeros((5, 9)))
-    h[0, 0] = 1.0  # the trace holds its own copy
+    tr = Trace(np.arange(5) / 1000.0, h, np.zeros((5, 9)))
+    assert h.flags.writeable
+    h[0, 0] = 1.0  # the caller may still write its array …
+    assert tr.human[0, 0] == 0.0  # … and the trace holds its own copy: it does not move

@@ -34,6 +34,7 @@ from typing import Any, Callable
 import numba as nb
 import numpy as np
 
+from .. import _files
 from ..features import N_FEATURES
 from .lean import LeanModel, mlp_forward, predict_ring
 
@@ -79,8 +80,9 @@ class BenchResult:
     repeats: int
 
     def to_json(self) -> dict[str, Any]:
-        return {"source": self.source, "repeats": self.repeats, "gemm_gflops_1thread": self.gemm_gflops,
-                "floors": self.floors, "rows": [r.__dict__ for r in self.rows]}
+        """Strict-JSON data (a non-finite value, e.g. max_abs_diff of a path without a prediction, is null)."""
+        return _files.jsonable({"source": self.source, "repeats": self.repeats, "gemm_gflops_1thread": self.gemm_gflops,
+                                "floors": self.floors, "rows": [r.__dict__ for r in self.rows]})
 
     def to_text(self) -> str:
         lines = [f"lefo bench: batch 1, one thread, {self.repeats} calls per path; networks: {self.source}",
