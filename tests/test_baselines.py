@@ -10,12 +10,9 @@ from lefo.features import OTHER_SIDE
 from lefo import registry
 from lefo.predictors import HoldLast, KalmanCV, LinearExtrapolation, VARPredictor
 from lefo.predictors.baselines import extrapolation_weights
-from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
-
-def make_trace(human: np.ndarray, robot: np.ndarray, name: str = "synthetic") -> Trace:
-    return Trace(time=np.arange(len(human)) / 1000.0, human=human, robot=robot, name=name)
+from conftest import trace_of as make_trace
 
 
 def ramps(n: int, seed: int = 0) -> np.ndarray:

@@ -18,16 +18,7 @@ from lefo.model.losses import output_dim
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
-
-def synthetic_trace(n: int = 1200, seed: int = 0) -> Trace:
-    """Smooth coupled signals: the robot follows the human with a lag, plus a little noise."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / 1000.0
-    freqs = rng.uniform(0.5, 3.0, size=9)
-    phase = rng.uniform(0, 2 * np.pi, size=9)
-    human = np.sin(2 * np.pi * freqs * t[:, None] + phase) + 0.01 * rng.standard_normal((n, 9))
-    robot = 0.8 * np.roll(human, 5, axis=0) + 0.01 * rng.standard_normal((n, 9))
-    return Trace(time=t, human=human, robot=robot, name="synthetic")
+from conftest import sine_lag_trace as synthetic_trace
 
 
 def make_predictor(trace: Trace, side: str, method: str, depth: int | None, seed: int = 0) -> LefoPredictor:

@@ -26,7 +26,7 @@ from lefo.realtime.sweep import concealment_sweep
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
-from _traces import smooth_trace
+from conftest import smooth_trace
 
 torch.set_num_threads(1)
 

@@ -10,19 +10,8 @@ import pytest
 from lefo.cli import main
 from lefo.evaluate import evaluate_predictions, evaluate_runs
 from lefo.io import write_trace
-from lefo.trace import Trace
 
-
-def tiny_trace(n=900, seed=0):
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / 1000.0
-    human = np.zeros((n, 9))
-    for d in range(6):
-        human[:, d] = np.sin(2 * np.pi * rng.uniform(1, 3) * t + rng.uniform(0, 6)) * 0.01
-    human[:, 6:] = rng.standard_normal((n, 3)) * 0.1
-    human[:, 8] = np.maximum(0, human[:, 2]) * 100.0  # a force that is zero half of the time
-    robot = np.vstack([human[:1], human[:-1]]) + rng.standard_normal((n, 9)) * 1e-3
-    return Trace(t, human, robot, name="tiny", seed=seed)
+from conftest import tiny_trace
 
 
 @pytest.fixture(scope="module")

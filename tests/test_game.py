@@ -8,21 +8,10 @@ import pytest
 import torch
 
 from lefo.model.train import TrainConfig, prepare_side, train_pair
-from lefo.trace import Trace
+
+from conftest import delayed_trace, random_walk_trace
 
 TINY = dict(window=4, human_depth=2, robot_depth=2, width=16, eval_samples=300, grad_clip=10.0)
-
-
-def delayed_trace(n=3000, delay=2, seed=0):
-    """A smooth human signal and a robot that repeats it ``delay`` samples later."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / 1000.0
-    human = np.zeros((n, 9))
-    for d in range(6):
-        for f in rng.uniform(0.5, 4.0, 3):
-            human[:, d] += rng.uniform(0.5, 1.0) * np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
-    robot = np.vstack([np.repeat(human[:1], delay, 0), human[:n - delay]])
-    return Trace(t, human, robot, name="delayed", seed=seed)
 
 
 def test_history_is_recorded_and_best_step_kept():
@@ -75,13 +64,6 @@ def test_seeds_reproduce_and_differ():
     pa, pb, pc = (r.robot.predict_series(test) for r in (a, b, c))
     np.testing.assert_array_equal(pa, pb)
     assert not np.allclose(pa[4:], pc[4:])
-
-
-def random_walk_trace(n=3000, seed=0):
-    """Unpredictable increments, and a robot that follows the human at once: R(t) = H(t)."""
-    rng = np.random.default_rng(seed)
-    human = np.cumsum(rng.standard_normal((n, 9)), axis=0)
-    return Trace(np.arange(n) / 1000.0, human, human.copy(), name="walk")
 
 
 @pytest.mark.parametrize("sees_next", [True, False])

@@ -10,12 +10,8 @@ import pytest
 from lefo.errors import DataError
 from lefo.features import columns
 from lefo.io import read_trace, write_archive_recording, write_trace
-from lefo.trace import Trace
 
-
-def make_trace(n: int = 20) -> Trace:
-    rng = np.random.default_rng(0)
-    return Trace(np.arange(n) / 1000.0, rng.normal(size=(n, 9)), rng.normal(size=(n, 9)), name="bad")
+from conftest import noise_trace as make_trace
 
 
 def csv_lines(tmp_path, n: int = 6) -> list[str]:

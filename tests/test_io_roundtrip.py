@@ -18,14 +18,7 @@ from lefo.io import arrays, tabular
 from lefo._files import TEMP_SUFFIX
 from lefo.trace import Trace
 
-
-def make_trace(n: int = 300, seed: int = 1, name: str = "demo") -> Trace:
-    rng = np.random.default_rng(seed)
-    # values spanning many magnitudes, so a lossy float format would show
-    scale = np.array([1e-3, 1e-3, 1e-3, 1e-1, 1e-1, 1e-1, 1.0, 1.0, 1e2])
-    return Trace(time=np.arange(n) / 1000.0, human=rng.normal(size=(n, 9)) * scale,
-                 robot=rng.normal(size=(n, 9)) * scale / 3, name=name, seed=seed,
-                 params={"scenario": "x", "stiffness_n_per_m": 1200.0, "nested": {"a": [1, 2]}})
+from conftest import magnitudes_trace as make_trace
 
 
 def assert_same(a: Trace, b: Trace) -> None:

@@ -13,17 +13,9 @@ from lefo.model.train import TrainConfig, train_side
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
+from conftest import random_trace
+
 W = 4
-
-
-def random_trace(n=120, seed=0, force_zero=False):
-    rng = np.random.default_rng(seed)
-    human = np.cumsum(rng.standard_normal((n, 9)), axis=0) * 0.01
-    robot = np.cumsum(rng.standard_normal((n, 9)), axis=0) * 0.01
-    if force_zero:
-        human[:, 6:] = 0.0
-        robot[:, 6:] = 0.0
-    return Trace(np.arange(n) / 1000.0, human, robot, name="random")
 
 
 def untrained(side, trace, target="residual", leader_sees_next=True, method="lefo"):

@@ -15,15 +15,9 @@ from lefo.realtime.lean import LeanModel, mlp_forward, pack_mlp
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
+from conftest import smooth_trace as _smooth_trace
+
 torch.set_num_threads(1)
-
-
-def smooth_trace(n: int = 1500, seed: int = 0) -> Trace:
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / 1000.0
-    human = np.cumsum(np.cumsum(rng.normal(scale=1e-4, size=(n, 9)), axis=0), axis=0)
-    robot = np.roll(human, 3, axis=0) * 0.9 + rng.normal(scale=1e-5, size=(n, 9))
-    return Trace(t, human, robot, name="smooth")
 
 
 def make_predictor(side: str, depth: int, target: str = "residual", seed: int = 0) -> LefoPredictor:
@@ -140,3 +134,7 @@ def test_targets_constant_in_training_are_held_like_the_model_does():
     lean = LeanModel.from_predictor(p).predict_batch(win.human[:50], win.robot[:50])
     assert np.array_equal(lean[:, 8], p.predict_batch(win.human[:50], win.robot[:50])[:, 8])
     assert np.all(lean[:, 8] == norm.out_mean[8])
+
+
+def smooth_trace(n: int = 1500, seed: int = 0):
+    return _smooth_trace(n, seed, scale=1e-4)

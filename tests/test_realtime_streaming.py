@@ -19,14 +19,9 @@ from lefo.realtime.streaming import (ACCEPTED, DUPLICATE, EARLY, LATE, MISSING, 
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
+from conftest import smooth_trace as _smooth_trace
+
 torch.set_num_threads(1)
-
-
-def smooth_trace(n: int = 1200, seed: int = 0) -> Trace:
-    rng = np.random.default_rng(seed)
-    human = np.cumsum(np.cumsum(rng.normal(scale=1e-4, size=(n, 9)), axis=0), axis=0)
-    robot = np.roll(human, 3, axis=0) * 0.9 + rng.normal(scale=1e-5, size=(n, 9))
-    return Trace(np.arange(n) / 1000.0, human, robot, name="smooth")
 
 
 def lefo_predictor(side: str, depth: int = 3, seed: int = 0) -> LefoPredictor:
@@ -245,3 +240,7 @@ def test_the_envelope_guard_clips_a_runaway_rollout_and_nothing_else():
     assert np.allclose(guarded[~inside], 0.15)
     with pytest.raises(ConfigError, match="bounds"):
         StreamingPredictor.from_predictor(pred, bounds=(hi, lo))
+
+
+def smooth_trace(n: int = 1200, seed: int = 0):
+    return _smooth_trace(n, seed, scale=1e-4)

@@ -10,7 +10,7 @@ from lefo.errors import ConfigError
 from lefo.predictors.base import Predictor
 from lefo.windows import WindowSpec
 
-from _traces import smooth_trace
+from conftest import smooth_trace
 
 
 def test_every_paper_method_is_registered_once_in_table_order() -> None:

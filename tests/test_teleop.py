@@ -29,7 +29,7 @@ from lefo.realtime.teleop import TeleopConfig, TeleopSession, format_report
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
-from _traces import smooth_trace
+from conftest import smooth_trace
 
 torch.set_num_threads(1)
 
