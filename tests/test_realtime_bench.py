@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import pytest
 
 from lefo.cli import main
-from lefo.realtime.bench import run_bench, time_calls
+from lefo.realtime.bench import packet_costs, run_bench, time_calls
+
+# onnx/onnxruntime are the extra lefo[bench]; without it run_bench says so (tests/test_optional.py)
+needs_bench = pytest.mark.skipif(any(importlib.util.find_spec(m) is None for m in ("onnx", "onnxruntime")),
+                                 reason="needs the extra lefo[bench] (pip install 'lefo[bench]')")
 
 
 def test_time_calls_counts_every_call():
@@ -16,6 +21,7 @@ def test_time_calls_counts_every_call():
     assert ns.shape == (50,) and len(calls) == 55 and (ns >= 0).all()
 
 
+@needs_bench
 def test_bench_paths_and_agreement():
     result = run_bench(repeats=100, seed=1)
     paths = {"stream tick", "prepared commit", "lean predict", "lean forward", "numpy", "onnxruntime", "torch eager", "call floor"}
@@ -31,12 +37,21 @@ def test_bench_paths_and_agreement():
     assert result.floors["human"]["dense_macs"] == 180 * 100 + 11 * 100 * 100 + 100 * 9
     assert result.floors["robot"]["dense_macs"] == 180 * 100 + 7 * 100 * 100 + 100 * 9
     assert "freshly initialised" in result.source and result.gemm_gflops > 0
-    assert "flop floor" in result.to_text()
+    assert "flop floor" in result.to_text() and "HMAC-SHA-256 tagged" in result.to_text()
+    assert set(result.packets) == {"crc_only", "hmac_sha256", "ratio"}
     data = json.loads(json.dumps(result.to_json(), allow_nan=False))  # strict JSON: no NaN token
     assert [r["median_us"] for r in data["rows"]] == [r.median_us for r in result.rows]
 
 
+@needs_bench
 def test_bench_command_json(capsys):
     assert main(["bench", "--repeats", "50", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert {r["side"] for r in out["rows"]} == {"human", "robot"}
+
+
+def test_packet_costs_time_both_forms():
+    costs = packet_costs(200)
+    for name in ("crc_only", "hmac_sha256"):
+        assert 0 < costs[name]["median_us"] <= costs[name]["p99_us"]
+    assert costs["ratio"] == costs["hmac_sha256"]["median_us"] / costs["crc_only"]["median_us"]

@@ -38,6 +38,7 @@ from .errors import DataError
 __all__ = [
     "Metric", "TABLE", "METRICS", "REPORTED", "LABELS", "STD_DDOF", "accuracy", "range_accuracy",
     "nrmse_accuracy", "psnr_db", "rmse", "mae", "evaluate_all", "score", "summarise", "valid_rows",
+    "scored_features", "masked",
 ]
 
 
@@ -207,3 +208,25 @@ def summarise(values: Iterable[object]) -> dict[str, Any]:
             mean[f] = col.mean()
             std[f] = col.std(ddof=STD_DDOF) if col.size > STD_DDOF else 0.0
     return {"mean": mean.tolist(), "std": std.tolist(), "runs": int(a.shape[0])}
+
+
+def scored_features(true: object, present: object = None) -> np.ndarray:
+    """(d,) bool: the features a table scores and averages.
+
+    A feature is scored when it is present in the recording (``present``, (d,) bool; all by
+    default; see :meth:`lefo.trace.Trace.present_mask`) and not constant over the evaluated
+    (non-NaN) rows of ``true``: over a constant signal every accuracy is the zero-scale limit
+    above (the fraction of exact matches), which says nothing about a predictor, so such
+    features are listed, never averaged.
+    """
+    t = np.asarray(true, dtype=np.float64)
+    t = t[:, None] if t.ndim == 1 else t
+    rows = t[~np.isnan(t).any(axis=1)]
+    varies = np.ptp(rows, axis=0) > 0 if len(rows) else np.zeros(t.shape[1], dtype=bool)
+    return varies if present is None else varies & np.asarray(present, dtype=bool)
+
+
+def masked(values: object, keep: np.ndarray) -> np.ndarray:
+    """Per-feature values with NaN where a feature is not scored (:func:`scored_features`);
+    :func:`summarise` leaves NaN out of every mean and JSON stores it as null."""
+    return np.where(np.asarray(keep, dtype=bool), np.asarray(values, dtype=np.float64), np.nan)

@@ -76,12 +76,17 @@ class SideTrainer:
         x_val, y_val: validation tensors, or ``None`` (then the training part stands in).
         config: the :class:`~lefo.model.train.TrainConfig`.
         seed: seeds the minibatch shuffling.
+        absent: (9,) bool, target features the recording does not have, or ``None``. Their
+            outputs are set to what their (constant, zero) normalised target makes exact (mean
+            0, log-variance ln σ₀²) in :meth:`outputs`, so the game's measurements ignore them
+            as the loss does.
     """
 
     def __init__(self, side: str, net: nn.Sequential, loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
                  x: torch.Tensor, y: torch.Tensor, x_val: torch.Tensor | None, y_val: torch.Tensor | None,
-                 config: TrainConfig, seed: int) -> None:
+                 config: TrainConfig, seed: int, absent: np.ndarray | None = None) -> None:
         self.side = side
+        self.absent = None if absent is None or not np.any(absent) else torch.as_tensor(np.asarray(absent, bool))
         self.net = net
         self.loss = loss
         self.x, self.y = x, y
@@ -132,7 +137,13 @@ class SideTrainer:
         """Network outputs in eval mode without gradient."""
         self.net.eval()
         with torch.no_grad():
-            return self.net(x)
+            out = self.net(x)
+        if self.absent is not None:
+            n = len(FEATURES)
+            out[:, :n][:, self.absent] = 0.0
+            if out.shape[1] == 2 * n:  # the LeFo follower's log-variances
+                out[:, n:][:, self.absent] = 2.0 * math.log(self.config.measurement_std)
+        return out
 
     def eval_set(self, part: str) -> tuple[torch.Tensor, torch.Tensor]:
         """(outputs, targets) on ≤ eval_samples evenly spaced windows of ``"train"`` or ``"val"``."""
@@ -160,7 +171,7 @@ class SideTrainer:
 def prepare_side(part: Trace, spec: WindowSpec, normaliser: Normaliser) -> tuple[torch.Tensor, torch.Tensor]:
     """Normalised (X (m, input_dim), Y (m, 9)) float32 tensors of one side over a trace part."""
     part.require_length(spec.first_target + 1, f"windows of {spec.window} samples ({spec.side} side)")
-    win = spec.build(part.human, part.robot)
+    win = spec.build_trace(part)
     z, ref = preprocess(win.human, win.robot, spec, normaliser)
     y = (win.target - ref - normaliser.out_mean) / normaliser.out_std
     return torch.from_numpy(z), torch.from_numpy(y.astype(np.float32))
@@ -172,10 +183,11 @@ def setup_side(side: str, train: Trace, val: Trace | None, config: TrainConfig, 
     :class:`SideTrainer` (a fresh network: seed torch before calling for a reproducible init)."""
     spec = config.spec(side)
     train.require_length(spec.first_target + 2, f"training the {side} side with a window of {spec.window}")
-    win = spec.build(train.human, train.robot)
+    win = spec.build_trace(train)
     normaliser = Normaliser.fit(win, spec, config.target)
     x, y = prepare_side(train, spec, normaliser)
     xv, yv = prepare_side(val, spec, normaliser) if val is not None and len(val) > spec.first_target else (None, None)
     net = build_network(spec.input_dim, output_dim(side, method), config.depth(side), config.width, config.dropout)
-    loss = side_loss(side, method, config.measurement_std, config.fidelity, config.mi_ridge)
-    return spec, normaliser, SideTrainer(side, net, loss, x, y, xv, yv, config, seed)
+    present = train.present_mask(spec.target_side)  # absent features: out of the loss and the measurements
+    loss = side_loss(side, method, config.measurement_std, config.fidelity, config.mi_ridge, present=present)
+    return spec, normaliser, SideTrainer(side, net, loss, x, y, xv, yv, config, seed, absent=~present)
