@@ -30,6 +30,7 @@ from . import _files, metrics, registry
 from ._callable import make_callable
 from .errors import ConfigError, DataError, LefoError
 from .features import FEATURES, SIDES
+from .io.mapping import read_mapping
 from .predictors.base import Predictor
 from .runs import RunSet, find_siblings, read_runs, trace_fingerprint
 from .scored import PartScores, score_part
@@ -210,8 +211,6 @@ def _with_absent(trace: Trace, mapping: str | os.PathLike | None) -> Trace:
     """The trace, with the features a mapping file declares absent marked absent too."""
     if mapping is None:
         return trace
-    from .io.mapping import read_mapping
-
     m = read_mapping(mapping)
     present = {side: [f for f, p in zip(FEATURES, trace.present_mask(side)) if p and f not in m.sides[side].absent]
                for side in SIDES}

@@ -22,6 +22,7 @@ import numpy as np
 from .. import registry
 from ..evaluate import score_test_part as score_one
 from ..io import read_trace, write_trace
+from ..io.mapped import read_mapped
 from ..model import TrainConfig, load_checkpoint, save_checkpoint, train_pair
 from ..realtime.bench import run_bench
 from ..features import FEATURES, OTHER_SIDE, SIDES
@@ -52,8 +53,6 @@ def dataset_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
     elif source == "file":
         trace = read_trace(params["path"])
     elif source == "mapped":  # the trials of one condition, through a mapping file
-        from ..io.mapped import read_mapped
-
         trace = read_mapped(params["path"], params["mapping"], condition=params.get("condition"))
     else:
         raise ValueError(f"unknown dataset source {source!r}")
