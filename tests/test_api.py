@@ -28,7 +28,7 @@ from lefo.io import write_trace
 from lefo.predictors.var import VARPredictor
 from lefo.trace import Trace
 
-from _traces import smooth_trace
+from conftest import smooth_trace
 
 
 def _with_test_part_replaced(trace: Trace, seed: int = 5) -> Trace:

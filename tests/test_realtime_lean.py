@@ -15,15 +15,9 @@ from lefo.realtime.lean import LeanModel, mlp_forward, pack_mlp
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
+from conftest import smooth_trace as _smooth_trace
+
 torch.set_num_threads(1)
-
-
-def smooth_trace(n: int = 1500, seed: int = 0) -> Trace:
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / 1000.0
-    human = np.cumsum(np.cumsum(rng.normal(scale=1e-4, size=(n, 9)), axis=0), axis=0)
-    robot = np.roll(human, 3, axis=0) * 0.9 + rng.normal(scale=1e-5, size=(n, 9))
-    return Trace(t, human, robot, name="smooth")
 
 
 def make_predictor(side: str, depth: int, target: str = "residual", seed: int = 0) -> LefoPredictor:
@@ -180,3 +174,7 @@ def test_teleop_refuses_a_checkpoint_with_nan_weights(tmp_path, capsys):
     code = main(["teleop", "--checkpoint", str(tmp_path / "ck"), "--trace", str(tmp_path / "t.csv"), "--duration", "0.5"])
     assert code == 2
     assert "NaN or infinite" in capsys.readouterr().err
+
+
+def smooth_trace(n: int = 1500, seed: int = 0):
+    return _smooth_trace(n, seed, scale=1e-4)

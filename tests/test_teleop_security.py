@@ -24,7 +24,7 @@ from lefo.realtime.endpoint import EndpointConfig, is_loopback
 from lefo.realtime.link import Link
 from lefo.realtime.teleop import TeleopConfig, TeleopSession
 
-from _traces import smooth_trace
+from conftest import smooth_trace
 
 KEY = bytes(range(1, 33))
 

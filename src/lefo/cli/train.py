@@ -66,7 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _config(args: argparse.Namespace):
     import dataclasses
 
-    from ..model.train import TrainConfig
+    from ..model.config import TrainConfig
 
     cfg = TrainConfig()
     changes = {}

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from safetensors.torch import load, save
 
 from .. import __version__, _files
 from ..errors import CheckpointError, LefoError
@@ -48,8 +49,6 @@ LIMITS = {"depth": 256, "width": 8192, "window": 10_000, "output_dim": 64}
 
 def save_checkpoint(predictor: LefoPredictor, folder: str | os.PathLike) -> Path:
     """Save a trained side to ``folder`` (created if missing); returns the folder."""
-    from safetensors.torch import save
-
     net, norm = predictor._require_fitted()
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -110,8 +109,6 @@ def _check_finite(tensors: dict[str, torch.Tensor], wpath: Path) -> None:
 
 def load_checkpoint(folder: str | os.PathLike) -> LefoPredictor:
     """Load a side saved by :func:`save_checkpoint`; every mismatch is a :class:`CheckpointError`."""
-    from safetensors.torch import load
-
     folder = Path(folder)
     meta = _read_meta(folder)
     wpath = folder / WEIGHTS

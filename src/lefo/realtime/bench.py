@@ -39,6 +39,7 @@ from typing import Any, Callable
 import numba as nb
 import numpy as np
 
+from .. import _files
 from .._optional import require, require_extra
 from ..features import N_FEATURES
 from . import packet as pk
@@ -89,8 +90,10 @@ class BenchResult:
     packets: dict[str, Any]     # datagram encode + decode: crc_only / hmac_sha256 (median_us, p99_us), ratio
 
     def to_json(self) -> dict[str, Any]:
-        return {"source": self.source, "repeats": self.repeats, "gemm_gflops_1thread": self.gemm_gflops,
-                "floors": self.floors, "rows": [r.__dict__ for r in self.rows], "packets": self.packets}
+        """Strict-JSON data (a non-finite value, e.g. max_abs_diff of a path without a prediction, is null)."""
+        return _files.jsonable({"source": self.source, "repeats": self.repeats, "gemm_gflops_1thread": self.gemm_gflops,
+                                "floors": self.floors, "rows": [r.__dict__ for r in self.rows],
+                                "packets": self.packets})
 
     def to_text(self) -> str:
         lines = [f"lefo bench: batch 1, one thread, {self.repeats} calls per path; networks: {self.source}",
