@@ -36,7 +36,7 @@ import numpy as np
 
 from ..features import N_FEATURES
 
-__all__ = ["RING", "MAX_HORIZON", "HOLD", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
+__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
            "hold_kernel", "ENVELOPE"]
 
 #: Rows each ring buffer keeps (a power of two).
@@ -48,8 +48,10 @@ ENVELOPE = 2 * N_FEATURES
 
 # ---- kinds (one per compiled implementation) -----------------------------------------------
 HOLD = 0
+LINEAR = 1  # k_linear.py: an affine one-step predictor on both windows, rolled forward
+LEAN = 2  # k_lean.py: LeFo's network on the lean kernel, rolled forward
 
-KIND_NAMES: dict[int, str] = {HOLD: "hold"}
+KIND_NAMES: dict[int, str] = {HOLD: "hold", LINEAR: "linear", LEAN: "lean"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,6 +90,10 @@ def hold_kernel(side: str, lo: np.ndarray | None = None, hi: np.ndarray | None =
 
 
 # ---- the dispatch ----------------------------------------------------------------------------
+# each kind's compiled code: the kind modules import the definitions above, so they are imported
+# here as modules (numba resolves ``module.function`` when it compiles the dispatch, at first call)
+from . import k_lean, k_linear  # noqa: E402
+
 @nb.njit(cache=True, nogil=True)
 def _clip(fp, out):  # pragma: no cover - compiled
     for f in range(out.shape[0]):
@@ -97,7 +103,10 @@ def _clip(fp, out):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
     """Initial state of ``kind`` (stateless kinds: nothing)."""
-    return
+    if kind == LINEAR:
+        k_linear.lin_reset(ip, fp, st)
+    elif kind == LEAN:
+        k_lean.lean_reset(ip, fp, wp, st)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -109,6 +118,12 @@ def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover
 @nb.njit(cache=True, nogil=True)
 def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: no cover - compiled
     """The concealment of remote row ``r`` from real remote rows ≤ ``j`` and own rows ≤ ``o``."""
+    if kind == LINEAR:
+        k_linear.lin_predict(ip, fp, st, own, rem, j, o, r, out)
+        return
+    if kind == LEAN:
+        k_lean.lean_predict(ip, fp, wp, st, sw, si, own, rem, j, o, r, out)
+        return
     jj = j % RING
     for f in range(out.shape[0]):  # HOLD, and the fallback of every kind
         out[f] = rem[jj, f]

@@ -18,9 +18,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..conceal.k_lean import lean_kernel
+from ..conceal.kernel import ConcealKernel
 from ..errors import ConfigError, DataError
 from ..features import FEATURES, N_FEATURES
 from ..predictors.base import Predictor
+from ..realtime.lean import LeanModel
 from ..trace import Trace
 from ..windows import WindowSpec
 from .losses import LOG_VAR_RANGE
@@ -155,6 +158,10 @@ class LefoPredictor(Predictor):
             raise ConfigError(f"the {self.method} {self.side}-side network predicts a mean only, not a distribution")
         log_var = np.clip(out[:, N_FEATURES:], *LOG_VAR_RANGE)
         return np.exp(0.5 * log_var) * norm.out_scale
+
+    def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
+        """The concealer kernel: this network on the lean kernel, rolled forward (:mod:`lefo.conceal.k_lean`)."""
+        return lean_kernel(LeanModel.from_predictor(self), lo, hi, name=self.method)
 
     def export_arrays(self) -> dict[str, Any]:
         """Everything a NumPy-only forward pass needs (see :func:`forward_numpy`, ``rule``)."""

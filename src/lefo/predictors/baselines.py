@@ -17,6 +17,8 @@ import logging
 
 import numpy as np
 
+from ..conceal.k_linear import linear_kernel
+from ..conceal.kernel import ConcealKernel, hold_kernel
 from ..errors import ConfigError, DataError
 from ..features import FEATURES, N_FEATURES
 from ..trace import Trace
@@ -58,6 +60,10 @@ class HoldLast(Predictor):
     def predict_batch(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
         return target_window(self.spec, human_win, robot_win)[:, -1, :].copy()
 
+    def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
+        """The concealer kernel: zero-order hold (:mod:`lefo.conceal.kernel`)."""
+        return hold_kernel(self.side, lo, hi)
+
 
 def extrapolation_weights(length: int) -> np.ndarray:
     """(length,) weights w with ŝ[t] = Σ_j w_j s[t-length+j]: the LS line through the samples at t."""
@@ -93,6 +99,10 @@ class LinearExtrapolation(Predictor):
     def predict_batch(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
         win = target_window(self.spec, human_win, robot_win)[:, -self.fit_window:, :]  # (m, L, 9)
         return np.einsum("l,mlf->mf", self._weights, win)
+
+    def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
+        """The concealer kernel: these weights rolled forward (:mod:`lefo.conceal.k_linear`)."""
+        return linear_kernel(self, lo, hi)
 
 
 #: Process-to-measurement noise ratios q / r tried when fitting :class:`KalmanCV`.
@@ -222,6 +232,12 @@ class KalmanCV(Predictor):
             raise ConfigError("KalmanCV is not fitted: call fit(train) first")
         pred, _ = self.filter_windows(target_window(self.spec, human_win, robot_win), self.ratio_)
         return pred
+
+    def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
+        """The concealer kernel: the filter's FIR window weights rolled forward (:mod:`lefo.conceal.k_linear`)."""
+        if not hasattr(self, "ratio_"):
+            raise ConfigError("KalmanCV is not fitted: call fit(train) first")
+        return linear_kernel(self, lo, hi)
 
 
 #: Baselines by their table name.

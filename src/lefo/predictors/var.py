@@ -22,6 +22,8 @@ import logging
 import numpy as np
 import scipy.linalg
 
+from ..conceal.k_linear import linear_kernel
+from ..conceal.kernel import ConcealKernel
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES, side_columns
 from ..trace import Trace
@@ -194,3 +196,10 @@ class VARPredictor(Predictor):
             zhat[:, h] = z_now[:, self.indep_[h]]
         y = self.mean_ + (zhat @ self.mix_.T) * self.scale_  # (m, 18)
         return y[:, N_FEATURES:] if self.spec.target_side == "robot" else y[:, :N_FEATURES]
+
+    def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
+        """The concealer kernel: the VAR's one-step forecast (with its conditioning on the leader's
+        own next sample) as window weights, rolled forward (:mod:`lefo.conceal.k_linear`)."""
+        if not hasattr(self, "order_"):
+            raise ConfigError("VARPredictor is not fitted: call fit(train) first")
+        return linear_kernel(self, lo, hi)
