@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from lefo.conceal.loop import closed_loop_run, reference_run
+from lefo.conceal.kernel import MAX_HORIZON
+from lefo.conceal.k_linear import linear_kernel_from_weights
+from lefo.conceal.loop import closed_loop_run, lossy_link, reference_run
 from lefo.network.transport import TransportConfig
-from lefo.predictors.baselines import HoldLast, LinearExtrapolation
+from lefo.predictors.baselines import LinearExtrapolation
 from lefo.sim import get_scenario
 from lefo.sim.runner import run
 from lefo.windows import WindowSpec
@@ -15,7 +17,16 @@ DS = "tapping_max_stiffness_z"
 
 
 def _extrap():
-    return {s: LinearExtrapolation(WindowSpec(s), fit_window=2).kernel() for s in ("human", "robot")}
+    # a line through the last 10 rows: the received streams are deadband-held staircases, on which
+    # the two-point rule mostly equals hold
+    return {s: LinearExtrapolation(WindowSpec(s), fit_window=10).kernel() for s in ("human", "robot")}
+
+
+def _drift(side, c):
+    """A kernel that holds the newest row and adds c (9,) per rolled step: used = held + h·c."""
+    w_rem = np.zeros((2, 9, 9))
+    w_rem[1] = np.eye(9)
+    return linear_kernel_from_weights("drift", side, np.asarray(c, float), np.zeros((2, 9, 9)), w_rem, 0)
 
 
 def test_without_loss_a_concealer_changes_nothing():
@@ -27,8 +38,9 @@ def test_without_loss_a_concealer_changes_nothing():
 
 
 def test_losses_in_the_loop_change_what_happens_next():
-    hold = closed_loop_run(DS, None, seed=1, duration=4.0, burst_mean=20.0)
-    ext = closed_loop_run(DS, _extrap(), seed=1, duration=4.0, burst_mean=20.0)
+    tp = TransportConfig(scheme="ack", keepalive_ms=5)  # keep-alives: the receivers know, and conceal
+    hold = closed_loop_run(DS, None, seed=1, duration=4.0, burst_mean=20.0, transport=tp)
+    ext = closed_loop_run(DS, _extrap(), seed=1, duration=4.0, burst_mean=20.0, transport=tp)
     assert hold.mode == "closed-loop" and hold.config["methods"] == {"human": "hold", "robot": "hold"}
     for run_ in (hold, ext):
         np.testing.assert_array_equal(run_.reference.human, hold.reference.human)  # same intent, seeds
@@ -48,19 +60,18 @@ def test_losses_in_the_loop_change_what_happens_next():
         assert (rec.used[start:end + 1] == rec.used[start]).all()
 
 
-def test_the_loop_receiver_runs_the_kernel_it_was_given():
-    """The robot receiver's concealment equals the kernel's prediction from the rows it had."""
-    k = LinearExtrapolation(WindowSpec("robot"), fit_window=2).kernel()
-    res = run(get_scenario(DS), 2, 3.0, link=__import__("lefo.conceal.loop", fromlist=["x"]).lossy_link(
-        "gilbert_elliott", 0.1, 20.0), transport=TransportConfig(scheme="plain", keepalive_ms=1),
-        kernels={"robot": k})
-    known = np.flatnonzero(res.state_forward != 0)
-    assert known.size > 50
-    t = known[np.flatnonzero(np.diff(known) == 1)[0] + 1]  # a tick inside a run, after its first
-    real = t - 1
-    while res.state_forward[real] != 0:
-        real -= 1
-    # two-point extrapolation of the held row, rolled on: used[real] + h·(used[real] − used[real−1])
-    h = t - real
-    expect = res.used_robot[real] + h * (res.used_robot[real] - res.used_robot[real - 1])
-    np.testing.assert_allclose(res.used_robot[t], expect, rtol=1e-12, atol=1e-15)
+def test_the_loop_receivers_run_the_kernels_they_were_given():
+    """Each receiver's concealment is its kernel's prediction from the rows it had (held + h·c)."""
+    c = np.full(9, 1e-4)
+    res = run(get_scenario(DS), 2, 3.0, link=lossy_link("gilbert_elliott", 0.1, 20.0),
+              transport=TransportConfig(scheme="plain", keepalive_ms=1),
+              kernels={"robot": _drift("robot", c), "human": _drift("human", -c)})
+    for state, used, sign in ((res.state_forward, res.used_robot, 1.0), (res.state_backward, res.used_human, -1.0)):
+        known = np.flatnonzero(state != 0)
+        assert known.size > 50
+        for t in known[::7]:
+            real = t - 1
+            while state[real] != 0:
+                real -= 1
+            h = min(t - real, MAX_HORIZON - 1)  # beyond the longest horizon: the last concealment held
+            np.testing.assert_allclose(used[t], used[real] + sign * h * c, rtol=0, atol=1e-12)
