@@ -34,10 +34,12 @@ __all__ = ["closed_loop_run", "reference_run", "lossy_link", "WARMUP_S", "DEFAUL
 log = logging.getLogger(__name__)
 
 #: The transport of closed-loop concealment unless told otherwise: acknowledgements (delay 2 ms,
-#: re-send after 7 ms unacknowledged). Chosen by measurement (benchmarks/transport.py): on tapping
-#: at 10 % loss, mean bursts 1 / 5 / 20, it kept the longest phantom at 17 / 12 / 8 ms with
-#: 0.8 / 1.7 / 7.7 % more data packets than the plain deadband (plain: 0.5 / 0.5 / 8.6 s).
-DEFAULT_TRANSPORT = TransportConfig(scheme="ack")
+#: re-send after 7 ms unacknowledged) and a keep-alive after 10 ms of silence, so that a receiver
+#: knows when to conceal. Chosen by measurement (``benchmarks/transport.py``, tapping, 3 seeds, 10 %
+#: loss, mean bursts 1 / 5 / 20): the longest phantom 17 / 12 / 8 ms (plain: 492 / 485 / 8552 ms)
+#: with 0.8 / 1.7 / 7.7 % more data packets than the plain deadband; the header-only acks and
+#: keep-alives bring all packets to 1.43 / 1.44 / 1.53 × plain's.
+DEFAULT_TRANSPORT = TransportConfig(scheme="ack", keepalive_ms=10)
 
 #: Rows before this time are not scored (the operator's first move, the rings filling).
 WARMUP_S = 0.5

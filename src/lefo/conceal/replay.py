@@ -1,0 +1,168 @@
+"""Replay of a recorded trace with an information boundary: loss concealment where the loop cannot
+be closed.
+
+A recording was made without loss, so each side's own samples contain what a loss would have hidden
+(the human's displayed force is the robot force it received; the robot's proxy followed the human
+positions it received). During a loss run a receiver therefore sees its own samples only for the
+features that do not depend on the lost stream (:class:`Boundary`):
+
+- default, human side: it keeps its own position and velocity (the hand moves on its own), not its
+  own force: in its place, the force its device would have shown — its own concealment of the
+  robot's force at the tick before;
+- default, robot side: none of its own samples until the run ends (its own rows stay at the last
+  one before the run: the kernels read own rows up to ``o`` only).
+
+Every row of the recording is one packet (no deadband), received at its own tick unless lost; a
+receiver knows at once that a row is missing (sequence numbers) and conceals it with its kernel
+through ``k_reset`` / ``k_observe`` / ``k_predict``. Losses are drawn per direction from the
+channel's seeded Bernoulli or Gilbert–Elliott process.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numba as nb
+import numpy as np
+
+from ..errors import ConfigError
+from ..features import FEATURES, GROUPS, SIDES
+from ..network.channel import LOSS_MODELS, Channel, ChannelConfig
+from ..trace import Trace
+from .kernel import MAX_HORIZON, RING, ConcealKernel, hold_kernel, k_observe, k_predict, k_reset
+from .loop import WARMUP_S, _run_position
+from .run import LoopRun, ReceiverRun
+
+__all__ = ["Boundary", "replay_run", "DEFAULT_BOUNDARY"]
+
+
+@dataclass(frozen=True)
+class Boundary:
+    """Feature groups ("position", "velocity", "force") of its own rows a receiving side may not
+    see during a loss run. A side that hides all three sees none of its own rows until the run ends;
+    the human side's hidden force is replaced by its own concealment of the robot force (what its
+    device showed), any other hidden feature by its value at the last row before the run."""
+
+    human: tuple[str, ...] = ("force",)
+    robot: tuple[str, ...] = ("position", "velocity", "force")
+
+    def __post_init__(self) -> None:
+        for side in SIDES:
+            groups = tuple(getattr(self, side))
+            bad = [g for g in groups if g not in GROUPS]
+            if bad:
+                raise ConfigError(f"Boundary.{side}: unknown feature group(s) {bad}; expected some of "
+                                  f"{', '.join(GROUPS)}")
+            object.__setattr__(self, side, groups)
+
+    def mask(self, side: str) -> np.ndarray:
+        """bool (9,): the own features hidden during a loss run."""
+        m = np.zeros(len(FEATURES), dtype=np.bool_)
+        for g in getattr(self, side):
+            m[GROUPS[g]] = True
+        return m
+
+    def describe(self) -> dict[str, Any]:
+        out = {}
+        for side in SIDES:
+            m = self.mask(side)
+            out[side] = {"hidden_own_features": [f for f, h in zip(FEATURES, m) if h],
+                         "during_a_loss_run": ("none of its own rows" if m.all() else
+                                               "its own rows, hidden features replaced"
+                                               + (" (force: its own concealment)" if side == "human" else ""))}
+        return out
+
+
+DEFAULT_BOUNDARY = Boundary()
+
+
+def replay_run(trace: Trace, kernels: dict[str, ConcealKernel] | None = None, *, loss: str = "gilbert_elliott",
+               loss_rate: float = 0.1, burst_mean: float = 5.0, seed: int = 0,
+               boundary: Boundary = DEFAULT_BOUNDARY, warmup_s: float = WARMUP_S) -> LoopRun:
+    """Conceal the losses of a replayed recording, both receivers, behind ``boundary``."""
+    if loss not in LOSS_MODELS:
+        raise ConfigError(f"loss must be one of {', '.join(LOSS_MODELS)}; got {loss!r}")
+    if not isinstance(boundary, Boundary):
+        raise ConfigError(f"boundary must be a lefo.conceal.replay.Boundary; got {type(boundary).__name__}")
+    n = len(trace)
+    fwd_ss, bwd_ss = np.random.SeedSequence(int(seed)).spawn(2)
+    kw = {"loss": loss, "loss_rate": loss_rate if loss != "none" else 0.0,
+          "burst_mean": burst_mean if loss == "gilbert_elliott" else 1.0}
+    channels = {"forward": ChannelConfig(seed=int(fwd_ss.generate_state(1)[0]), **kw),
+                "backward": ChannelConfig(seed=int(bwd_ss.generate_state(1)[0]), **kw)}
+    lost = {d: Channel(c).loss_mask(n) for d, c in channels.items()}
+    lost["forward"][0] = lost["backward"][0] = False  # the first row is the receivers' common start
+    scored = trace.time - trace.time[0] >= warmup_s
+    receivers, stats = {}, {}
+    for side, direction in (("human", "backward"), ("robot", "forward")):
+        kern = (kernels or {}).get(side) or hold_kernel(side)
+        if kern.side != side:
+            raise ConfigError(f"kernels[{side!r}] is a {kern.side}-side concealer ({kern.name})")
+        own = trace.human if side == "human" else trace.robot
+        rem = trace.robot if side == "human" else trace.human
+        used = replay_receiver(kern, own, rem, lost[direction], boundary.mask(side), side == "human")
+        receivers[side] = ReceiverRun(side=side, method=kern.name, used=used, true=rem, concealed=lost[direction],
+                                      horizon=_run_position(lost[direction]), scored=scored)
+        stats[direction] = {"scheme": "every row", "packets": int(n), "lost": int(lost[direction].sum()),
+                            "channel": dataclasses.asdict(channels[direction])}
+    config = {"trace": trace.name, "rows": int(n), "seed": int(seed), "loss": loss, "loss_rate": float(kw["loss_rate"]),
+              "burst_mean": float(kw["burst_mean"]), "warmup_s": float(warmup_s),
+              "methods": {s: r.method for s, r in receivers.items()}}
+    return LoopRun(mode="replay", trace=trace, receivers=receivers, reference=None, transport=stats,
+                   boundary=boundary.describe(), config=config)
+
+
+def replay_receiver(kern: ConcealKernel, own: np.ndarray, rem: np.ndarray, lost: np.ndarray,
+                    hidden: np.ndarray, force_from_concealment: bool) -> np.ndarray:
+    """(n, 9) the remote rows one receiver used: real where received, else its concealment."""
+    st, sw, si = kern.buffers()
+    used = np.zeros_like(rem)
+    _replay(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, np.ascontiguousarray(own, dtype=np.float64),
+            np.ascontiguousarray(rem, dtype=np.float64), np.ascontiguousarray(lost), hidden,
+            bool(hidden.all()), force_from_concealment, used)
+    return used
+
+
+@nb.njit(cache=True, nogil=True)
+def _replay(kind, ip, fp, wp, st, sw, si, own_rows, rem_rows, lost, hidden, hide_all, force_conc,
+            used):  # pragma: no cover - compiled
+    n = own_rows.shape[0]
+    own = np.zeros((RING, 9))
+    rem = np.zeros((RING, 9))
+    out = np.zeros(9)
+    k_reset(kind, ip, fp, wp, st, sw, si)
+    j = 0
+    o = 0
+    for t in range(n):
+        tt = t % RING
+        if not lost[t]:
+            for f in range(9):
+                own[tt, f] = own_rows[t, f]
+                rem[tt, f] = rem_rows[t, f]
+            if t > 0 and lost[t - 1]:  # the run ended: its own rows become visible
+                for q in range(j + 1, t):
+                    for f in range(9):
+                        if hide_all or not (force_conc and f >= 6 and hidden[f]):
+                            own[q % RING, f] = own_rows[q, f]
+            j = t
+            o = t
+            k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o)
+            for f in range(9):
+                used[t, f] = rem_rows[t, f]
+            continue
+        if not hide_all:  # own row t with its hidden features replaced
+            for f in range(9):
+                if not hidden[f]:
+                    own[tt, f] = own_rows[t, f]
+                elif force_conc and f >= 6:
+                    own[tt, f] = used[t - 1, f]  # the force its device showed
+                else:
+                    own[tt, f] = own_rows[j, f]
+            o = t
+        if t - j < MAX_HORIZON:  # beyond it: the last concealment is held
+            k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, t, out)
+        for f in range(9):
+            rem[tt, f] = out[f]
+            used[t, f] = out[f]
