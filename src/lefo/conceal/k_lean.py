@@ -81,12 +81,8 @@ def _step(ip, fp, wp, st, sw, si, own, rem, j, o, q, out):  # pragma: no cover -
 @nb.njit(cache=True, nogil=True)
 def lean_predict(ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: no cover - compiled
     """Remote row r > j, rolled forward from j + 1 (or on from the cached rows of the same j)."""
-    cached = int(st[1]) if st[0] == j else j
-    if cached >= r:
-        base = _ROLLED + (r % RING) * 9
-        for f in range(9):
-            out[f] = st[base + f]
-        return
+    # rows j+1 … cached are in st; row r itself is always recomputed (own rows may have changed)
+    cached = min(int(st[1]) if st[0] == j else j, r - 1)
     for q in range(cached + 1, r + 1):
         _step(ip, fp, wp, st, sw, si, own, rem, j, o, q, out)
         base = _ROLLED + (q % RING) * 9

@@ -13,8 +13,8 @@ predictor by probing ``predict_batch`` with unit impulses (exact for an affine m
 Over a burst (remote rows after ``j`` lost) the step is rolled forward on its own outputs; own
 rows after ``o`` are not known yet and are held at row ``o``. Each rolled row is clipped to the
 envelope. The rolled rows are cached in the state, so a receiver that conceals r = j+1, j+2, …
-tick by tick does one step per tick; any other call rolls from j + 1 (the same numbers when the
-own rows have not changed in between).
+tick by tick does one step per tick (row r itself is always recomputed from the rows before it, so
+a changed own row r counts); a call with another j rolls from j + 1.
 
 Layout: ip = [w, s]; fp = [envelope (18), c (9), W_own (w·9·9), W_rem (w·9·9)], W[l, g, f] the
 weight of input feature g at lag slot l on output f; st = [cached j, cached last row, the rolled
@@ -116,12 +116,8 @@ def _step(ip, fp, st, own, rem, j, o, q, out):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def lin_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - compiled
     """Remote row r > j, rolled forward from j + 1 (or on from the cached rows of the same j)."""
-    cached = int(st[1]) if st[0] == j else j  # rows j+1 … cached are in st
-    if cached >= r:
-        base = 2 + (r % RING) * 9
-        for f in range(9):
-            out[f] = st[base + f]
-        return
+    # rows j+1 … cached are in st; row r itself is always recomputed (own rows may have changed)
+    cached = min(int(st[1]) if st[0] == j else j, r - 1)
     for q in range(cached + 1, r + 1):
         _step(ip, fp, st, own, rem, j, o, q, out)
         base = 2 + (q % RING) * 9

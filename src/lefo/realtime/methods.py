@@ -124,7 +124,9 @@ def streaming_predictors(methods: tuple[str, ...] | list[str], trace: Trace, lea
                 if lean is None or side not in lean:
                     raise ConfigError("method 'lefo' needs a checkpoint (--checkpoint DIR)")
                 sp = StreamingPredictor.from_lean(lean[side], name="lefo", **kw)
-            else:
-                sp = StreamingPredictor.from_predictor(baseline_predictor(method, side, train, val), name=method, **kw)
+            else:  # the baseline's concealer kernel, guarded inside its roll-out by the same envelope
+                pred = baseline_predictor(method, side, train, val)
+                bounds = kw["bounds"] or (None, None)
+                sp = StreamingPredictor.from_kernel(pred.kernel(*bounds), pred.spec, name=method, **kw)
             out[side][method] = sp
     return out

@@ -26,11 +26,14 @@ s+1 … t−1 are recomputed from it before the next prediction (resynchronisati
 Warm-up: rows t < w have no full window; a missing one holds the newest remote value
 (zeros before any arrived).
 
-Engines: the lean numba kernel (:class:`~lefo.realtime.lean.LeanModel`, no PyTorch, no
-allocation per tick) via :meth:`from_checkpoint` / :meth:`from_lean`; or any
-:class:`~lefo.predictors.base.Predictor` (hold, extrapolation, Kalman, VAR, the PyTorch
-LeFo network) via :meth:`from_predictor` — the same buffers and the same rules, so every
-concealment comparison runs one code path.
+Engines: a concealer kernel (:class:`~lefo.conceal.kernel.ConcealKernel`, the protocol the
+closed-loop simulator and the replay use too: ``k_reset`` / ``k_observe`` / ``k_predict``, no
+PyTorch, no allocation per tick, the whole commit in one compiled call) via :meth:`from_kernel`,
+:meth:`from_lean` (LeFo's network, :mod:`lefo.conceal.k_lean`) or :meth:`from_checkpoint`; or any
+:class:`~lefo.predictors.base.Predictor` (the PyTorch LeFo network included) through its
+``predict_batch`` via :meth:`from_predictor` — the same buffers and the same rules, so every
+concealment comparison runs one code path. A kernel conceals row t from the newest real remote
+row before it (j) and the own rows pushed so far (o); the rows between are its own concealments.
 """
 
 from __future__ import annotations
@@ -42,10 +45,12 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from ..conceal.k_lean import lean_kernel
+from ..conceal.kernel import RING, ConcealKernel, k_observe, k_predict, k_reset
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
 from ..windows import WindowSpec
-from .lean import LeanModel, predict_ring
+from .lean import LeanModel
 
 __all__ = ["StreamingPredictor", "ACCEPTED", "LATE", "EARLY", "DUPLICATE", "STALE", "TOO_EARLY", "MISSING"]
 
@@ -59,26 +64,33 @@ ACCEPTED, LATE, EARLY, DUPLICATE, STALE, TOO_EARLY, MISSING = range(7)
 
 
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
-def _lean_row(own, rem, row, cfg, norm, params, dims, offsets, xbuf, work, idx, env, out):  # pragma: no cover
-    """The prediction of one row (or the warm-up hold), kept inside the envelope env = [lo; hi] (2, 9)."""
-    if row < cfg[0]:
-        ring = cfg[1]
+def _kernel_row(own, rem, real, row_of, row, o, w, back, kind, ip, fp, wp, st, sw, si, env, out):  # pragma: no cover
+    """The concealment of one row (or the warm-up hold), kept inside the envelope env = [lo; hi] (2, 9):
+    the kernel's prediction from the newest real remote row before it (j) and own rows up to o."""
+    ring = rem.shape[0]
+    if row < w:
         for f in range(out.shape[0]):
             out[f] = rem[(row - 1) % ring, f] if row > 0 else 0.0
     else:
-        predict_ring(own, rem, row, cfg, norm, params, dims, offsets, xbuf, work, idx, out)
+        j = row - 1
+        while j > row - 1 - back and j >= 0 and not (real[j % ring] and row_of[j % ring] == j):
+            j -= 1
+        if j <= row - 1 - back or j < 0:  # nothing real in reach: the newest row as it is held
+            j = row - 1
+        k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, row, out)
     for f in range(out.shape[0]):
         out[f] = min(max(out[f], env[0, f]), env[1, f])
 
 
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
-def _lean_commit(own, rem, real, row_of, t, dirty, max_lag, cfg, norm, params, dims, offsets, xbuf, work, idx,
-                 env, pred, used, prepared):  # pragma: no cover - compiled
-    """StreamingPredictor.commit for the lean engine in one compiled call (same rules as the
-    Python path: resynchronise the rows after a late sample, then conceal row t if missing;
-    ``prepared``: ``pred`` already holds row t's prediction from unchanged windows).
-    Returns (dirty, concealed)."""
-    ring = cfg[1]
+def _kernel_commit(own, rem, real, row_of, sc, kind, ip, fp, wp, st, sw, si, env, pred, used):  # pragma: no cover
+    """StreamingPredictor.commit for a kernel in one compiled call (same rules as the Python path:
+    resynchronise the rows after a late sample, then conceal row t if missing; ``prepared``:
+    ``pred`` already holds row t's concealment from unchanged windows). The scalars travel in
+    ``sc`` = [t, o, dirty, max_lag, w, back, prepared, concealed] (int64; boxing a dozen Python
+    ints per call allocated); dirty and concealed come back in it."""
+    t, o, dirty, max_lag, w, back, prepared = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6] != 0
+    ring = rem.shape[0]
     s = t % ring
     concealed = 0
     if not (real[s] and row_of[s] == t):
@@ -89,12 +101,12 @@ def _lean_commit(own, rem, real, row_of, t, dirty, max_lag, cfg, norm, params, d
             for j in range(first, t):
                 sj = j % ring
                 if (not real[sj]) and row_of[sj] == j:
-                    _lean_row(own, rem, j, cfg, norm, params, dims, offsets, xbuf, work, idx, env, pred)
+                    _kernel_row(own, rem, real, row_of, j, o, w, back, kind, ip, fp, wp, st, sw, si, env, pred)
                     for f in range(pred.shape[0]):
                         rem[sj, f] = pred[f]
             dirty = -1
         if not prepared:
-            _lean_row(own, rem, t, cfg, norm, params, dims, offsets, xbuf, work, idx, env, pred)
+            _kernel_row(own, rem, real, row_of, t, o, w, back, kind, ip, fp, wp, st, sw, si, env, pred)
         for f in range(pred.shape[0]):
             rem[s, f] = pred[f]
         real[s] = False
@@ -102,32 +114,51 @@ def _lean_commit(own, rem, real, row_of, t, dirty, max_lag, cfg, norm, params, d
         concealed = 1
     for f in range(used.shape[0]):
         used[f] = rem[s, f]
-    return dirty, concealed
+    sc[2] = dirty
+    sc[7] = concealed
 
 
-class _LeanEngine:
-    """Predictions from the numba kernel (no PyTorch, no allocation)."""
+class _KernelEngine:
+    """Concealments from a :class:`ConcealKernel` (no PyTorch, no allocation)."""
 
-    def __init__(self, model: LeanModel, ring: int) -> None:
-        self.model = model
-        sp = WindowSpec(model.side, model.window, model.leader_sees_next)
-        self.cfg = np.array([model.window, ring, int(model.side == "human"), int(sp.sees_own_next),
-                             int(model.residual)], dtype=np.int64)
-        self.xbuf, self.work, self.idx = model.scratch()
+    compiled = True
 
-    def predict(self, own: np.ndarray, rem: np.ndarray, row: int, out: np.ndarray) -> None:
-        m = self.model
-        predict_ring(own, rem, row, self.cfg, m.norm, m.params, m.dims, m.offsets, self.xbuf, self.work, self.idx, out)
+    def __init__(self, kernel: ConcealKernel, ring: int) -> None:
+        if ring != RING:
+            raise ConfigError(f"window + max_lag + max_early + 2 must be at most {RING} rows for a kernel; "
+                              f"lower max_lag / max_early")
+        self.kernel = kernel
+        self.st, self.sw, self.si = kernel.buffers()
+        self.sc = np.zeros(8, dtype=np.int64)
+        self.reset()
+
+    def reset(self) -> None:
+        k = self.kernel
+        self.st[:] = k.st0
+        k_reset(k.kind, k.ip, k.fp, k.wp, self.st, self.sw, self.si)
+
+    def observe(self, sp: "StreamingPredictor", seq: int) -> None:
+        k = self.kernel
+        k_observe(k.kind, k.ip, k.fp, k.wp, self.st, self.sw, self.si, sp._own, sp._rem, seq, sp._own_row)
+
+    def predict(self, sp: "StreamingPredictor", row: int, out: np.ndarray) -> None:
+        k = self.kernel
+        _kernel_row(sp._own, sp._rem, sp._real, sp._row_of, row, sp._own_row, sp.spec.window,
+                    sp.max_lag + sp.spec.window, k.kind, k.ip, k.fp, k.wp, self.st, self.sw, self.si, sp._env, out)
 
     def commit(self, sp: "StreamingPredictor", t: int) -> tuple[int, int]:
-        m = self.model
-        return _lean_commit(sp._own, sp._rem, sp._real, sp._row_of, t, sp._dirty, sp.max_lag, self.cfg, m.norm,
-                            m.params, m.dims, m.offsets, self.xbuf, self.work, self.idx, sp._env, sp._pred,
-                            sp._used, int(sp._prepared == t))
+        k, sc = self.kernel, self.sc
+        sc[0], sc[1], sc[2], sc[3] = t, sp._own_row, sp._dirty, sp.max_lag
+        sc[4], sc[5], sc[6] = sp.spec.window, sp.max_lag + sp.spec.window, sp._prepared == t
+        _kernel_commit(sp._own, sp._rem, sp._real, sp._row_of, sc, k.kind, k.ip, k.fp, k.wp, self.st, self.sw,
+                       self.si, sp._env, sp._pred, sp._used)
+        return int(sc[2]), int(sc[7])
 
 
 class _PredictorEngine:
     """Predictions from any :class:`Predictor` through ``predict_batch`` on (1, w, 9) windows."""
+
+    compiled = False
 
     def __init__(self, predictor: Any, ring: int) -> None:
         spec = predictor.spec
@@ -139,7 +170,14 @@ class _PredictorEngine:
         self.r_off = np.arange(-w, 0)
         self.own_is_human = spec.side == "human"
 
-    def predict(self, own: np.ndarray, rem: np.ndarray, row: int, out: np.ndarray) -> None:
+    def reset(self) -> None:
+        return
+
+    def observe(self, sp: "StreamingPredictor", seq: int) -> None:
+        return
+
+    def predict(self, sp: "StreamingPredictor", row: int, out: np.ndarray) -> None:
+        own, rem = sp._own, sp._rem
         h_src, r_src = (own, rem) if self.own_is_human else (rem, own)
         hw = h_src[(row + self.h_off) % self.ring][None]  # (1, w, 9)
         rw = r_src[(row + self.r_off) % self.ring][None]
@@ -170,7 +208,11 @@ class StreamingPredictor:
         self.name = name
         self.max_lag = int(max_lag)
         self.max_early = int(max_early)
-        self.ring = spec.window + self.max_lag + self.max_early + 2
+        needed = spec.window + self.max_lag + self.max_early + 2
+        self.ring = RING if getattr(make_engine, "kernel", False) else needed
+        if needed > self.ring:
+            raise ConfigError(f"window + max_lag + max_early + 2 = {needed} rows exceed the kernel ring of "
+                              f"{RING}; lower max_lag / max_early")
         self._engine = make_engine(self.ring)
         # lo and hi travel as one (2, 9) array: with them apart, the 20-argument commit kernel
         # leaked ~400 B per call under numba 0.68 (seen with tracemalloc)
@@ -182,7 +224,7 @@ class StreamingPredictor:
                 raise ConfigError(f"bounds must be two ({N_FEATURES},) arrays with lo <= hi; got {lo!r}, {hi!r}")
             self._lo[:], self._hi[:] = lo, hi
         self.guarded = bounds is not None
-        self._fast = self._engine if isinstance(self._engine, _LeanEngine) else None
+        self._fast = self._engine if self._engine.compiled else None
         self._needs_own = spec.sees_own_next
         self._own = np.zeros((self.ring, N_FEATURES))
         self._rem = np.zeros((self.ring, N_FEATURES))
@@ -198,11 +240,26 @@ class StreamingPredictor:
 
     # --- constructors ------------------------------------------------------------------
     @classmethod
+    def from_kernel(cls, kernel: ConcealKernel, spec: WindowSpec | None = None, **kwargs: Any) -> "StreamingPredictor":
+        """A concealer kernel (``predictor.kernel(lo, hi)``); ``spec`` gives its window (default:
+        the kernel's, the leader seeing its own next sample on the human side)."""
+        if not isinstance(kernel, ConcealKernel):
+            raise ConfigError(f"from_kernel needs a ConcealKernel (a predictor's .kernel()); got {type(kernel).__name__}")
+        spec = spec or WindowSpec(kernel.side, max(int(kernel.window), 1))
+        name = kwargs.pop("name", kernel.name)
+
+        def make(ring: int) -> _KernelEngine:
+            return _KernelEngine(kernel, ring)
+
+        make.kernel = True  # type: ignore[attr-defined]
+        return cls(spec, make, name, **kwargs)
+
+    @classmethod
     def from_lean(cls, model: LeanModel, **kwargs: Any) -> "StreamingPredictor":
-        """The lean numba engine of an exported network."""
+        """The lean kernel of an exported network (:mod:`lefo.conceal.k_lean`)."""
         spec = WindowSpec(model.side, model.window, model.leader_sees_next)
         name = kwargs.pop("name", model.method)
-        return cls(spec, lambda ring: _LeanEngine(model, ring), name, **kwargs)
+        return cls.from_kernel(lean_kernel(model, name=name), spec, name=name, **kwargs)
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, **kwargs: Any) -> "StreamingPredictor":
@@ -228,6 +285,7 @@ class StreamingPredictor:
         self._prepared = -1  # row whose prediction _pred holds from unchanged windows (−1: none)
         self.n_concealed = 0
         self.n_resynced = 0
+        self._engine.reset()
 
     @property
     def side(self) -> str:
@@ -268,6 +326,7 @@ class StreamingPredictor:
         self._rem[s] = sample
         self._real[s] = True
         self._row_of[s] = seq
+        self._engine.observe(self, seq)
         if seq < t:
             if self._dirty < 0 or seq + 1 < self._dirty:
                 self._dirty = seq + 1
@@ -354,7 +413,7 @@ class StreamingPredictor:
                 f"the {self.side} side sees its own sample of row {row} when predicting it: "
                 f"call push_own(sample) for row {row} first"
             )
-        self._engine.predict(self._own, self._rem, row, out)
+        self._engine.predict(self, row, out)
         np.clip(out, self._lo, self._hi, out=out)
 
     def _resync(self) -> None:
