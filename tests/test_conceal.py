@@ -148,8 +148,9 @@ def test_conceal_command(tmp_path, capsys):
                "--methods", "lefo,hold,extrapolation", "--json"])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out["scores"]["human"]) == {"lefo", "hold", "extrapolation"}
-    assert out["config"]["loss_model"] == "gilbert_elliott"
+    assert out["mode"] == "replay" and out["boundary"]["human"]["hidden_own_features"] == ["force_x", "force_y", "force_z"]
+    assert {r["method"] for r in out["summary"] if r["receiver"] == "human"} == {"lefo", "hold", "extrapolation"}
+    assert out["config"]["loss"] == "gilbert_elliott"
     assert main(["conceal", "--trace", str(path), "--loss", "2"]) == 2  # a LefoError: message, exit 2
 
 

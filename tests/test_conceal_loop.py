@@ -75,3 +75,18 @@ def test_the_loop_receivers_run_the_kernels_they_were_given():
                 real -= 1
             h = min(t - real, MAX_HORIZON - 1)  # beyond the longest horizon: the last concealment held
             np.testing.assert_allclose(used[t], used[real] + sign * h * c, rtol=0, atol=1e-12)
+
+
+def test_conceal_command_runs_a_simulated_dataset_in_closed_loop(capsys):
+    import json
+
+    from lefo.cli import main
+
+    rc = main(["conceal", "--dataset", DS, "--sim-duration", "3", "--burst", "20", "--methods", "hold,extrapolation",
+               "--transport", "ack:keepalive_ms=5", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["mode"] == "closed-loop" and out["config"]["transport"]["keepalive_ms"] == 5
+    hold = [r for r in out["summary"] if r["method"] == "hold"]
+    assert all(r["ratio_to_hold"]["force"] in (1.0, None) for r in hold)
+    assert main(["conceal", "--dataset", DS, "--transport", "tcp"]) == 2

@@ -58,27 +58,72 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _conceal(args: argparse.Namespace) -> int:
-    from ..realtime.conceal import ConcealConfig, conceal_trace
-    from ..realtime.methods import lean_models, streaming_predictors
+def _conceal_builders(args: argparse.Namespace) -> dict[str, Any]:
+    from ..conceal.k_lean import lean_kernel
+    from ..conceal.session import baseline_builder
+    from ..errors import ConfigError
+    from ..realtime.methods import envelope, lean_models
 
-    methods = tuple(args.methods.split(","))
-    config = ConcealConfig(loss_rate=args.loss, burst_mean=args.burst, delay_ms=args.delay, jitter_ms=args.jitter,
-                           playout_ms=args.playout, deadband_k=args.deadband, seed=args.seed)
-    trace = _trace(args, args.checkpoint)
-    lean = lean_models(args.checkpoint) if args.checkpoint else None
-    if lean is None and "lefo" in methods:
-        methods = tuple(m for m in methods if m != "lefo")
-        print("lefo conceal: no --checkpoint, so LeFo is left out", file=sys.stderr)
-    predictors = streaming_predictors(methods, trace, lean, max_lag=config.max_lag, guard=args.guard)
-    result = conceal_trace(trace.split()[2], predictors, config)
+    methods = [m for m in args.methods.split(",") if m]
+    if "hold" not in methods:
+        methods.insert(0, "hold")  # every figure shows hold beside it
+    builders: dict[str, Any] = {}
+    for m in methods:
+        if m != "lefo":
+            builders[m] = baseline_builder(m, args.guard)
+        elif args.checkpoint:
+            lean = lean_models(args.checkpoint)
+
+            def build(side, train, val, lean=lean):
+                bounds = envelope(train, side, args.guard) if args.guard is not None else (None, None)
+                return lean_kernel(lean[side], *bounds, name="lefo")
+
+            builders[m] = build
+        elif args.methods_given:
+            raise ConfigError("method 'lefo' needs a checkpoint (--checkpoint DIR)")
+        else:
+            print("lefo conceal: no --checkpoint, so LeFo is left out", file=sys.stderr)
+    return builders
+
+
+def _boundary(items: list[str]) -> Any:
+    from ..conceal.replay import DEFAULT_BOUNDARY, Boundary
+    from ..errors import ConfigError
+
+    sides = {"human": DEFAULT_BOUNDARY.human, "robot": DEFAULT_BOUNDARY.robot}
+    for item in items:
+        side, eq, groups = item.partition("=")
+        if side not in sides or not eq:
+            raise ConfigError(f"--hide {item!r}: expected human=GROUPS or robot=GROUPS (GROUPS: a comma-separated "
+                              "list of position, velocity, force, or none)")
+        sides[side] = tuple(g for g in groups.split(",") if g and g != "none")
+    return Boundary(**sides)
+
+
+def _conceal(args: argparse.Namespace) -> int:
+    from ..conceal.session import conceal_session
+    from ..network.transport import TransportConfig
+    from ..runs import load_source
+
+    args.methods_given = args.methods is not None
+    args.methods = args.methods or "lefo,hold,extrapolation,kalman,var"
+    builders = _conceal_builders(args)
+    loss = "none" if args.loss == 0 else ("bernoulli" if args.burst == 1 else "gilbert_elliott")
+    common = dict(seed=args.seed, loss=loss, loss_rate=args.loss, burst_mean=args.burst)
+    if args.dataset:  # simulated: closed loop
+        transport = TransportConfig.parse(args.transport) if args.transport else None
+        session = conceal_session(builders, dataset=args.dataset, duration=args.sim_duration, transport=transport,
+                                  **common)
+    else:  # recorded: the boundary replay
+        trace = _trace(args, args.checkpoint)
+        session = conceal_session(builders, trace=trace, boundary=_boundary(args.hide), **common)
     if args.json:
-        print(json.dumps({**result.to_json(), "guard": args.guard}, indent=2))
+        print(json.dumps({**session.to_json(), "guard": args.guard}, indent=2, allow_nan=False))
     else:
-        print(result.to_markdown())
-        for side, c in result.channel.items():
-            print(f"{side} receiver: {c['rows']} rows, {c['lost']} lost, {c['late']} late, {c['concealed']} concealed, "
-                  f"mean burst {c['mean_burst']:.2f}, longest {c['max_burst']}")
+        print(session.to_markdown())
+        for method, run in session.runs.items():
+            tx = ", ".join(f"{d}: {t['packets']} packets, {t['lost']} lost" for d, t in run.transport.items())
+            print(f"{method}: {tx}")
     return 0
 
 
@@ -138,15 +183,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_bench)
 
-    p = sub.add_parser("conceal", help="offline loss concealment of both sides' streams, every method",
-                       description="Pass each side's stream through a lossy channel and conceal with LeFo, hold, "
-                                   "extrapolation and Kalman; score the used signal against the truth.")
+    p = sub.add_parser("conceal", help="loss concealment of both receivers, every method, against hold",
+                       description="A simulated --dataset runs in closed loop (the losses inside the 1 kHz loop, "
+                                   "the concealment displayed and followed, a loss-free reference beside); a "
+                                   "--trace file is replayed with an information boundary (own samples that depend "
+                                   "on the lost stream are hidden during a loss run). Prints each method's RMSE "
+                                   "on the concealed rows and its ratio to hold's; the output names the mode.")
     _add_source(p)
     p.add_argument("--checkpoint", help="LeFo checkpoint (a runs folder, a run-XX folder, or human/ + robot/)")
-    _add_loss(p, 0.1)
-    p.add_argument("--playout", type=float, default=None, help="receiver deadline after sending, ms (default: --delay)")
-    p.add_argument("--deadband", type=float, default=None, help="Weber deadband fraction per feature group (default: off)")
-    p.add_argument("--methods", default="lefo,hold,extrapolation,kalman", help="comma-separated (default all)")
+    p.add_argument("--loss", type=float, default=0.1, help="packet loss rate, a fraction (default 0.1)")
+    p.add_argument("--burst", type=float, default=5.0,
+                   help="mean loss-burst length in packets: 1 = Bernoulli, > 1 = Gilbert-Elliott (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="simulation and channel seed (default 0)")
+    p.add_argument("--methods", default=None,
+                   help="comma-separated: lefo (needs --checkpoint), hold, extrapolation, kalman, var "
+                        "(default all; hold is always included)")
+    p.add_argument("--transport", default=None,
+                   help="closed loop: the deadband transport, scheme[:key=ms,...] with scheme plain, refresh, "
+                        "model or ack (default ack:keepalive_ms=10)")
+    p.add_argument("--hide", action="append", default=[], metavar="SIDE=GROUPS",
+                   help="replay: own feature groups a receiver may not see during a loss run, e.g. "
+                        "human=force (the default) or robot=none (repeatable)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
     _add_guard(p)
     p.set_defaults(func=_conceal)
 
