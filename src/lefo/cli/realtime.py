@@ -59,30 +59,36 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _conceal_builders(args: argparse.Namespace) -> dict[str, Any]:
+    from .. import registry
     from ..conceal.k_lean import lean_kernel
     from ..conceal.session import baseline_builder
     from ..errors import ConfigError
     from ..realtime.methods import envelope, lean_models
 
-    methods = [m for m in args.methods.split(",") if m]
+    lean = lean_models(args.checkpoint) if args.checkpoint else None
+    if args.methods is None:  # every baseline, and the checkpoint's network
+        methods = ([lean["human"].method] if lean else []) + list(registry.baseline_names())
+        if lean is None:
+            print("lefo conceal: no --checkpoint, so the trained networks are left out", file=sys.stderr)
+    else:
+        methods = list(registry.parse_methods(args.methods))
     if "hold" not in methods:
         methods.insert(0, "hold")  # every figure shows hold beside it
     builders: dict[str, Any] = {}
     for m in methods:
-        if m != "lefo":
+        if m not in registry.checkpoint_names():
             builders[m] = baseline_builder(m, args.guard)
-        elif args.checkpoint:
-            lean = lean_models(args.checkpoint)
+            continue
+        if lean is None:
+            raise ConfigError(f"method {m!r} needs a checkpoint (--checkpoint DIR)")
+        if m != lean["human"].method:
+            raise ConfigError(f"--checkpoint {args.checkpoint} holds {lean['human'].method!r} networks, not {m!r}")
 
-            def build(side, train, val, lean=lean):
-                bounds = envelope(train, side, args.guard) if args.guard is not None else (None, None)
-                return lean_kernel(lean[side], *bounds, name="lefo")
+        def build(side, train, val, lean=lean):
+            bounds = envelope(train, side, args.guard) if args.guard is not None else (None, None)
+            return lean_kernel(lean[side], *bounds, name=lean[side].method)
 
-            builders[m] = build
-        elif args.methods_given:
-            raise ConfigError("method 'lefo' needs a checkpoint (--checkpoint DIR)")
-        else:
-            print("lefo conceal: no --checkpoint, so LeFo is left out", file=sys.stderr)
+        builders[m] = build
     return builders
 
 
@@ -105,8 +111,6 @@ def _conceal(args: argparse.Namespace) -> int:
     from ..network.transport import TransportConfig
     from ..runs import load_source
 
-    args.methods_given = args.methods is not None
-    args.methods = args.methods or "lefo,hold,extrapolation,kalman,var"
     builders = _conceal_builders(args)
     loss = "none" if args.loss == 0 else ("bernoulli" if args.burst == 1 else "gilbert_elliott")
     common = dict(seed=args.seed, loss=loss, loss_rate=args.loss, burst_mean=args.burst)
@@ -196,8 +200,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="mean loss-burst length in packets: 1 = Bernoulli, > 1 = Gilbert-Elliott (default 5)")
     p.add_argument("--seed", type=int, default=0, help="simulation and channel seed (default 0)")
     p.add_argument("--methods", default=None,
-                   help="comma-separated: lefo (needs --checkpoint), hold, extrapolation, kalman, var "
-                        "(default all; hold is always included)")
+                   help="comma-separated names from the method registry (lefo and mse come from --checkpoint; "
+                        "default: every method, the network if a checkpoint is given; hold is always included)")
     p.add_argument("--transport", default=None,
                    help="closed loop: the deadband transport, scheme[:key=ms,...] with scheme plain, refresh, "
                         "model or ack (default ack:keepalive_ms=10)")

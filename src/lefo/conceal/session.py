@@ -22,9 +22,8 @@ import numpy as np
 from ..errors import ConfigError
 from ..features import GROUPS, OTHER_SIDE, SIDES
 from ..network.transport import TransportConfig
-from ..predictors.baselines import BASELINES
+from .. import registry
 from ..trace import Trace
-from ..windows import WindowSpec
 from .kernel import ConcealKernel
 from .loop import DEFAULT_TRANSPORT, closed_loop_run, reference_run
 from .replay import DEFAULT_BOUNDARY, Boundary, replay_run
@@ -124,11 +123,12 @@ Builder = Callable[[str, Trace, Trace | None], ConcealKernel]
 def baseline_builder(name: str, guard: float | None = 0.5) -> Builder:
     """A builder of the baseline ``name``'s kernel for one side from (train, val), guarded by the
     training range of the remote signal widened by ``guard`` × its width (None: unguarded)."""
-    if name not in BASELINES:
-        raise ConfigError(f"unknown method {name!r}; choose from {', '.join(BASELINES)} (or lefo with a checkpoint)")
+    if name not in registry.baseline_names():
+        raise ConfigError(f"{name!r} is not a method fitted on the spot; choose from "
+                          f"{', '.join(registry.baseline_names())} (trained networks come from --checkpoint)")
 
     def build(side: str, train: Trace, val: Trace | None) -> ConcealKernel:
-        pred = BASELINES[name](WindowSpec(side)).fit(train, val)
+        pred = registry.fit(name, side, train, val)
         lo = hi = None
         if guard is not None:
             sig = train.side(OTHER_SIDE[side])

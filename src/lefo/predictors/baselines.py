@@ -24,9 +24,8 @@ from ..features import FEATURES, N_FEATURES
 from ..trace import Trace
 from ..windows import WindowSpec
 from .base import Predictor
-from .var import VARPredictor
 
-__all__ = ["HoldLast", "LinearExtrapolation", "KalmanCV", "BASELINES", "target_window"]
+__all__ = ["HoldLast", "LinearExtrapolation", "KalmanCV", "target_window"]
 
 logger = logging.getLogger(__name__)
 
@@ -238,12 +237,3 @@ class KalmanCV(Predictor):
         if not hasattr(self, "ratio_"):
             raise ConfigError("KalmanCV is not fitted: call fit(train) first")
         return linear_kernel(self, lo, hi)
-
-
-#: Baselines by their table name.
-BASELINES: dict[str, type[Predictor]] = {
-    "hold": HoldLast,
-    "extrapolation": LinearExtrapolation,
-    "kalman": KalmanCV,
-    "var": VARPredictor,
-}
