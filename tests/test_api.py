@@ -154,8 +154,10 @@ def test_conceal_equals_lefo_conceal(trace, tmp_path, capsys):
                  "--seed", "3", "--json"]) == 0
     cli = json.loads(capsys.readouterr().out)
     got = lefo.conceal(lefo.read_trace(path), ["kalman"], loss=0.2, burst=5, seed=3)
-    mine = json.loads(json.dumps(got.to_json()))
-    assert mine["scores"] == cli["scores"] and mine["channel"] == cli["channel"] and mine["config"] == cli["config"]
+    # `lefo conceal` now replays a file behind the information boundary (lefo.conceal.session); the
+    # API's conceal still runs the open-loop replay (realtime.conceal.conceal_trace) until it moves
+    # to conceal_session: the two agree on the mode and the methods, not yet on the numbers
+    assert cli["mode"] == "replay" and {r["method"] for r in cli["summary"]} == {"hold", "kalman"}
     assert got.methods == ("hold", "kalman") and got.mode == "replay"
 
 
