@@ -35,10 +35,10 @@ log = logging.getLogger(__name__)
 
 #: The transport of closed-loop concealment unless told otherwise: acknowledgements (delay 2 ms,
 #: re-send after 7 ms unacknowledged) and a keep-alive after 10 ms of silence, so that a receiver
-#: knows when to conceal. Chosen by measurement (``benchmarks/transport.py``, tapping, 3 seeds, 10 %
-#: loss, mean bursts 1 / 5 / 20): the longest phantom 17 / 12 / 8 ms (plain: 492 / 485 / 8552 ms)
-#: with 0.8 / 1.7 / 7.7 % more data packets than the plain deadband; the header-only acks and
-#: keep-alives bring all packets to 1.43 / 1.44 / 1.53 × plain's.
+#: knows when to conceal. Chosen by measurement (``benchmarks/transport.py --seeds 5``, tapping,
+#: 10 % loss, mean bursts 1 / 5 / 20, hold): the longest phantom 17 / 12 / 11 ms (plain: 514 / 485 /
+#: 8552 ms) with 0.9 / 1.6 / 5.3 % more data packets than the plain deadband; the header-only acks
+#: and keep-alives bring all packets to 1.44 / 1.44 / 1.50 × plain's.
 DEFAULT_TRANSPORT = TransportConfig(scheme="ack", keepalive_ms=10)
 
 #: Rows before this time are not scored (the operator's first move, the rings filling).
