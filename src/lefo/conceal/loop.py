@@ -34,11 +34,11 @@ __all__ = ["closed_loop_run", "reference_run", "lossy_link", "WARMUP_S", "DEFAUL
 log = logging.getLogger(__name__)
 
 #: The transport of closed-loop concealment unless told otherwise: acknowledgements (delay 2 ms,
-#: re-send after 7 ms unacknowledged) and a keep-alive after 10 ms of silence, so that a receiver
-#: knows when to conceal. Chosen by measurement (``benchmarks/transport.py --seeds 5``, tapping,
-#: 10 % loss, mean bursts 1 / 5 / 20, hold): the longest phantom 17 / 12 / 11 ms (plain: 514 / 485 /
-#: 8552 ms) with 0.9 / 1.6 / 5.3 % more data packets than the plain deadband; the header-only acks
-#: and keep-alives bring all packets to 1.44 / 1.44 / 1.50 × plain's.
+#: re-send after 5 ms unacknowledged) and a keep-alive after 10 ms of silence, so that a receiver
+#: knows when to conceal. Chosen by measurement (``benchmarks/transport.py --seeds 2 --datasets``
+#: all nine, 10 % loss, mean bursts 1 / 5 / 20, hold): the longest phantom 19 / 10 / 8 ms (plain:
+#: 1078 / 1099 / 1847 ms) with 5.2 / 5.5 / 7.0 % more data packets than the plain deadband; the
+#: header-only acks and keep-alives bring all packets to 1.51 / 1.51 / 1.53 × plain's data packets.
 DEFAULT_TRANSPORT = TransportConfig(scheme="ack", keepalive_ms=10)
 
 #: Rows before this time are not scored (the operator's first move, the rings filling).

@@ -87,7 +87,7 @@ class TransportConfig:
     refresh_ms: int = 20
     gap_ms: int = 4
     copies: int = 3
-    ack_timeout_ms: int = 7
+    ack_timeout_ms: int = 5
     ack_delay_ms: int = 2
 
     def __post_init__(self) -> None:
