@@ -61,9 +61,16 @@ def test_resilient_senders_resend_and_are_silent_without_loss_where_they_should(
     lossy = simulate_full("tapping_max_stiffness_z", seed=2, duration=4.0, link=_lossy(), transport=cfg)
     assert (lossy.kind_backward == RESEND).any()
     clean = simulate_full("tapping_max_stiffness_z", seed=2, duration=4.0, transport=cfg)
-    if scheme == "ack":  # nothing lost: every update acknowledged within the timeout, no re-send
-        assert not (clean.kind_backward == RESEND).any()
+    if scheme == "ack":
         assert (clean.kind_forward == ACK).any()
+        # nothing lost: a re-send only where the acknowledgement took longer than the timeout
+        # (a 2 ms ack delay plus 1-2 ms each way can exceed 5 ms); with 7 ms, none
+        for direction in ("forward", "backward"):
+            kinds = getattr(clean, f"kind_{direction}")
+            assert (kinds == RESEND).sum() < 0.05 * (kinds == DATA).sum()
+        patient = simulate_full("tapping_max_stiffness_z", seed=2, duration=4.0,
+                                transport=TransportConfig(scheme="ack", keepalive_ms=10, ack_timeout_ms=7))
+        assert not (patient.kind_backward == RESEND).any() and not (patient.kind_forward == RESEND).any()
 
 
 def test_refresh_bounds_the_silence():
