@@ -35,6 +35,7 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
+from . import k_direct
 
 __all__ = ["RING", "MAX_HORIZON", "HOLD", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
            "hold_kernel", "ENVELOPE"]
@@ -48,8 +49,10 @@ ENVELOPE = 2 * N_FEATURES
 
 # ---- kinds (one per compiled implementation) -----------------------------------------------
 HOLD = 0
+# predict's kinds (20 …): each kind's code in lefo/conceal/k_<name>.py
+DIRECT = 20  # direct multi-step ridge (lefo.predictors.direct)
 
-KIND_NAMES: dict[int, str] = {HOLD: "hold"}
+KIND_NAMES: dict[int, str] = {HOLD: "hold", DIRECT: "ridge-direct"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +112,10 @@ def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover
 @nb.njit(cache=True, nogil=True)
 def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: no cover - compiled
     """The concealment of remote row ``r`` from real remote rows ≤ ``j`` and own rows ≤ ``o``."""
+    if kind == DIRECT:
+        k_direct.direct_predict(ip, fp, own, rem, j, o, r, st, out)
+        _clip(fp, out)
+        return
     jj = j % RING
     for f in range(out.shape[0]):  # HOLD, and the fallback of every kind
         out[f] = rem[jj, f]
