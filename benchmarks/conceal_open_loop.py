@@ -33,11 +33,13 @@ import lefo
 from lefo.conceal.kernel import MAX_HORIZON, RING, hold_kernel, k_observe, k_predict, k_reset
 from lefo.features import GROUPS, OTHER_SIDE, SIDES
 from lefo.network.loss import bernoulli_loss, ge_parameters, gilbert_elliott_loss
+from lefo.predictors.contact import ContactModel
 from lefo.predictors.direct import DirectRidge
 from lefo.windows import WindowSpec
 
 #: The methods this harness fits by name (the registry's names; until lefo.registry lands).
-METHODS = {"ridge-direct": DirectRidge}
+METHODS = {"ridge-direct": {"human": DirectRidge, "robot": DirectRidge},
+           "contact": {"human": ContactModel}}
 
 BURSTS = (1, 5, 20)
 RATE = 0.10
@@ -99,7 +101,8 @@ def evaluate(dataset: str, methods: list[str], seeds: int, window: int, horizons
         spec = WindowSpec(side, window)
         kernels = {"hold": hold_kernel(side)}
         for name in methods:
-            kernels[name] = METHODS[name](spec, horizons=horizons).fit(train, val).kernel()
+            if side in METHODS[name]:
+                kernels[name] = METHODS[name][side](spec, horizons=horizons).fit(train, val).kernel()
         own, rem = test.side(side), test.side(OTHER_SIDE[side])
         for burst in BURSTS:
             sums = {name: np.zeros(3) for name in kernels}
@@ -108,7 +111,9 @@ def evaluate(dataset: str, methods: list[str], seeds: int, window: int, horizons
                 for name, kern in kernels.items():
                     e, _ = conceal_errors(kern, own, rem, lost)
                     sums[name] += e
-            for name in methods:
+            for name in kernels:
+                if name == "hold":
+                    continue
                 # a group hold conceals without error (free-air force: 0) has no ratio
                 ratio = np.where(sums["hold"] > 0, np.sqrt(sums[name] / np.where(sums["hold"] > 0, sums["hold"], 1.0)), np.nan)
                 res[(side, burst, name)] = ratio
@@ -139,6 +144,8 @@ def main(argv=None) -> int:
         print("| dataset | side | burst 1 | burst 5 | burst 20 |")
         print("| --- | --- | --- | --- | --- |")
         for side in SIDES:
+            if not any((d, side, 1, name) in table for d in datasets):
+                continue
             for ds in datasets + ["mean"]:
                 cells = []
                 for burst in BURSTS:

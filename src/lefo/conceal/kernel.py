@@ -35,7 +35,7 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
-from . import k_direct
+from . import k_contact, k_direct
 
 __all__ = ["RING", "MAX_HORIZON", "HOLD", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
            "hold_kernel", "ENVELOPE"]
@@ -51,8 +51,9 @@ ENVELOPE = 2 * N_FEATURES
 HOLD = 0
 # predict's kinds (20 …): each kind's code in lefo/conceal/k_<name>.py
 DIRECT = 20  # direct multi-step ridge (lefo.predictors.direct)
+CONTACT = 21  # operator-side online contact model (lefo.predictors.contact)
 
-KIND_NAMES: dict[int, str] = {HOLD: "hold", DIRECT: "ridge-direct"}
+KIND_NAMES: dict[int, str] = {HOLD: "hold", DIRECT: "ridge-direct", CONTACT: "contact"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,13 +101,15 @@ def _clip(fp, out):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
     """Initial state of ``kind`` (stateless kinds: nothing)."""
-    return
+    if kind == CONTACT:
+        k_contact.contact_reset(fp, st)
 
 
 @nb.njit(cache=True, nogil=True)
 def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover - compiled
     """A real remote row ``j`` arrived (own rows ≤ ``o`` stored)."""
-    return
+    if kind == CONTACT:
+        k_contact.contact_observe(ip, fp, st, own, rem, j, o)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -114,6 +117,10 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
     """The concealment of remote row ``r`` from real remote rows ≤ ``j`` and own rows ≤ ``o``."""
     if kind == DIRECT:
         k_direct.direct_predict(ip, fp, own, rem, j, o, r, st, out)
+        _clip(fp, out)
+        return
+    if kind == CONTACT:
+        k_contact.contact_predict(ip, fp, st, own, rem, j, o, r, out)
         _clip(fp, out)
         return
     jj = j % RING
