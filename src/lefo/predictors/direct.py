@@ -10,8 +10,9 @@ after j, which is the lost signal displayed).
 
 Fitting: features standardised on the training part; ridge solved through one eigendecomposition
 per horizon (SciPy), its regularisation chosen per horizon and feature on the validation part
-from a grid; then the shrinkage toward hold (:mod:`lefo.predictors.gating`) on the same part,
-and the training envelope of every feature (outside it: hold).
+from a grid; the training envelope of every feature (outside it: hold); then the shrinkage
+toward hold (:mod:`lefo.predictors.gating`) of the gated model on the validation part, so on
+that part it is never worse than hold, per horizon and feature.
 """
 
 from __future__ import annotations
@@ -131,6 +132,10 @@ class DirectRidge(Predictor):
             env = e if env is None else env.union(e)
             self._fit_horizon(h - 1, x, y, xv, yv)
         self.envelope_ = env
+        for h in range(1, H + 1):  # the shrinkage of the gated model: rows outside the envelope are hold
+            xv, yv = self._xy(vown, vrem, j_va, h)
+            pred = np.where(env.inside(xv)[:, None], xv @ self.weights_[h - 1] + self.bias_[h - 1], 0.0)
+            self.alpha_[h - 1] = shrinkage(pred, yv)
         logger.info("%s (%s side): lambda/n per horizon %s, alpha mean %.2f", self.name, self.side,
                     np.round(np.log10(self.lam_.mean(axis=1)), 1), self.alpha_.mean())
         return self
@@ -156,7 +161,6 @@ class DirectRidge(Predictor):
         w_std = evecs @ coef  # standardised-feature weights
         self.weights_[k] = w_std / sd[:, None]
         self.bias_[k] = ym - (mu / sd) @ w_std
-        self.alpha_[k] = shrinkage(xv @ self.weights_[k] + self.bias_[k], yv)
 
     # --- predictions --------------------------------------------------------------------
     def predict_at(self, own: np.ndarray, rem: np.ndarray, j, o, r) -> np.ndarray:

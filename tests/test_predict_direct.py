@@ -1,0 +1,127 @@
+"""ridge-direct: kernel against the numpy path, gating, the information boundary."""
+
+import numpy as np
+import pytest
+
+import lefo
+from lefo.conceal.kernel import DIRECT, RING, k_predict
+from lefo.errors import ConfigError
+from lefo.predictors.direct import DirectRidge
+from lefo.predictors.gating import Envelope, blend, shrinkage
+from lefo.windows import WindowSpec
+
+from _conceal_driver import bursts, hidden_perturbed, receive
+
+H = 12
+
+
+@pytest.fixture(scope="module")
+def parts():
+    return lefo.simulate("tapping_max_stiffness_z", seed=0, duration=4.0).split()
+
+
+@pytest.fixture(scope="module", params=["human", "robot"])
+def fitted(request, parts):
+    train, val, _ = parts
+    return DirectRidge(WindowSpec(request.param, 20), horizons=H).fit(train, val)
+
+
+def test_kernel_matches_numpy_path(fitted, parts):
+    test = parts[2]
+    own, rem = test.side(fitted.side), test.side(fitted.spec.target_side)
+    kern = fitted.kernel()
+    assert kern.kind == DIRECT
+    st, sw, si = kern.buffers()
+    own_r, rem_r = np.zeros((RING, 9)), np.zeros((RING, 9))
+    own_r[:len(own)], rem_r[:len(rem)] = own[:RING], rem[:RING]
+    rng = np.random.default_rng(1)
+    out = np.zeros(9)
+    moved = 0
+    for _ in range(60):
+        j = int(rng.integers(25, RING - 3 * H))
+        r = j + int(rng.integers(1, 2 * H))  # beyond H too
+        o = r if fitted.side == "human" else j
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own_r, rem_r, j, o, r, out)
+        ref = fitted.predict_at(own, rem, j, o, r)[0]
+        np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12)
+        moved += not np.allclose(out, rem[j])
+    assert moved > 30  # not just hold
+
+
+def test_predict_batch_is_the_first_horizon(fitted, parts):
+    test = parts[2]
+    win = fitted.spec.build(test.human, test.robot)
+    got = fitted.predict_batch(win.human, win.robot)
+    t = win.index
+    own, rem = test.side(fitted.side), test.side(fitted.spec.target_side)
+    ok = t - 1 >= fitted.spec.window
+    ref = fitted.predict_at(own, rem, t[ok] - 1, t[ok] if fitted.side == "human" else t[ok] - 1, t[ok])
+    np.testing.assert_allclose(got[ok], ref, rtol=1e-9, atol=1e-12)
+
+
+def test_never_worse_than_hold_on_validation(fitted, parts):
+    val = parts[1]
+    own, rem = val.side(fitted.side), val.side(fitted.spec.target_side)
+    j = np.arange(20, len(val) - H)
+    for h in range(1, H + 1):
+        o = j + h if fitted.side == "human" else j
+        pred = fitted.predict_at(own, rem, j, o, j + h)
+        err = ((pred - rem[j + h]) ** 2).sum(0)
+        hold = ((rem[j] - rem[j + h]) ** 2).sum(0)
+        assert np.all(err <= hold * (1 + 1e-9) + 1e-30), (h, err / np.maximum(hold, 1e-300))
+    assert fitted.alpha_.max() > 0.5  # the model is used, not shrunk away
+
+
+def test_outside_the_envelope_is_hold(fitted, parts):
+    test = parts[2]
+    own, rem = test.side(fitted.side).copy(), test.side(fitted.spec.target_side).copy()
+    j = 300
+    rem[j - 5] += 10.0  # a remote sample far outside anything seen in training
+    pred = fitted.predict_at(own, rem, j, j + 3 if fitted.side == "human" else j, j + 3)
+    np.testing.assert_array_equal(pred[0], rem[j])
+
+
+def test_what_the_receiver_may_not_see_changes_nothing(fitted, parts):
+    test = parts[2]
+    own, rem = test.side(fitted.side), test.side(fitted.spec.target_side)
+    lost = bursts(len(test), 17, 90)
+    kern = fitted.kernel()
+    base = receive(kern, own, rem, lost)
+    own2, rem2 = hidden_perturbed(own, rem, lost, fitted.side == "human", np.random.default_rng(0))
+    np.testing.assert_array_equal(receive(kern, own2, rem2, lost)[lost], base[lost])
+    assert not np.allclose(base[lost], rem[np.maximum.accumulate(np.where(~lost, np.arange(len(lost)), 0))][lost])
+
+
+def test_beats_hold_on_held_out_bursts(fitted, parts):
+    test = parts[2]
+    own, rem = test.side(fitted.side), test.side(fitted.spec.target_side)
+    lost = bursts(len(test), 10, 45)
+    used = receive(fitted.kernel(), own, rem, lost)
+    last = np.maximum.accumulate(np.where(~lost, np.arange(len(lost)), 0))
+    err = ((used - rem)[lost, 0:3] ** 2).sum()
+    hold = ((rem[last] - rem)[lost, 0:3] ** 2).sum()
+    assert err < 0.8 * hold
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ConfigError, match="horizons"):
+        DirectRidge(WindowSpec("human", 20), horizons=0)
+    with pytest.raises(ConfigError, match="window of at least 3"):
+        DirectRidge(WindowSpec("human", 2))
+
+
+def test_shrinkage_and_blend_known_answers():
+    rng = np.random.default_rng(0)
+    y = rng.normal(size=(500, 2))
+    a = np.stack([0.5 * y[:, 0], -y[:, 1]], axis=1)  # col 0: α = 2 → clipped to 1; col 1: anti → 0
+    np.testing.assert_allclose(shrinkage(a, y), [1.0, 0.0])
+    b = y + rng.normal(scale=0.1, size=y.shape)
+    ba, bb = blend(a, b, y)
+    for col in range(2):
+        mix = ba[col] * a[:, col] + bb[col] * b[:, col]
+        cost = ((mix - y[:, col]) ** 2).sum()
+        for ca, cb in [(0, 0), (1, 0), (0, 1), (0.3, 0.3), (0.5, 0.5)]:
+            assert cost <= ((ca * a[:, col] + cb * b[:, col] - y[:, col]) ** 2).sum() + 1e-9
+    env = Envelope.of(np.array([[0.0, 1.0], [1.0, 3.0]]), margin=0.5)
+    np.testing.assert_allclose(env.lo, [-0.5, 0.0])
+    assert env.inside(np.array([[1.4, 3.9], [1.6, 2.0]])).tolist() == [True, False]
