@@ -35,11 +35,12 @@ from lefo.features import GROUPS, OTHER_SIDE, SIDES
 from lefo.network.loss import bernoulli_loss, ge_parameters, gilbert_elliott_loss
 from lefo.predictors.contact import ContactModel
 from lefo.predictors.direct import DirectRidge
+from lefo.predictors.reach import ReachModel
 from lefo.windows import WindowSpec
 
 #: The methods this harness fits by name (the registry's names; until lefo.registry lands).
 METHODS = {"ridge-direct": {"human": DirectRidge, "robot": DirectRidge},
-           "contact": {"human": ContactModel}}
+           "contact": {"human": ContactModel}, "reach": {"robot": ReachModel}}
 
 BURSTS = (1, 5, 20)
 RATE = 0.10
@@ -126,7 +127,7 @@ def main(argv=None) -> int:
     ap.add_argument("--datasets", default=",".join(n for n, _ in lefo.list_datasets()))
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--window", type=int, default=20)
-    ap.add_argument("--horizons", type=int, default=20)
+    ap.add_argument("--horizons", type=int, default=64)
     ap.add_argument("--json", default=None, help="also write the ratios here")
     args = ap.parse_args(argv)
     methods = [m for m in args.methods.split(",") if m]

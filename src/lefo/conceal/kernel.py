@@ -35,7 +35,7 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
-from . import k_contact, k_direct
+from . import k_contact, k_direct, k_reach
 
 __all__ = ["RING", "MAX_HORIZON", "HOLD", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
            "hold_kernel", "ENVELOPE"]
@@ -52,8 +52,9 @@ HOLD = 0
 # predict's kinds (20 …): each kind's code in lefo/conceal/k_<name>.py
 DIRECT = 20  # direct multi-step ridge (lefo.predictors.direct)
 CONTACT = 21  # operator-side online contact model (lefo.predictors.contact)
+REACH = 22  # robot-side minimum-jerk operator-motion model (lefo.predictors.reach)
 
-KIND_NAMES: dict[int, str] = {HOLD: "hold", DIRECT: "ridge-direct", CONTACT: "contact"}
+KIND_NAMES: dict[int, str] = {HOLD: "hold", DIRECT: "ridge-direct", CONTACT: "contact", REACH: "reach"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +104,8 @@ def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
     """Initial state of ``kind`` (stateless kinds: nothing)."""
     if kind == CONTACT:
         k_contact.contact_reset(fp, st)
+    elif kind == REACH:
+        k_reach.reach_reset(st)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -121,6 +124,10 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
         return
     if kind == CONTACT:
         k_contact.contact_predict(ip, fp, st, own, rem, j, o, r, out)
+        _clip(fp, out)
+        return
+    if kind == REACH:
+        k_reach.reach_predict(ip, fp, st, own, rem, j, o, r, out)
         _clip(fp, out)
         return
     jj = j % RING

@@ -54,7 +54,7 @@ class ContactModel(Predictor):
 
     name = "contact"
 
-    def __init__(self, spec: WindowSpec, horizons: int = 20, lags: tuple[int, ...] = (1, 2, 3), **params) -> None:
+    def __init__(self, spec: WindowSpec, horizons: int = 64, lags: tuple[int, ...] = (1, 2, 3), **params) -> None:
         super().__init__(spec)
         if spec.side != "human":
             raise ConfigError(f"{self.name} models the robot's environment from the operator's motion: "

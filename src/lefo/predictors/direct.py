@@ -85,7 +85,7 @@ class DirectRidge(Predictor):
 
     name = "ridge-direct"
 
-    def __init__(self, spec: WindowSpec, horizons: int = 20, stride: int = 1, margin: float = 0.25) -> None:
+    def __init__(self, spec: WindowSpec, horizons: int = 64, stride: int = 1, margin: float = 0.25) -> None:
         super().__init__(spec)
         for arg, val, low in (("horizons", horizons, 1), ("stride", stride, 1)):
             if not isinstance(val, (int, np.integer)) or val < low:
