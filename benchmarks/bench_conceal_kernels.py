@@ -1,0 +1,109 @@
+"""Per-tick cost of the predict helper's concealers, beside hold and PyTorch eager, one thread.
+
+Each method is fitted on a simulated dataset and its ConcealKernel runs as a receiver over the
+test part with 10 % Gilbert–Elliott loss (mean burst 20). Every tick is one compiled call
+timed alone from Python with ``perf_counter_ns`` (so the Python → numba dispatch is included:
+a compiled receiver loop pays less): ``observe`` on a received row, ``predict`` on a lost one.
+Printed: median and p99 in µs, and PyTorch eager's median (the paper's default-size network,
+batch 1, ``no_grad``) over each method's median predict tick, measured in the same run.
+
+    PYTHONPATH=src OMP_NUM_THREADS=1 python benchmarks/bench_conceal_kernels.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+import lefo
+from lefo.conceal.kernel import MAX_HORIZON, RING, hold_kernel, k_observe, k_predict, k_reset
+from lefo.features import OTHER_SIDE
+from lefo.model.nets import DEFAULT_DEPTH, build_network
+from lefo.network.loss import ge_parameters, gilbert_elliott_loss
+from lefo.predictors.contact import ContactModel
+from lefo.predictors.direct import DirectRidge
+from lefo.predictors.reach import ReachModel
+from lefo.windows import WindowSpec
+
+METHODS = {"human": {"ridge-direct": DirectRidge, "contact": ContactModel},
+           "robot": {"ridge-direct": DirectRidge, "reach": ReachModel}}
+
+
+def tick_times(kern, own_true, rem_true, lost, passes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(observe ns, predict ns) of every tick of ``passes`` runs over the rows."""
+    human = kern.side == "human"
+    st, sw, si = kern.buffers()
+    own, rem, out = np.zeros((RING, 9)), np.zeros((RING, 9)), np.zeros(9)
+    args = (kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si)
+    obs, pre = [], []
+    clock = time.perf_counter_ns
+    for _ in range(passes):
+        k_reset(*args)
+        j = -1
+        for t in range(len(rem_true)):
+            own[t % RING] = own_true[t]
+            if not lost[t] or j < 0:
+                rem[t % RING] = rem_true[t]
+                j = t
+                t0 = clock()
+                k_observe(*args, own, rem, j, t)
+                obs.append(clock() - t0)
+            elif t - j <= MAX_HORIZON:
+                t0 = clock()
+                k_predict(*args, own, rem, j, t if human else j, t, out)
+                pre.append(clock() - t0)
+                rem[t % RING] = out
+    return np.array(obs), np.array(pre)
+
+
+def torch_eager_ns(side: str, repeats: int) -> float:
+    spec = WindowSpec(side)
+    out_dim = 9 if side == "human" else 18
+    net = build_network(spec.input_dim, out_dim, DEFAULT_DEPTH[side]).eval()
+    x = torch.zeros(1, spec.input_dim)
+    clock = time.perf_counter_ns
+    ns = []
+    with torch.no_grad():
+        for i in range(repeats + 50):
+            t0 = clock()
+            net(x)
+            if i >= 50:
+                ns.append(clock() - t0)
+    return float(np.median(ns))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", default="tapping_max_stiffness_z")
+    ap.add_argument("--passes", type=int, default=5)
+    ap.add_argument("--horizons", type=int, default=64)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    train, val, test = lefo.simulate(args.dataset, seed=0).split()
+    lost = gilbert_elliott_loss(len(test), *ge_parameters(0.1, 20), 0.0, 1.0, np.random.default_rng(0))
+    lost[:64] = False
+    print(f"{args.dataset}, test part {len(test)} rows, 10 % GE loss mean burst 20, {args.passes} passes, "
+          f"H = {args.horizons}; µs per tick (one compiled call timed from Python)\n")
+    print("| side | method | observe median | predict median | predict p99 | torch eager / predict |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for side, methods in METHODS.items():
+        own, rem = test.side(side), test.side(OTHER_SIDE[side])
+        spec = WindowSpec(side, 20)
+        kernels = {"hold": hold_kernel(side)}
+        for name, cls in methods.items():
+            kernels[name] = cls(spec, horizons=args.horizons).fit(train, val).kernel()
+        eager = torch_eager_ns(side, 2000)
+        for name, kern in kernels.items():
+            tick_times(kern, own, rem, lost, 1)  # compile / warm up
+            obs, pre = tick_times(kern, own, rem, lost, args.passes)
+            print(f"| {side} | {name} | {np.median(obs) / 1e3:.2f} | {np.median(pre) / 1e3:.2f} | "
+                  f"{np.percentile(pre, 99) / 1e3:.2f} | {eager / np.median(pre):.0f} × |")
+        print(f"| {side} | torch eager (paper's network, batch 1) | | {eager / 1e3:.1f} | | 1 × |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
