@@ -55,7 +55,8 @@ def test_predict_batch_is_the_first_horizon(fitted, parts):
     t = win.index
     own, rem = test.side(fitted.side), test.side(fitted.spec.target_side)
     ok = t - 1 >= fitted.spec.window
-    ref = fitted.predict_at(own, rem, t[ok] - 1, t[ok] if fitted.side == "human" else t[ok] - 1, t[ok])
+    o = t[ok] - fitted.own_delay if fitted.side == "human" else t[ok] - 1
+    ref = fitted.predict_at(own, rem, t[ok] - 1, o, t[ok])
     np.testing.assert_allclose(got[ok], ref, rtol=1e-9, atol=1e-12)
 
 
@@ -64,7 +65,7 @@ def test_never_worse_than_hold_on_validation(fitted, parts):
     own, rem = val.side(fitted.side), val.side(fitted.spec.target_side)
     j = np.arange(20, len(val) - H)
     for h in range(1, H + 1):
-        o = j + h if fitted.side == "human" else j
+        o = j + h - fitted.own_delay if fitted.side == "human" else j
         pred = fitted.predict_at(own, rem, j, o, j + h)
         err = ((pred - rem[j + h]) ** 2).sum(0)
         hold = ((rem[j] - rem[j + h]) ** 2).sum(0)

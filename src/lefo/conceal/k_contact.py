@@ -239,10 +239,11 @@ def contact_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - c
 
 
 @nb.njit(cache=True, nogil=True)
-def contact_sweep(ip, fp, st, own, rem, first, H, pred, conf):  # pragma: no cover - compiled
+def contact_sweep(ip, fp, st, own, rem, first, H, own_delay, pred, conf):  # pragma: no cover - compiled
     """Fitting helper: observe every row of full arrays own, rem (n, 9); at each anchor
     j = first + m write the rendered rows j + 1 … j + H into pred[m] (H, 9) and the confidence
-    into conf[m]. Own rows up to j + h are used for the row j + h (the leader's advantage)."""
+    into conf[m]. Own rows up to j + h − own_delay are used for the row j + h (the leader's
+    advantage)."""
     contact_reset(fp, st)
     n = rem.shape[0]
     c = st[ST_SIZE:ST_SIZE + 9]
@@ -254,6 +255,8 @@ def contact_sweep(ip, fp, st, own, rem, first, H, pred, conf):  # pragma: no cov
         conf[m] = contact_confident(ip, fp, st)
         for h in range(1, H + 1):
             q = j + h - ip[0]
+            if q > j + h - own_delay:
+                q = j + h - own_delay
             contact_render(fp, st, rem[j, 0:3], own[q, 0], own[q, 1], own[q, 2], own[q, 3], own[q, 4],
                            own[q, 5], c)
             for f in range(9):

@@ -31,6 +31,7 @@ from ..windows import WindowSpec
 from .base import Predictor
 from .direct import DirectRidge
 from .gating import blend
+from .receiver import ReceiverPart
 
 __all__ = ["ContactModel", "register_methods"]
 
@@ -49,12 +50,14 @@ class ContactModel(Predictor):
         spec: the run's window spec; its side must be ``"human"``.
         horizons: H of the blend weights and of the direct fallback.
         lags: candidate goal lags (rows) tried on the training part.
+        own_delay: see :class:`~lefo.predictors.direct.DirectRidge` (own rows up to r − own_delay).
         **params: overrides of :data:`DEFAULTS`.
     """
 
     name = "contact"
 
-    def __init__(self, spec: WindowSpec, horizons: int = 64, lags: tuple[int, ...] = (1, 2, 3), **params) -> None:
+    def __init__(self, spec: WindowSpec, horizons: int = 64, lags: tuple[int, ...] = (1, 2, 3, 4, 5),
+                 own_delay: int = 1, **params) -> None:
         super().__init__(spec)
         if spec.side != "human":
             raise ConfigError(f"{self.name} models the robot's environment from the operator's motion: "
@@ -64,10 +67,11 @@ class ContactModel(Predictor):
             raise ConfigError(f"{self.name}: unknown parameters {sorted(unknown)}; expected some of {sorted(DEFAULTS)}")
         self.horizons = int(horizons)
         self.lags = tuple(int(x) for x in lags)
+        self.own_delay = int(own_delay)
         self.params = {**DEFAULTS, **params}
 
-    def _pick_lag(self, train: Trace) -> int:
-        own, rem = train.human, train.robot
+    def _pick_lag(self, train: ReceiverPart) -> int:
+        own, rem = train.own, train.view
         f = rem[:, 6:9]
         on = np.linalg.norm(f, axis=1) > self.params["f_on"]
         m = max(self.lags) + 1
@@ -100,14 +104,19 @@ class ContactModel(Predictor):
     def fit(self, train: Trace, val: Trace | None = None) -> "ContactModel":
         if not isinstance(train, Trace) or not isinstance(val, Trace):
             raise DataError(f"{self.name}.fit needs the training and validation parts as lefo Traces")
+        return self.fit_parts(ReceiverPart.from_trace(train, "human"), ReceiverPart.from_trace(val, "human"))
+
+    def fit_parts(self, train: ReceiverPart, val: ReceiverPart) -> "ContactModel":
+        """Fit on what the receiver had (see :class:`~lefo.predictors.receiver.ReceiverPart`)."""
         H = self.horizons
-        self.direct_ = DirectRidge(self.spec, horizons=H).fit(train, val)
+        self.direct_ = DirectRidge(self.spec, horizons=H, own_delay=self.own_delay).fit_parts(train, val)
         self.lag_ = self._pick_lag(train)
-        self.fmax_ = float(max(np.linalg.norm(train.robot[:, 6:9], axis=1).max(), self.params["f_on"]))
+        self.fmax_ = float(max(np.linalg.norm(train.true[:, 6:9], axis=1).max(), self.params["f_on"]))
         self.beta_c_ = np.zeros((H, N_FEATURES))
         self.beta_d_ = np.ones((H, N_FEATURES))
-        own = np.concatenate([train.human, val.human])
-        rem = np.concatenate([train.robot, val.robot])
+        own = np.concatenate([train.own, val.own])
+        view = np.concatenate([train.view, val.view])
+        true = np.concatenate([train.true, val.true])
         first = len(train) + self.spec.window
         m = len(own) - H - first
         if m <= 0:
@@ -116,15 +125,15 @@ class ContactModel(Predictor):
         ip, fp = self._pack()
         pred = np.zeros((m, H, N_FEATURES))
         conf = np.zeros(m, dtype=np.bool_)
-        k_contact.contact_sweep(ip, fp, self._state(), own, rem, first, H, pred, conf)
+        k_contact.contact_sweep(ip, fp, self._state(), own, view, first, H, self.own_delay, pred, conf)
         self.val_confident_ = float(conf.mean())
         if conf.sum() >= 10:
             j = first + np.flatnonzero(conf)
-            hold = rem[j]
+            hold = view[j]
             for h in range(1, H + 1):
-                d = self.direct_.predict_at(own, rem, j, j + h, j + h)
-                y = rem[j + h] - hold
-                bc, bd = blend(pred[conf, h - 1] - hold, d - hold, y)
+                o = np.maximum(j + h - self.own_delay, j)
+                d = self.direct_.predict_at(own, view, j, o, j + h)
+                bc, bd = blend(pred[conf, h - 1] - hold, d - hold, true[j + h] - hold)
                 self.beta_c_[h - 1, _GROUPS] = bc[list(_GROUPS)]
                 self.beta_d_[h - 1, _GROUPS] = bd[list(_GROUPS)]
         logger.info("%s: lag %d, confident on %.0f %% of validation anchors, beta_c mean %.2f",

@@ -30,6 +30,7 @@ from ..trace import Trace
 from ..windows import WindowSpec
 from .base import Predictor
 from .gating import Envelope, shrinkage
+from .receiver import ReceiverPart
 
 __all__ = ["DirectRidge", "direct_features", "features_at", "register_methods"]
 
@@ -81,11 +82,15 @@ class DirectRidge(Predictor):
         horizons: H, the number of per-horizon models (beyond H the H-th is used).
         stride: use every ``stride``-th training row as an anchor (1: all).
         margin: envelope margin (× the training range of each feature).
+        own_delay: the human side is fitted to see its own rows up to r − own_delay when
+            concealing row r (1: the closed loop's receivers, which decide row r's force before
+            storing own row r; 0: the replay boundary, own motion up to the concealed row).
     """
 
     name = "ridge-direct"
 
-    def __init__(self, spec: WindowSpec, horizons: int = 64, stride: int = 1, margin: float = 0.25) -> None:
+    def __init__(self, spec: WindowSpec, horizons: int = 64, stride: int = 1, margin: float = 0.25,
+                 own_delay: int = 1) -> None:
         super().__init__(spec)
         for arg, val, low in (("horizons", horizons, 1), ("stride", stride, 1)):
             if not isinstance(val, (int, np.integer)) or val < low:
@@ -95,30 +100,38 @@ class DirectRidge(Predictor):
         self.horizons = int(horizons)
         self.stride = int(stride)
         self.margin = float(margin)
+        if own_delay not in (0, 1):
+            raise ConfigError(f"{self.name}: own_delay must be 0 or 1; got {own_delay!r}")
+        self.own_delay = int(own_delay)
 
     @property
     def offsets(self) -> tuple[int, ...] | None:
         return HUMAN_OFFSETS if self.side == "human" else None
 
-    def _anchors(self, trace: Trace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        w, n = self.spec.window, len(trace)
-        trace.require_length(w + self.horizons + 2, f"fitting {self.name} with a window of {w} and "
-                             f"{self.horizons} horizons")
-        own, rem = trace.side(self.side), trace.side(self.spec.target_side)
-        return own, rem, np.arange(w, n - self.horizons)
+    def _anchors(self, part: ReceiverPart) -> np.ndarray:
+        w, n = self.spec.window, len(part)
+        if n < w + self.horizons + 2:
+            raise DataError(f"fitting {self.name} with a window of {w} and {self.horizons} horizons needs at "
+                            f"least {w + self.horizons + 2} rows per part; got {n}")
+        return np.arange(w, n - self.horizons)
 
-    def _xy(self, own, rem, j, h) -> tuple[np.ndarray, np.ndarray]:
-        o = j + h if self.side == "human" else j  # the leader sees its own motion up to row r
-        x = features_at(own, rem, j, o, j + h, self.spec.window, self.offsets)
-        return x, rem[j + h] - rem[j]
+    def _xy(self, part: ReceiverPart, j, h) -> tuple[np.ndarray, np.ndarray]:
+        r = j + h
+        o = np.maximum(r - self.own_delay, j) if self.side == "human" else j  # the leader's own motion
+        x = features_at(part.own, part.view, j, o, r, self.spec.window, self.offsets)
+        return x, part.true[r] - part.view[j]
 
     def fit(self, train: Trace, val: Trace | None = None) -> "DirectRidge":
         if not isinstance(train, Trace) or not isinstance(val, Trace):
             raise DataError(f"{self.name}.fit needs the training and validation parts as lefo Traces "
                             f"(the validation part picks the ridge strength and the shrinkage)")
-        own, rem, j_tr = self._anchors(train)
-        j_tr = j_tr[:: self.stride]
-        vown, vrem, j_va = self._anchors(val)
+        return self.fit_parts(ReceiverPart.from_trace(train, self.side), ReceiverPart.from_trace(val, self.side))
+
+    def fit_parts(self, train: ReceiverPart, val: ReceiverPart) -> "DirectRidge":
+        """Fit on what a receiver had (:class:`~lefo.predictors.receiver.ReceiverPart`): features
+        from its own rows and its view of the remote rows, targets the remote truth."""
+        j_tr = self._anchors(train)[:: self.stride]
+        j_va = self._anchors(val)
         H, d = self.horizons, n_direct_features(self.spec.window, len(self.offsets or ()))
         self.bias_ = np.zeros((H, N_FEATURES))
         self.weights_ = np.zeros((H, d, N_FEATURES))
@@ -126,14 +139,14 @@ class DirectRidge(Predictor):
         self.lam_ = np.zeros((H, N_FEATURES))
         env = None
         for h in range(1, H + 1):
-            x, y = self._xy(own, rem, j_tr, h)
-            xv, yv = self._xy(vown, vrem, j_va, h)
+            x, y = self._xy(train, j_tr, h)
+            xv, yv = self._xy(val, j_va, h)
             e = Envelope.of(x, self.margin)
             env = e if env is None else env.union(e)
             self._fit_horizon(h - 1, x, y, xv, yv)
         self.envelope_ = env
         for h in range(1, H + 1):  # the shrinkage of the gated model: rows outside the envelope are hold
-            xv, yv = self._xy(vown, vrem, j_va, h)
+            xv, yv = self._xy(val, j_va, h)
             pred = np.where(env.inside(xv)[:, None], xv @ self.weights_[h - 1] + self.bias_[h - 1], 0.0)
             self.alpha_[h - 1] = shrinkage(pred, yv)
         logger.info("%s (%s side): lambda/n per horizon %s, alpha mean %.2f", self.name, self.side,
@@ -181,8 +194,10 @@ class DirectRidge(Predictor):
         w = self.spec.window
         if self.side == "human":  # rem = robot rows t−w … t−1; own = human rows t−w+1 … t
             rem_hist, own_hist = robot_win, human_win[:, :-1]
-            future = np.repeat(human_win[:, :, 0:6][:, [-1]], len(HUMAN_OFFSETS), axis=1)
-            future[:, 1:] = human_win[:, [-2], 0:6]  # offsets d ≥ 1 clamp to b = t − 1
+            # own rows up to o = t − own_delay; offsets d ≥ 1 (and all when own_delay = 1) clamp to b = t − 1
+            future = np.repeat(human_win[:, :, 0:6][:, [-2]], len(HUMAN_OFFSETS), axis=1)
+            if self.own_delay == 0:
+                future[:, 0] = human_win[:, -1, 0:6]
         else:  # rem = human rows t−w … t−1; own = robot rows t−w+1 … t−1
             rem_hist, own_hist, future = human_win, robot_win[:, 1:], None
         if rem_hist.shape[1] != w or own_hist.shape[1] != w - 1:

@@ -24,6 +24,7 @@ from ..windows import WindowSpec
 from .base import Predictor
 from .direct import DirectRidge
 from .gating import blend
+from .receiver import ReceiverPart
 
 __all__ = ["ReachModel", "register_methods"]
 
@@ -81,25 +82,30 @@ class ReachModel(Predictor):
     def fit(self, train: Trace, val: Trace | None = None) -> "ReachModel":
         if not isinstance(train, Trace) or not isinstance(val, Trace):
             raise DataError(f"{self.name}.fit needs the training and validation parts as lefo Traces")
+        return self.fit_parts(ReceiverPart.from_trace(train, "robot"), ReceiverPart.from_trace(val, "robot"))
+
+    def fit_parts(self, train: ReceiverPart, val: ReceiverPart) -> "ReachModel":
+        """Fit on what the receiver had (see :class:`~lefo.predictors.receiver.ReceiverPart`)."""
         H = self.horizons
         self.dt_ = 1.0 / float(train.sample_rate_hz)
-        self.direct_ = DirectRidge(self.spec, horizons=H).fit(train, val)
+        self.direct_ = DirectRidge(self.spec, horizons=H).fit_parts(train, val)
         self.beta_m_ = np.zeros((H, N_FEATURES))
         self.beta_d_ = np.ones((H, N_FEATURES))
-        own = np.concatenate([train.robot, val.robot])
-        rem = np.concatenate([train.human, val.human])
+        own = np.concatenate([train.own, val.own])
+        view = np.concatenate([train.view, val.view])
+        true = np.concatenate([train.true, val.true])
         first = max(len(train), self.fit_rows + self.velocity_window + self.spec.window)
-        m = len(rem) - H - first
+        m = len(view) - H - first
         if m <= 10:
             raise DataError(f"{self.name}: the validation part ({len(val)} rows) is too short for {H} horizons")
         ip, fp = self._pack()
         pred = np.zeros((m, H, 6))
-        k_reach.reach_sweep(ip, fp, self._state(), rem, first, H, pred)
+        k_reach.reach_sweep(ip, fp, self._state(), view, first, H, pred)
         j = first + np.arange(m)
-        hold = rem[j]
+        hold = view[j]
         for h in range(1, H + 1):
-            d = self.direct_.predict_at(own, rem, j, j, j + h)
-            bm, bd = blend(pred[:, h - 1], (d - hold)[:, :6], (rem[j + h] - hold)[:, :6])
+            d = self.direct_.predict_at(own, view, j, j, j + h)
+            bm, bd = blend(pred[:, h - 1], (d - hold)[:, :6], (true[j + h] - hold)[:, :6])
             self.beta_m_[h - 1, :6], self.beta_d_[h - 1, :6] = bm, bd
         logger.info("%s: beta_m mean %.2f (position %.2f)", self.name, self.beta_m_[:, :6].mean(),
                     self.beta_m_[:, :3].mean())
