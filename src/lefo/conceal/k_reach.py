@@ -30,6 +30,11 @@ __all__ = ["ST_SIZE", "IP_HEAD", "reach_reset", "reach_fit", "reach_model", "rea
 
 IP_HEAD = 8
 ST_SIZE = 8
+#: The largest segment amplitude per axis a fit may have (m): the Falcon's whole travel; beyond
+#: it the fit is extrapolating a curvature it cannot see, and the model says "at rest".
+A_MAX = 0.08
+#: The share of the "at rest" residual a segment must explain to be believed.
+REST_SHARE = 0.5
 _JF, _D, _PHI, _A, _MOV = 0, 1, 2, 3, 6
 
 
@@ -84,7 +89,7 @@ def _try(ip, fp, st, rem, j, dur, phi, yy, best):  # pragma: no cover - compiled
     gain = ((s22 * p1_0 - s12 * p2_0) * p1_0 + (s22 * p1_1 - s12 * p2_1) * p1_1
             + (s22 * p1_2 - s12 * p2_2) * p1_2) / det + a0 * p2_0 + a1 * p2_1 + a2 * p2_2
     rss = yy - gain
-    if rss < best:
+    if rss < best and abs(a0) <= A_MAX and abs(a1) <= A_MAX and abs(a2) <= A_MAX:
         st[_D], st[_PHI] = dur, phi
         st[_A], st[_A + 1], st[_A + 2] = a0, a1, a2
         st[_MOV] = 1.0
@@ -116,7 +121,8 @@ def reach_fit(ip, fp, st, rem, j):  # pragma: no cover - compiled
         cnt += 1.0
         for i in range(3):
             yy += (rem[t, i] - rem[jj, i]) ** 2 + wv2 * rem[t, 3 + i] ** 2
-    best = yy - (m0 * m0 + m1 * m1 + m2 * m2) / cnt  # RSS of the rest model
+    # a segment must explain at least REST_SHARE of what "at rest" leaves (else it fits noise)
+    best = (1.0 - REST_SHARE) * (yy - (m0 * m0 + m1 * m1 + m2 * m2) / cnt)
     base_d = 20
     base_p = base_d + n_d
     for a in range(n_d):
@@ -143,6 +149,8 @@ def reach_model(ip, fp, st, h, out):  # pragma: no cover - compiled
     if st[_MOV] == 0.0:
         return
     dur, phi = st[_D], st[_PHI]
+    if h > ip[5]:
+        h = ip[5]  # beyond H: the H-th row's prediction (as the direct predictor does)
     ds = _s(phi + h * fp[18] / dur) - _s(phi)
     for i in range(3):
         out[i] = st[_A + i] * ds

@@ -19,11 +19,17 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["shrinkage", "Envelope", "blend"]
+__all__ = ["shrinkage", "Envelope", "blend", "MIN_GAIN"]
 
 
-def shrinkage(pred_delta: np.ndarray, true_delta: np.ndarray) -> np.ndarray:
-    """(…, 9) α minimising Σ (α Δ̂ − Δ)² over the first axis, clipped to [0, 1].
+#: A model must cut hold's validation error by at least this fraction, per horizon and feature,
+#: to be used at all (else α = 0: hold). A small gain on validation is noise, not skill.
+MIN_GAIN = 0.05
+
+
+def shrinkage(pred_delta: np.ndarray, true_delta: np.ndarray, min_gain: float = MIN_GAIN) -> np.ndarray:
+    """(…, 9) α minimising Σ (α Δ̂ − Δ)² over the first axis, clipped to [0, 1]; 0 where the
+    best α cuts hold's squared error (Σ Δ²) by less than ``min_gain``.
 
     Args:
         pred_delta: (m, …) predicted changes from hold on the validation part.
@@ -35,17 +41,21 @@ def shrinkage(pred_delta: np.ndarray, true_delta: np.ndarray) -> np.ndarray:
         raise ConfigError(f"shrinkage needs two equal, non-empty shapes; got {pred_delta.shape} and {true_delta.shape}")
     num = (pred_delta * true_delta).sum(axis=0)
     den = (pred_delta * pred_delta).sum(axis=0)
-    alpha = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
-    return np.clip(alpha, 0.0, 1.0)
+    alpha = np.clip(np.divide(num, den, out=np.zeros_like(num), where=den > 0), 0.0, 1.0)
+    hold = (true_delta * true_delta).sum(axis=0)
+    err = ((alpha * pred_delta - true_delta) ** 2).sum(axis=0)
+    return np.where(err <= (1.0 - min_gain) * hold, alpha, 0.0)
 
 
-def blend(pred_a: np.ndarray, pred_b: np.ndarray, true_delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def blend(pred_a: np.ndarray, pred_b: np.ndarray, true_delta: np.ndarray,
+          min_gain: float = MIN_GAIN) -> tuple[np.ndarray, np.ndarray]:
     """(β_a, β_b) ≥ 0 with β_a + β_b ≤ 1 minimising Σ (β_a Δ̂_a + β_b Δ̂_b − Δ)² per column.
 
     Two candidate changes from hold (e.g. a contact model and a direct predictor), mixed on the
     validation part; (0, 0) is hold. Solved exactly over the corners and edges of the triangle
     (the 2 × 2 least-squares problem with box constraints), so the mix is never worse than
-    hold, than a alone or than b alone on the validation part.
+    hold, than a alone or than b alone on the validation part; (0, 0) where the best mix cuts
+    hold's squared error by less than ``min_gain``.
     """
     a = np.asarray(pred_a, dtype=np.float64)
     b = np.asarray(pred_b, dtype=np.float64)
@@ -77,7 +87,9 @@ def blend(pred_a: np.ndarray, pred_b: np.ndarray, true_delta: np.ndarray) -> tup
         c = cost(ca, cb)
         better = c < best
         best_a, best_b, best = np.where(better, ca, best_a), np.where(better, cb, best_b), np.minimum(c, best)
-    return best_a, best_b
+    hold = (y * y).sum(0)
+    used = best + hold <= (1.0 - min_gain) * hold  # best is the cost minus Σ y²
+    return np.where(used, best_a, 0.0), np.where(used, best_b, 0.0)
 
 
 @dataclass(frozen=True)
