@@ -134,6 +134,7 @@ class ContactModel(Predictor):
                 o = np.maximum(j + h - self.own_delay, j)
                 d = self.direct_.predict_at(own, view, j, o, j + h)
                 bc, bd = blend(pred[conf, h - 1] - hold, d - hold, true[j + h] - hold)
+                bd = np.where((bc == 0) & (bd == 0), 1.0, bd)  # no consistent mix: the (gated) ridge alone
                 self.beta_c_[h - 1, _GROUPS] = bc[list(_GROUPS)]
                 self.beta_d_[h - 1, _GROUPS] = bd[list(_GROUPS)]
         logger.info("%s: lag %d, confident on %.0f %% of validation anchors, beta_c mean %.2f",

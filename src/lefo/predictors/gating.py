@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["shrinkage", "Envelope", "blend", "MIN_GAIN"]
+__all__ = ["shrinkage", "Envelope", "blend", "consistent_gain", "MIN_GAIN"]
 
 
 #: A model must cut hold's validation error by at least this fraction, per horizon and feature,
@@ -29,7 +29,7 @@ MIN_GAIN = 0.05
 
 def shrinkage(pred_delta: np.ndarray, true_delta: np.ndarray, min_gain: float = MIN_GAIN) -> np.ndarray:
     """(…, 9) α minimising Σ (α Δ̂ − Δ)² over the first axis, clipped to [0, 1]; 0 where the
-    best α cuts hold's squared error (Σ Δ²) by less than ``min_gain``.
+    best α does not cut hold's squared error (Σ Δ²) by ``min_gain`` on both halves of the rows.
 
     Args:
         pred_delta: (m, …) predicted changes from hold on the validation part.
@@ -42,9 +42,7 @@ def shrinkage(pred_delta: np.ndarray, true_delta: np.ndarray, min_gain: float = 
     num = (pred_delta * true_delta).sum(axis=0)
     den = (pred_delta * pred_delta).sum(axis=0)
     alpha = np.clip(np.divide(num, den, out=np.zeros_like(num), where=den > 0), 0.0, 1.0)
-    hold = (true_delta * true_delta).sum(axis=0)
-    err = ((alpha * pred_delta - true_delta) ** 2).sum(axis=0)
-    return np.where(err <= (1.0 - min_gain) * hold, alpha, 0.0)
+    return np.where(consistent_gain(alpha * pred_delta, true_delta, min_gain), alpha, 0.0)
 
 
 def blend(pred_a: np.ndarray, pred_b: np.ndarray, true_delta: np.ndarray,
@@ -55,7 +53,7 @@ def blend(pred_a: np.ndarray, pred_b: np.ndarray, true_delta: np.ndarray,
     validation part; (0, 0) is hold. Solved exactly over the corners and edges of the triangle
     (the 2 × 2 least-squares problem with box constraints), so the mix is never worse than
     hold, than a alone or than b alone on the validation part; (0, 0) where the best mix cuts
-    hold's squared error by less than ``min_gain``.
+    hold's squared error by ``min_gain`` on both halves of the rows.
     """
     a = np.asarray(pred_a, dtype=np.float64)
     b = np.asarray(pred_b, dtype=np.float64)
@@ -87,9 +85,19 @@ def blend(pred_a: np.ndarray, pred_b: np.ndarray, true_delta: np.ndarray,
         c = cost(ca, cb)
         better = c < best
         best_a, best_b, best = np.where(better, ca, best_a), np.where(better, cb, best_b), np.minimum(c, best)
-    hold = (y * y).sum(0)
-    used = best + hold <= (1.0 - min_gain) * hold  # best is the cost minus Σ y²
+    used = consistent_gain(best_a * a + best_b * b, y, min_gain)
     return np.where(used, best_a, 0.0), np.where(used, best_b, 0.0)
+
+
+def consistent_gain(pred_delta: np.ndarray, true_delta: np.ndarray, min_gain: float = MIN_GAIN) -> np.ndarray:
+    """(…) bool: the prediction cuts hold's squared error by ``min_gain`` on each chronological
+    half of the rows (a gain that only one half shows is a lucky stretch, not skill)."""
+    half = pred_delta.shape[0] // 2
+    ok = np.ones(pred_delta.shape[1:], dtype=bool)
+    for sl in (slice(0, half), slice(half, None)):
+        p, y = pred_delta[sl], true_delta[sl]
+        ok &= ((p - y) ** 2).sum(axis=0) <= (1.0 - min_gain) * (y * y).sum(axis=0)
+    return ok
 
 
 @dataclass(frozen=True)

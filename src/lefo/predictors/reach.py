@@ -106,6 +106,7 @@ class ReachModel(Predictor):
         for h in range(1, H + 1):
             d = self.direct_.predict_at(own, view, j, j, j + h)
             bm, bd = blend(pred[:, h - 1], (d - hold)[:, :6], (true[j + h] - hold)[:, :6])
+            bd = np.where((bm == 0) & (bd == 0), 1.0, bd)  # no consistent mix: the (gated) ridge alone
             self.beta_m_[h - 1, :6], self.beta_d_[h - 1, :6] = bm, bd
         logger.info("%s: beta_m mean %.2f (position %.2f)", self.name, self.beta_m_[:, :6].mean(),
                     self.beta_m_[:, :3].mean())
