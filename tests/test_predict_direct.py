@@ -126,3 +126,23 @@ def test_shrinkage_and_blend_known_answers():
     env = Envelope.of(np.array([[0.0, 1.0], [1.0, 3.0]]), margin=0.5)
     np.testing.assert_allclose(env.lo, [-0.5, 0.0])
     assert env.inside(np.array([[1.4, 3.9], [1.6, 2.0]])).tolist() == [True, False]
+
+
+def test_fitted_on_the_receivers_view_it_runs_in_the_closed_loop():
+    from lefo.conceal.loop import closed_loop_run
+    from lefo.network.transport import TransportConfig
+    from lefo.predictors.receiver import loop_parts
+
+    transport = TransportConfig.parse("ack:keepalive_ms=1")
+    ref = closed_loop_run("tapping_max_stiffness_z", None, seed=0, duration=4.0, loss="none", transport=transport)
+    train, val = loop_parts(ref, "robot")
+    assert not np.array_equal(train.view, train.true)  # delayed and held between updates
+    pred = DirectRidge(WindowSpec("robot", 20), horizons=8).fit_parts(train, val)
+    kern = pred.kernel()
+    runs = [closed_loop_run("tapping_max_stiffness_z", {"robot": k}, seed=1, duration=4.0, burst_mean=5.0,
+                            transport=transport) for k in (kern, None)]
+    recs = [r.receivers["robot"] for r in runs]
+    rows = [rec.concealed & rec.scored for rec in recs]
+    assert rows[0].sum() > 50
+    err, hold = (((rec.used - rec.true)[m, 0:3] ** 2).sum() for rec, m in zip(recs, rows))
+    assert err < hold
