@@ -8,7 +8,11 @@ in :mod:`lefo.conceal.k_direct` (increments over the window on both sides; on th
 also its own motion up to the concealed row, the leader's advantage; never its own force
 after j, which is the lost signal displayed).
 
-Fitting: features standardised on the training part; ridge solved through one eigendecomposition
+Fitting: on a :class:`~lefo.predictors.receiver.ReceiverPart` — the receiver's own rows, its
+view of the remote rows (features and the hold it improves on) and the remote truth (targets);
+``fit(train, val)`` on traces takes the trace's rows as the view (replay semantics),
+``fit_parts`` on a loss-free closed-loop run takes what the receiver had (delayed, held between
+deadband updates), which is what it sees in the loop. Features standardised on the training part; ridge solved through one eigendecomposition
 per horizon (SciPy), its regularisation chosen per horizon and feature on the validation part
 from a grid; the training envelope of every feature (outside it: hold); then the shrinkage
 toward hold (:mod:`lefo.predictors.gating`) of the gated model on the validation part, so on
