@@ -26,7 +26,7 @@ from ..trace import Trace
 from ..windows import WindowSpec
 
 __all__ = ["dataset_cell", "train_cell", "evaluate_cell", "baseline_cell", "inference_cell",
-           "load_trace", "score_test_part", "constant_features"]
+           "load_trace", "score_test_part", "constant_features", "absent_features"]
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +53,10 @@ def dataset_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
         trace = read_trace(params["client"])
     elif source == "file":
         trace = read_trace(params["path"])
+    elif source == "mapped":  # the trials of one condition, through a mapping file
+        from ..io.mapped import read_mapped
+
+        trace = read_mapped(params["path"], params["mapping"], condition=params.get("condition"))
     else:
         raise ValueError(f"unknown dataset source {source!r}")
     trace = Trace(time=trace.time, human=trace.human, robot=trace.robot, name=params["name"],
@@ -85,23 +89,30 @@ def train_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str,
 
 
 def constant_features(trace: Trace) -> dict[str, list[str]]:
-    """Per predicting side, the target features that are constant over the test part.
+    """Per predicting side, the present target features that are constant over the test part.
 
-    There every accuracy has zero scale and :mod:`lefo.metrics` scores the fraction of exactly
-    matched samples (hold scores 1, any model that is off by a rounding error 0): the report
-    names them.
+    There every accuracy has zero scale (the fraction of exactly matched samples: hold scores
+    1, any model off by a rounding error 0), so they are not scored and in no mean
+    (:mod:`lefo.scored`); the report names them.
     """
     _, b = trace.split_indices()
     out = {}
     for side in SIDES:
-        true = trace.side(OTHER_SIDE[side])[b:]
-        out[side] = [FEATURES[j] for j in np.flatnonzero(np.ptp(true, axis=0) == 0)]
+        target = OTHER_SIDE[side]
+        true = trace.side(target)[b:]
+        out[side] = [FEATURES[j] for j in np.flatnonzero((np.ptp(true, axis=0) == 0) & trace.present_mask(target))]
     return out
+
+
+def absent_features(trace: Trace) -> dict[str, list[str]]:
+    """Per predicting side, the target features the recording does not have (declared absent)."""
+    return {side: [f for f, p in zip(FEATURES, trace.present_mask(OTHER_SIDE[side])) if not p] for side in SIDES}
 
 
 def score_test_part(predictors: dict[str, Any], trace: Trace, horizon: int = 1) -> dict[str, dict[str, list]]:
     """Per side, every reported metric (nine per-feature values) on the chronological test part,
-    by :func:`lefo.evaluate.score_test_part` (the scoring of ``lefo evaluate``)."""
+    by :func:`lefo.evaluate.score_test_part` (the scoring of ``lefo evaluate``; NaN / null
+    where a feature is not scored: absent, or constant over the test part)."""
     return {side: {k: np.asarray(v, dtype=float).tolist() for k, v in score_one(p, trace, horizon).items()}
             for side, p in predictors.items()}
 
@@ -115,7 +126,7 @@ def evaluate_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[s
     predictors = {side: load_checkpoint(model.dir / side) for side in SIDES}
     return {"method": model.result["method"], "seed": model.result["seed"],
             "metrics": score_test_part(predictors, trace, params.get("horizon", 1)),
-            "constant_features": constant_features(trace)}
+            "constant_features": constant_features(trace), "absent_features": absent_features(trace)}
 
 
 def baseline_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
@@ -126,7 +137,8 @@ def baseline_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[s
     spec = WindowSpec("human", int(params.get("window", 10)), bool(params.get("leader_sees_next", True)))
     predictors = {side: registry.fit(params["method"], side, train, val, spec) for side in SIDES}
     return {"method": params["method"], "metrics": score_test_part(predictors, trace, params.get("horizon", 1)),
-            "window": spec.window, "constant_features": constant_features(trace)}
+            "window": spec.window, "constant_features": constant_features(trace),
+            "absent_features": absent_features(trace)}
 
 
 def inference_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
