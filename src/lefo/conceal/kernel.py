@@ -36,7 +36,7 @@ import numpy as np
 
 from ..features import N_FEATURES
 
-__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
+__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
            "hold_kernel", "ENVELOPE"]
 
 #: Rows each ring buffer keeps (a power of two).
@@ -50,8 +50,13 @@ ENVELOPE = 2 * N_FEATURES
 HOLD = 0
 LINEAR = 1  # k_linear.py: an affine one-step predictor on both windows, rolled forward
 LEAN = 2  # k_lean.py: LeFo's network on the lean kernel, rolled forward
+# predict's kinds (20 …): each kind's code in lefo/conceal/k_<name>.py
+DIRECT = 20  # direct multi-step ridge (lefo.predictors.direct)
+CONTACT = 21  # operator-side online contact model (lefo.predictors.contact)
+REACH = 22  # robot-side minimum-jerk operator-motion model (lefo.predictors.reach)
 
-KIND_NAMES: dict[int, str] = {HOLD: "hold", LINEAR: "linear", LEAN: "lean"}
+KIND_NAMES: dict[int, str] = {HOLD: "hold", LINEAR: "linear", LEAN: "lean", DIRECT: "ridge-direct",
+                              CONTACT: "contact", REACH: "reach"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,7 +97,8 @@ def hold_kernel(side: str, lo: np.ndarray | None = None, hi: np.ndarray | None =
 # ---- the dispatch ----------------------------------------------------------------------------
 # each kind's compiled code: the kind modules import the definitions above, so they are imported
 # here as modules (numba resolves ``module.function`` when it compiles the dispatch, at first call)
-from . import k_lean, k_linear  # noqa: E402
+from . import k_contact, k_direct, k_lean, k_linear, k_reach  # noqa: E402
+
 
 @nb.njit(cache=True, nogil=True)
 def _clip(fp, out):  # pragma: no cover - compiled
@@ -107,12 +113,17 @@ def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
         k_linear.lin_reset(ip, fp, st)
     elif kind == LEAN:
         k_lean.lean_reset(ip, fp, wp, st)
+    elif kind == CONTACT:
+        k_contact.contact_reset(fp, st)
+    elif kind == REACH:
+        k_reach.reach_reset(st)
 
 
 @nb.njit(cache=True, nogil=True)
 def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover - compiled
     """A real remote row ``j`` arrived (own rows ≤ ``o`` stored)."""
-    return
+    if kind == CONTACT:
+        k_contact.contact_observe(ip, fp, st, own, rem, j, o)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -123,6 +134,18 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
         return
     if kind == LEAN:
         k_lean.lean_predict(ip, fp, wp, st, sw, si, own, rem, j, o, r, out)
+        return
+    if kind == DIRECT:
+        k_direct.direct_predict(ip, fp, own, rem, j, o, r, st, out)
+        _clip(fp, out)
+        return
+    if kind == CONTACT:
+        k_contact.contact_predict(ip, fp, st, own, rem, j, o, r, out)
+        _clip(fp, out)
+        return
+    if kind == REACH:
+        k_reach.reach_predict(ip, fp, st, own, rem, j, o, r, out)
+        _clip(fp, out)
         return
     jj = j % RING
     for f in range(out.shape[0]):  # HOLD, and the fallback of every kind

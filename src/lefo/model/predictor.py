@@ -12,7 +12,7 @@ import torch
 
 from ..conceal.k_lean import lean_kernel
 from ..conceal.kernel import ConcealKernel
-from ..errors import ConfigError, DataError
+from ..errors import ConfigError
 from ..features import FEATURES, N_FEATURES
 from ..predictors.base import Predictor
 from ..realtime.lean import LeanModel
