@@ -34,3 +34,36 @@ def loop_run(human: np.ndarray, robot: np.ndarray, receivers: dict, *, mode: str
     return LoopRun(mode=mode, trace=trace, receivers=receivers, reference=reference,
                    transport={}, boundary=None if mode == "closed-loop" else {"human": [], "robot": []},
                    config=config or {})
+
+
+#: error of each synthetic method relative to hold's (hold's error at horizon k is 1e-3·k per feature)
+FACTORS = {"hold": 1.0, "good": 0.3, "worse": 1.2}
+
+
+def synthetic_runner(cell, method: str) -> LoopRun:
+    """A sweep runner without a simulator: losses drawn from the cell's seed, rate and burst;
+    a method's error is FACTORS[method] × hold's, which grows linearly with the horizon."""
+    n = 600
+    rng = np.random.default_rng([cell.seed, int(1000 * cell.rate), int(cell.burst)])
+    t = np.arange(n) / 1000.0
+    human = np.zeros((n, 9))
+    human[:, 0] = 0.01 * np.sin(2 * np.pi * t + cell.seed)
+    human[:, 3] = 0.02 * np.pi * np.cos(2 * np.pi * t + cell.seed)
+    robot = human.copy()
+    robot[:, 8] = 1.0 + 0.5 * np.sin(2 * np.pi * t)
+    concealed = np.zeros(n, dtype=bool)
+    starts = rng.choice(np.arange(50, n - 30), size=max(1, int(cell.rate * n / cell.burst)), replace=False)
+    for s in starts:
+        concealed[s:s + int(cell.burst)] = True
+    k = runs_of(concealed)[:, None].astype(float)
+    err = FACTORS[method] * 1e-3 * k * np.ones((1, 9))
+    ran_h = human.copy()
+    ran_h[:, 8] += np.where(concealed, err[:, 8], 0.0)  # the operator feels the concealed force
+    recs = {"human": receiver("human", method, robot, err, concealed, warmup=20),
+            "robot": receiver("robot", method, human, err, concealed, warmup=20)}
+    reference = Trace(t, human, robot, name=cell.source)
+    return LoopRun(mode=cell.mode, trace=Trace(t, ran_h, robot, name=cell.source), receivers=recs,
+                   reference=reference if cell.mode == "closed-loop" else None,
+                   transport={"forward": {"scheme": cell.transport, "sent": int(n)}},
+                   boundary=None if cell.mode == "closed-loop" else {"human": ["force"], "robot": ["all"]},
+                   config={"method": method})

@@ -1,0 +1,271 @@
+"""The concealment sweep: loss rate × mean burst × source × seed × transport, every method.
+
+Each point of the grid (a :class:`SweepCell`) runs every method once, through a runner
+``runner(cell, method) -> LoopRun``: the closed loop of the simulator for a simulated dataset
+(each receiver conceals with the method; same intent, seeds and loss schedule for every
+method, so hold's run is the baseline of the same setting), or the replay with the
+information boundary for a recorded trace. The yardsticks (:mod:`lefo.conceal.yardsticks`)
+of every run become rows:
+
+- ``rows``: one per (cell, method, receiving side): RMSE per group on the concealed rows and
+  on all scored rows, their ratios to hold's in the same cell, JND fractions (and hold's),
+  the accuracy over varying features (and hold's);
+- ``loops`` (closed loop only): one per (cell, method): the force the operator felt against
+  the loss-free run, the robot's tracking error, the passivity observer at each port, and the
+  transport's counters;
+- ``horizon``: the error-against-horizon curves, pooled per (side, method, rate, burst,
+  transport) over sources and seeds: Σ squared error and rows at each k = 1 … 200.
+
+Cells run in worker processes (``jobs``); the result is the same whatever ``jobs`` is (each
+cell is seeded by its own fields, and rows are sorted back into grid order).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..features import GROUPS
+from .run import MODES, LoopRun
+from .yardsticks import MAX_K, JndConfig, LoopYardsticks, ratio_to_hold, yardsticks
+
+__all__ = ["SweepCell", "SweepConfig", "SweepResult", "Runner", "sweep_cells", "run_cell", "run_sweep",
+           "DEFAULT_RATES", "DEFAULT_BURSTS", "BASELINE"]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_RATES: tuple[float, ...] = (0.01, 0.05, 0.10, 0.20)
+DEFAULT_BURSTS: tuple[float, ...] = (1.0, 5.0, 20.0)
+#: The method every ratio is taken against.
+BASELINE = "hold"
+_GROUPS = tuple(GROUPS)
+
+
+@dataclass(frozen=True)
+class SweepCell:
+    """One point of the grid; every method runs on it with the same losses."""
+
+    mode: str              # "closed-loop" (source = a dataset name) or "replay" (source = a trace file)
+    source: str
+    seed: int              # simulation and channel seed of this cell
+    rate: float            # packet loss rate, a fraction
+    burst: float           # mean loss-burst length (packets): 1 = Bernoulli, > 1 Gilbert–Elliott
+    transport: str         # the deadband transport scheme (issue 15)
+    methods: tuple[str, ...]
+    duration_s: float | None = None  # simulated seconds (None: the dataset's own length)
+
+
+Runner = Callable[[SweepCell, str], LoopRun]
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """The grid. ``methods`` must include :data:`BASELINE` (added first when missing)."""
+
+    mode: str
+    sources: tuple[str, ...]
+    methods: tuple[str, ...]
+    rates: tuple[float, ...] = DEFAULT_RATES
+    bursts: tuple[float, ...] = DEFAULT_BURSTS
+    seeds: tuple[int, ...] = tuple(range(10))
+    transports: tuple[str, ...] = ("default",)
+    duration_s: float | None = None
+    jnd: JndConfig = JndConfig()
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ConfigError(f"SweepConfig.mode must be one of {MODES}; got {self.mode!r}")
+        for name in ("sources", "methods", "rates", "bursts", "seeds", "transports"):
+            if not tuple(getattr(self, name)):
+                raise ConfigError(f"SweepConfig.{name} is empty; the sweep needs at least one")
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        for r in self.rates:
+            if not (0.0 <= float(r) < 1.0):
+                raise ConfigError(f"loss rate {r!r} is not a fraction in [0, 1) (10 % is 0.10)")
+        for b in self.bursts:
+            if not (float(b) >= 1.0):
+                raise ConfigError(f"mean burst {b!r} must be >= 1 packet (1 = Bernoulli loss)")
+        if len(set(self.methods)) != len(self.methods):
+            raise ConfigError(f"SweepConfig.methods names a method twice: {self.methods}")
+        if BASELINE not in self.methods:
+            object.__setattr__(self, "methods", (BASELINE, *self.methods))
+        if self.duration_s is not None and not (self.duration_s > 0):
+            raise ConfigError(f"SweepConfig.duration_s must be > 0 s or None; got {self.duration_s!r}")
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["jnd"] = self.jnd.to_json()
+        return d
+
+
+def sweep_cells(config: SweepConfig) -> list[SweepCell]:
+    """Every cell of the grid, in report order (source, seed, transport, rate, burst)."""
+    return [SweepCell(config.mode, src, int(seed), float(rate), float(burst), tr, config.methods, config.duration_s)
+            for src in config.sources for seed in config.seeds for tr in config.transports
+            for rate in config.rates for burst in config.bursts]
+
+
+def _key(cell: SweepCell) -> dict[str, Any]:
+    return {"source": cell.source, "seed": cell.seed, "transport": cell.transport, "rate": cell.rate,
+            "burst": cell.burst}
+
+
+def _side_rows(cell: SweepCell, ys: dict[str, LoopYardsticks]) -> list[dict[str, Any]]:
+    rows = []
+    for method, y in ys.items():
+        for rec in y.receivers:
+            hold = ys[BASELINE].receiver(rec.side)
+            row: dict[str, Any] = {**_key(cell), "method": method, "side": rec.side,
+                                   "rows_scored": rec.rows_scored, "rows_concealed": rec.rows_concealed}
+            for g in _GROUPS:
+                row[f"rmse_{g}"] = rec.rmse_concealed[g]
+                row[f"rmse_all_{g}"] = rec.rmse_all[g]
+                row[f"ratio_{g}"] = ratio_to_hold(rec.rmse_concealed[g], hold.rmse_concealed[g])
+                row[f"ratio_all_{g}"] = ratio_to_hold(rec.rmse_all[g], hold.rmse_all[g])
+                row[f"jnd_{g}"] = rec.jnd_fraction[g]
+                row[f"jnd_hold_{g}"] = hold.jnd_fraction[g]
+            row["accuracy"] = rec.accuracy_concealed
+            row["accuracy_hold"] = hold.accuracy_concealed
+            row["accuracy_all"] = rec.accuracy_all
+            row["constant_features"] = ",".join(rec.constant_features)
+            rows.append(row)
+    return rows
+
+
+def _flat(prefix: str, d: Any, out: dict[str, Any]) -> None:
+    """Numbers and flags of a nested transport dict as ``prefix.key`` columns."""
+    if isinstance(d, dict):
+        for k, v in d.items():
+            _flat(f"{prefix}.{k}" if prefix else str(k), v, out)
+    elif isinstance(d, (bool, np.bool_)):
+        out[prefix] = bool(d)
+    elif isinstance(d, (int, float, np.integer, np.floating)):
+        out[prefix] = float(d) if isinstance(d, (float, np.floating)) else int(d)
+    elif isinstance(d, str):
+        out[prefix] = d
+
+
+def _loop_rows(cell: SweepCell, ys: dict[str, LoopYardsticks], runs: dict[str, LoopRun]) -> list[dict[str, Any]]:
+    rows = []
+    hold = ys[BASELINE].closed_loop
+    for method, y in ys.items():
+        c = y.closed_loop
+        if c is None:
+            continue
+        row: dict[str, Any] = {**_key(cell), "method": method, "felt_force_rmse_n": c.felt_force_rmse_n,
+                               "felt_force_max_n": c.felt_force_max_n,
+                               "felt_force_ratio": ratio_to_hold(c.felt_force_rmse_n, hold.felt_force_rmse_n),
+                               "tracking_rmse_m": c.tracking_rmse_m,
+                               "reference_tracking_rmse_m": c.reference_tracking_rmse_m, "active": c.active}
+        for side, p in c.ports.items():
+            row[f"generated_{side}_j"] = p.generated_j
+            row[f"reference_generated_{side}_j"] = p.reference_generated_j
+            row[f"final_{side}_j"] = p.final_j
+            row[f"active_{side}"] = p.active
+        _flat("transport", runs[method].transport, row)
+        rows.append(row)
+    return rows
+
+
+def _horizon(cell: SweepCell, ys: dict[str, LoopYardsticks]) -> dict[tuple, tuple[np.ndarray, np.ndarray]]:
+    """(side, method, rate, burst, transport) → (Σ squared error (MAX_K, 3), rows (MAX_K,))."""
+    out = {}
+    for method, y in ys.items():
+        for rec in y.receivers:
+            count = rec.horizon_count.astype(np.float64)
+            sq = np.where(count[:, None] > 0, rec.horizon_rmse, 0.0) ** 2 * count[:, None]
+            out[(rec.side, method, cell.rate, cell.burst, cell.transport)] = (sq, rec.horizon_count.copy())
+    return out
+
+
+def run_cell(cell: SweepCell, runner: Runner, jnd: JndConfig = JndConfig()) -> dict[str, Any]:
+    """Every method on one cell: side rows, loop rows and the horizon sums."""
+    runs: dict[str, LoopRun] = {}
+    ys: dict[str, LoopYardsticks] = {}
+    for method in cell.methods:
+        run = runner(cell, method)
+        if run.mode != cell.mode:
+            raise ConfigError(f"the runner returned a {run.mode!r} run for a {cell.mode!r} sweep cell")
+        runs[method] = run
+        ys[method] = yardsticks(run, jnd)
+    return {"rows": _side_rows(cell, ys), "loops": _loop_rows(cell, ys, runs), "horizon": _horizon(cell, ys)}
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """Everything the sweep measured (see the module docstring); tables in :mod:`.sweep_tables`."""
+
+    config: SweepConfig
+    rows: list[dict[str, Any]]
+    loops: list[dict[str, Any]]
+    horizon_sq: dict[tuple, np.ndarray] = field(repr=False)
+    horizon_count: dict[tuple, np.ndarray] = field(repr=False)
+    wall_s: float = math.nan
+    jobs: int = 1
+
+    def horizon_rmse(self, side: str, method: str, rate: float, burst: float, transport: str) -> tuple[np.ndarray, np.ndarray]:
+        """Pooled RMSE (MAX_K, 3) per group at each k (NaN where no row), and the rows (MAX_K,)."""
+        key = (side, method, float(rate), float(burst), transport)
+        if key not in self.horizon_sq:
+            return np.full((MAX_K, len(_GROUPS)), np.nan), np.zeros(MAX_K, dtype=np.int64)
+        sq, count = self.horizon_sq[key], self.horizon_count[key]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rmse = np.where(count[:, None] > 0, np.sqrt(sq / np.maximum(count, 1)[:, None]), np.nan)
+        return rmse, count
+
+
+def _cell_task(args: tuple[SweepCell, Runner, JndConfig]) -> dict[str, Any]:
+    return run_cell(*args)
+
+
+def _merge(results: Iterable[dict[str, Any]]) -> tuple[list, list, dict, dict]:
+    rows, loops, hsq, hcount = [], [], {}, {}
+    for res in results:
+        rows += res["rows"]
+        loops += res["loops"]
+        for key, (sq, count) in res["horizon"].items():
+            if key in hsq:
+                hsq[key] = hsq[key] + sq
+                hcount[key] = hcount[key] + count
+            else:
+                hsq[key], hcount[key] = sq, count
+    return rows, loops, hsq, hcount
+
+
+def run_sweep(config: SweepConfig, runner: Runner, jobs: int = 1,
+              progress: Callable[[int, int, SweepCell], None] | None = None) -> SweepResult:
+    """Run every cell of ``config`` with ``runner`` in ``jobs`` processes (1: in this process).
+
+    ``runner`` must be a module-level function (it is sent to the worker processes).
+    """
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise ConfigError(f"jobs must be a whole number >= 1 (worker processes); got {jobs!r}")
+    cells = sweep_cells(config)
+    start = time.perf_counter()
+    tasks = [(c, runner, config.jnd) for c in cells]
+    results: list[dict[str, Any]] = []
+    if jobs == 1:
+        for i, t in enumerate(tasks):
+            results.append(_cell_task(t))
+            if progress is not None:
+                progress(i + 1, len(tasks), t[0])
+    else:
+        # spawn: a worker starts clean (no copied numba / thread state); order is kept by map
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for i, res in enumerate(pool.map(_cell_task, tasks, chunksize=1)):
+                results.append(res)
+                if progress is not None:
+                    progress(i + 1, len(tasks), tasks[i][0])
+    rows, loops, hsq, hcount = _merge(results)
+    wall = time.perf_counter() - start
+    log.info("concealment sweep: %d cells × %d methods in %.1f s (%d jobs)", len(cells), len(config.methods), wall, jobs)
+    return SweepResult(config=config, rows=rows, loops=loops, horizon_sq=hsq, horizon_count=hcount,
+                       wall_s=wall, jobs=jobs)

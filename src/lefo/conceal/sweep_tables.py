@@ -1,0 +1,292 @@
+"""The concealment sweep's tables: means over sources per side, the goals as pass/fail lines,
+Markdown, CSV and JSON.
+
+Averaging: a value is first averaged over the seeds of one source (dataset or trace), then
+over sources. A ratio to hold is undefined where hold's RMSE is 0 (e.g. force in free air,
+which hold conceals exactly): such a ratio is +inf when the method erred at all; it is left
+out of the mean over sources (the mean says over how many) but counts in the "never worse
+than hold" check, where it fails.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+import numpy as np
+
+from ..features import GROUPS, OTHER_SIDE, SIDES
+from .sweep import BASELINE, SweepResult
+
+__all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "markdown", "csv_text",
+           "to_json", "GOALS", "CONTACT", "TAPPING"]
+
+_GROUPS = tuple(GROUPS)
+_SHORT = {"position": "p", "velocity": "v", "force": "f"}
+#: Issue 11's goals at 10 % Gilbert–Elliott loss, mean bursts 5 and 20: ratio to hold per group.
+GOALS: dict[str, float] = {"position": 0.4, "velocity": 0.6, "force": 0.35}
+GOAL_RATE, GOAL_BURSTS, BERNOULLI_GOAL, NEVER_WORSE = 0.10, (5.0, 20.0), 0.75, 1.05
+#: The simulated datasets with contact, and those that tap (issue 11's force goal at burst 20).
+TAPPING = ("tapping_max_stiffness_z", "tapping_max_stiffness_yz", "tap_and_hold_max_stiffness_z_fast",
+           "tap_and_hold_max_stiffness_z_slow")
+CONTACT = (*TAPPING, "drag_max_stiffness_y", "holding", "shearing")
+
+
+def _select(rows: Iterable[dict[str, Any]], **where: Any) -> list[dict[str, Any]]:
+    return [r for r in rows if all(r.get(k) == v for k, v in where.items())]
+
+
+def source_means(rows: list[dict[str, Any]], column: str, **where: Any) -> dict[str, float]:
+    """source → mean over its seeds of ``column`` on the rows matching ``where`` (NaN dropped)."""
+    out: dict[str, float] = {}
+    for src in dict.fromkeys(r["source"] for r in rows):
+        vals = [float(r[column]) for r in _select(rows, source=src, **where)
+                if r.get(column) is not None and not math.isnan(float(r[column]))]
+        if vals:
+            out[src] = float(np.mean(vals))
+    return out
+
+
+def mean_over_sources(rows: list[dict[str, Any]], column: str, **where: Any) -> tuple[float, int]:
+    """(mean over sources of their seed means, restricted to finite values; how many sources)."""
+    per = [v for v in source_means(rows, column, **where).values() if math.isfinite(v)]
+    return (float(np.mean(per)) if per else math.nan), len(per)
+
+
+@dataclass(frozen=True)
+class Goal:
+    """One checked goal: its text, the measured number and whether it passed."""
+
+    text: str
+    value: float
+    passed: bool
+
+    def line(self) -> str:
+        return f"{'PASS' if self.passed else 'FAIL'}  {self.text}: {self.value:.3f}"
+
+
+def best_method(result: SweepResult, side: str, transport: str) -> str | None:
+    """The non-hold method of ``side`` closest to issue 11's goals at 10 % loss, bursts 5 and 20
+    (smallest worst ratio / goal over the groups and both bursts); None if only hold ran."""
+    best, score = None, math.inf
+    for m in result.config.methods:
+        if m == BASELINE:
+            continue
+        worst = -math.inf
+        for burst in GOAL_BURSTS:
+            for g, goal in GOALS.items():
+                v, _ = mean_over_sources(result.rows, f"ratio_{g}", method=m, side=side, rate=GOAL_RATE,
+                                         burst=burst, transport=transport)
+                worst = max(worst, v / goal if math.isfinite(v) else math.inf)
+        if worst < score or best is None:
+            best, score = m, worst
+    return best
+
+
+def _side_goals(result: SweepResult, side: str, m: str, transport: str) -> list[Goal]:
+    rows, out = result.rows, []
+    sel = dict(method=m, side=side, transport=transport)
+    for burst in GOAL_BURSTS:
+        for g, goal in GOALS.items():
+            v, n = mean_over_sources(rows, f"ratio_{g}", rate=GOAL_RATE, burst=burst, **sel)
+            out.append(Goal(f"{side} side, {m}, {GOAL_RATE:.0%} loss, burst {burst:g}, {g} RMSE / hold "
+                            f"(mean of {n}) <= {goal:g}", v, v <= goal))
+    for g in _GROUPS:
+        v, n = mean_over_sources(rows, f"ratio_{g}", rate=GOAL_RATE, burst=1.0, **sel)
+        if n:
+            out.append(Goal(f"{side} side, {m}, {GOAL_RATE:.0%} Bernoulli loss, {g} RMSE / hold (mean of {n}) "
+                            f"<= {BERNOULLI_GOAL:g}", v, v <= BERNOULLI_GOAL))
+    worst, where = -math.inf, ""
+    for rate in result.config.rates:
+        for burst in result.config.bursts:
+            for g in _GROUPS:
+                for src, v in source_means(rows, f"ratio_{g}", rate=rate, burst=burst, **sel).items():
+                    if v > worst:
+                        worst, where = v, f"{src}, {rate:.0%} loss, burst {burst:g}, {g}"
+    if where:
+        out.append(Goal(f"{side} side, {m}, never above {NEVER_WORSE:g} × hold on any source × setting × group "
+                        f"(worst: {where})", worst, worst <= NEVER_WORSE))
+    for burst in GOAL_BURSTS:
+        acc, n = mean_over_sources(rows, "accuracy", rate=GOAL_RATE, burst=burst, **sel)
+        hold, _ = mean_over_sources(rows, "accuracy_hold", rate=GOAL_RATE, burst=burst, **sel)
+        if n:
+            out.append(Goal(f"{side} side, {m}, burst {burst:g}, LeFo accuracy of the concealed rows above hold's "
+                            f"({hold:.3f})", acc, acc > hold))
+    return out
+
+
+def _human_goals(result: SweepResult, m: str, transport: str) -> list[Goal]:
+    rows, out = result.rows, []
+    sel = dict(method=m, side="human", transport=transport, rate=GOAL_RATE)
+    for ds in TAPPING:
+        v = source_means(rows, "ratio_force", burst=20.0, **sel).get(ds)
+        if v is not None:
+            out.append(Goal(f"human side, {m}, {ds}, burst 20, force RMSE / hold <= 0.2", v, v <= 0.2))
+    for burst in GOAL_BURSTS:
+        for ds in CONTACT:
+            v = source_means(rows, "jnd_force", burst=burst, **sel).get(ds)
+            h = source_means(rows, "jnd_hold_force", burst=burst, **sel).get(ds)
+            if v is not None and h is not None:
+                out.append(Goal(f"human side, {m}, {ds}, burst {burst:g}, force JND fraction above hold's ({h:.3f})",
+                                v, v > h))
+    return out
+
+
+def goal_lines(result: SweepResult, transport: str | None = None) -> list[str]:
+    """Issue 11's goals for the best method per side, as PASS / FAIL lines with the numbers."""
+    transport = transport or result.config.transports[0]
+    lines = []
+    for side in SIDES:
+        m = best_method(result, side, transport)
+        if m is None:
+            lines.append(f"{side} side: only {BASELINE} ran; no goal to check")
+            continue
+        lines.append(f"{side} side (receives the {OTHER_SIDE[side]}'s rows): best method {m} (transport {transport})")
+        goals = _side_goals(result, side, m, transport) + (_human_goals(result, m, transport) if side == "human" else [])
+        lines += ["  " + g.line() for g in goals]
+    return lines
+
+
+def _fmt(v: float) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return "∞" if math.isinf(v) else f"{v:.2f}"
+
+
+def _ratio_table(result: SweepResult, side: str, transport: str) -> list[str]:
+    cfg = result.config
+    settings = [(r, b) for r in cfg.rates for b in cfg.bursts]
+    out = ["| method | " + " | ".join(f"{r:.0%} / {b:g}" for r, b in settings) + " |",
+           "|---|" + "---|" * len(settings)]
+    for m in cfg.methods:
+        cells = []
+        for r, b in settings:
+            vals = [mean_over_sources(result.rows, f"ratio_{g}", method=m, side=side, rate=r, burst=b,
+                                      transport=transport)[0] for g in _GROUPS]
+            cells.append(" / ".join(_fmt(v) for v in vals))
+        out.append(f"| {m} | " + " | ".join(cells) + " |")
+    return out
+
+
+def _jnd_table(result: SweepResult, side: str, transport: str) -> list[str]:
+    cfg = result.config
+    settings = [(r, b) for r in cfg.rates for b in cfg.bursts]
+    out = ["| method | " + " | ".join(f"{r:.0%} / {b:g}" for r, b in settings) + " |", "|---|" + "---|" * len(settings)]
+    for m in cfg.methods:
+        cells = [" / ".join(_fmt(mean_over_sources(result.rows, f"jnd_{g}", method=m, side=side, rate=r, burst=b,
+                                                   transport=transport)[0]) for g in _GROUPS) for r, b in settings]
+        out.append(f"| {m} | " + " | ".join(cells) + " |")
+    return out
+
+
+def _loop_table(result: SweepResult, transport: str) -> list[str]:
+    cfg = result.config
+    out = ["| method | loss / burst | felt force RMSE (N) | / hold | tracking RMSE (mm) | loss-free (mm) | "
+           "generated, human port (mJ) | robot port (mJ) | loss-free human / robot (mJ) | active runs |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in cfg.rates:
+        for b in cfg.bursts:
+            for m in cfg.methods:
+                sel = dict(method=m, rate=r, burst=b, transport=transport)
+                loops = _select(result.loops, **sel)
+                if not loops:
+                    continue
+                mean = {c: mean_over_sources(result.loops, c, **sel)[0] for c in (
+                    "felt_force_rmse_n", "felt_force_ratio", "tracking_rmse_m", "reference_tracking_rmse_m",
+                    "generated_human_j", "generated_robot_j", "reference_generated_human_j",
+                    "reference_generated_robot_j")}
+                active = sum(bool(x["active"]) for x in loops)
+                out.append(f"| {m} | {r:.0%} / {b:g} | {mean['felt_force_rmse_n']:.3f} | {_fmt(mean['felt_force_ratio'])} | "
+                           f"{1e3 * mean['tracking_rmse_m']:.2f} | {1e3 * mean['reference_tracking_rmse_m']:.2f} | "
+                           f"{1e3 * mean['generated_human_j']:.1f} | {1e3 * mean['generated_robot_j']:.1f} | "
+                           f"{1e3 * mean['reference_generated_human_j']:.1f} / {1e3 * mean['reference_generated_robot_j']:.1f} | "
+                           f"{active} of {len(loops)} |")
+    return out
+
+
+def _dataset_table(result: SweepResult, side: str, transport: str, rate: float, burst: float) -> list[str]:
+    cfg = result.config
+    sources = list(dict.fromkeys(r["source"] for r in result.rows))
+    out = ["| source | " + " | ".join(cfg.methods) + " |", "|---|" + "---|" * len(cfg.methods)]
+    for src in sources:
+        cells = []
+        for m in cfg.methods:
+            vals = [source_means(result.rows, f"ratio_{g}", method=m, side=side, rate=rate, burst=burst,
+                                 transport=transport).get(src, math.nan) for g in _GROUPS]
+            cells.append(" / ".join(_fmt(v) for v in vals))
+        out.append(f"| {src} | " + " | ".join(cells) + " |")
+    return out
+
+
+def markdown(result: SweepResult, note: str = "") -> str:
+    """The whole sweep as Markdown (goals first, then the tables; figures referenced by name)."""
+    cfg, j = result.config, result.config.jnd
+    head = [f"# Concealment sweep ({cfg.mode})", ""]
+    if note:
+        head += [note, ""]
+    head += [f"Mode: **{cfg.mode}**"
+             + (" (the losses inside the simulator's 1 kHz loop; each receiver conceals with the method, the "
+                "operator feels and the robot follows the concealed values; hold's run in the same cell is the "
+                "baseline)" if cfg.mode == "closed-loop" else
+                " (the recorded trace replayed with the information boundary: a receiver sees none of its own "
+                "samples that depend on the lost stream during a loss run)") + ".",
+             f"Grid: {len(set(r['source'] for r in result.rows))} sources × loss {', '.join(f'{r:.0%}' for r in cfg.rates)}"
+             f" × mean burst {', '.join(f'{b:g}' for b in cfg.bursts)} × {len(cfg.seeds)} seeds × transport "
+             f"{', '.join(cfg.transports)}; methods {', '.join(cfg.methods)}; "
+             f"{result.wall_s:.1f} s wall-clock on {result.jobs} process(es).",
+             f"JND: position {1e3 * j.position_m:g} mm; velocity {j.velocity.k:.0%} of the true value, floor "
+             f"{j.velocity.floor:g} m/s; force {j.force.k:.0%}, floor {j.force.floor:g} N (the deadband's). "
+             f"Passivity: a run is active when it generates more than {1e3 * j.active_margin_j:g} mJ beyond its "
+             "loss-free reference at a port.", ""]
+    lines = head
+    for tr in cfg.transports:
+        lines += [f"## Goals (issue 11), transport {tr}", "", "```", *goal_lines(result, tr), "```", ""]
+        for side in SIDES:
+            lines += [f"## {side} side (receives the {OTHER_SIDE[side]}'s rows), transport {tr}", "",
+                      "RMSE of the concealed rows / hold's, position / velocity / force, mean over sources; "
+                      "columns: loss / mean burst.", "", *_ratio_table(result, side, tr), "",
+                      "Fraction of concealed rows within the JND, position / velocity / force:", "",
+                      *_jnd_table(result, side, tr), "",
+                      f"Per source at {GOAL_RATE:.0%} loss, mean burst {max(cfg.bursts):g} (ratio to hold, p / v / f):", "",
+                      *_dataset_table(result, side, tr, GOAL_RATE if GOAL_RATE in cfg.rates else cfg.rates[-1],
+                                      max(cfg.bursts)), ""]
+        if result.loops:
+            lines += [f"## Closed loop, transport {tr}", "", *_loop_table(result, tr), ""]
+    lines += ["Figures: `sweep_ratio.png` (ratio to hold against loss), `sweep_horizon.png` (RMSE against the k-th "
+              "concealed sample, hold beside every method), `sweep_passivity.png` (energy generated per port).", ""]
+    return "\n".join(lines)
+
+
+def csv_text(rows: list[dict[str, Any]]) -> str:
+    """The rows as CSV (columns: the union of the rows' keys, in first-seen order)."""
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def _clean(v: Any) -> Any:
+    if isinstance(v, float):
+        return None if math.isnan(v) else ("inf" if v == math.inf else "-inf" if v == -math.inf else v)
+    return v
+
+
+def to_json(result: SweepResult) -> dict[str, Any]:
+    """JSON-able: config, rows, loops, pooled horizon curves (RMSE per group, rows), wall time."""
+    horizon = []
+    for key in result.horizon_sq:
+        side, method, rate, burst, tr = key
+        rmse, count = result.horizon_rmse(side, method, rate, burst, tr)
+        last = int(np.flatnonzero(count)[-1]) + 1 if count.any() else 0
+        horizon.append({"side": side, "method": method, "rate": rate, "burst": burst, "transport": tr,
+                        "count": count[:last].tolist(),
+                        **{g: [_clean(float(x)) for x in rmse[:last, i]] for i, g in enumerate(_GROUPS)}})
+    return {"mode": result.config.mode, "config": result.config.to_json(), "wall_s": result.wall_s, "jobs": result.jobs,
+            "rows": [{k: _clean(v) for k, v in r.items()} for r in result.rows],
+            "loops": [{k: _clean(v) for k, v in r.items()} for r in result.loops], "horizon": horizon}

@@ -1,0 +1,97 @@
+"""The concealment sweep engine, tables and figures on a synthetic runner with known ratios."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+
+import numpy as np
+import pytest
+
+from lefo.conceal.sweep import SweepConfig, run_sweep, sweep_cells
+from lefo.conceal.sweep_figures import figures
+from lefo.conceal.sweep_tables import best_method, csv_text, goal_lines, markdown, mean_over_sources, to_json
+from lefo.errors import ConfigError
+
+from _loopruns import synthetic_runner
+
+CONFIG = SweepConfig(mode="closed-loop", sources=("tapping_max_stiffness_z", "horizontal_movement_fast"),
+                     methods=("good", "worse"), rates=(0.05, 0.10), bursts=(1.0, 5.0, 20.0), seeds=(0, 1))
+
+
+@pytest.fixture(scope="module")
+def result():
+    return run_sweep(CONFIG, synthetic_runner)
+
+
+def test_grid_and_hold_added():
+    assert CONFIG.methods == ("hold", "good", "worse")
+    cells = sweep_cells(CONFIG)
+    assert len(cells) == 2 * 2 * 2 * 3
+    with pytest.raises(ConfigError, match="loss rate"):
+        SweepConfig(mode="closed-loop", sources=("a",), methods=("hold",), rates=(10.0,))
+    with pytest.raises(ConfigError, match="mode"):
+        SweepConfig(mode="open", sources=("a",), methods=("hold",))
+
+
+def test_ratios_are_the_known_factors(result):
+    for r in result.rows:
+        for g in ("position", "velocity", "force"):
+            assert r[f"ratio_{g}"] == pytest.approx({"hold": 1.0, "good": 0.3, "worse": 1.2}[r["method"]])
+    v, n = mean_over_sources(result.rows, "ratio_force", method="good", side="human", rate=0.10, burst=20.0,
+                             transport="default")
+    assert v == pytest.approx(0.3) and n == 2
+    assert len(result.rows) == 24 * 3 * 2 and len(result.loops) == 24 * 3
+
+
+def test_horizon_pooled_is_linear_in_k(result):
+    rmse, count = result.horizon_rmse("human", "worse", 0.10, 20.0, "default")
+    assert count[:20].min() > 0  # (runs that touch merge into longer ones)
+    for k in np.flatnonzero(count) + 1:
+        assert rmse[k - 1, 2] == pytest.approx(1.2e-3 * k)
+
+
+def test_goal_lines_pass_and_fail_with_numbers(result):
+    assert best_method(result, "human", "default") == "good"
+    lines = goal_lines(result)
+    text = "\n".join(lines)
+    assert "best method good" in text
+    assert "PASS  human side, good, 10% loss, burst 5, position RMSE / hold (mean of 2) <= 0.4: 0.300" in text
+    assert "FAIL" not in "\n".join(ln for ln in lines if "RMSE / hold (mean" in ln)
+    assert "FAIL  human side, good, tapping_max_stiffness_z, burst 20, force RMSE / hold <= 0.2: 0.300" in text
+    # JND of force on the contact dataset: good errs less than hold, so it is within the JND more often
+    assert any("tapping_max_stiffness_z, burst 20, force JND fraction above hold's" in ln for ln in lines)
+
+
+def test_worse_fails_never_worse():
+    cfg = SweepConfig(mode="closed-loop", sources=("holding",), methods=("worse",), rates=(0.10,),
+                      bursts=(5.0, 20.0), seeds=(0,))
+    lines = goal_lines(run_sweep(cfg, synthetic_runner))
+    assert any(ln.strip().startswith("FAIL") and "never above 1.05" in ln and ln.endswith("1.200") for ln in lines)
+
+
+def test_outputs_markdown_csv_json_figures(result):
+    md = markdown(result, note="Made by `test`.")
+    assert md.startswith("# Concealment sweep (closed-loop)") and "Mode: **closed-loop**" in md
+    assert "| good | " in md and "0.30 / 0.30 / 0.30" in md
+    rows = list(csv.DictReader(io.StringIO(csv_text(result.rows))))
+    assert len(rows) == len(result.rows) and rows[0]["method"] == "hold"
+    json.dumps(to_json(result), allow_nan=False)
+    figs = figures(result)
+    assert set(figs) == {"sweep_ratio.png", "sweep_horizon.png", "sweep_passivity.png"}
+    assert all(b[:8] == b"\x89PNG\r\n\x1a\n" for b in figs.values())
+
+
+def test_replay_mode_has_no_loop_rows():
+    cfg = SweepConfig(mode="replay", sources=("trace.csv",), methods=("good",), rates=(0.10,), bursts=(5.0,),
+                      seeds=(0,))
+    res = run_sweep(cfg, synthetic_runner)
+    assert res.loops == [] and "sweep_passivity.png" not in figures(res)
+    assert "Mode: **replay**" in markdown(res)
+
+
+def test_parallel_equals_serial():
+    cfg = SweepConfig(mode="closed-loop", sources=("a", "b"), methods=("good",), rates=(0.10,), bursts=(5.0,),
+                      seeds=(0,))
+    assert run_sweep(cfg, synthetic_runner, jobs=2).rows == run_sweep(cfg, synthetic_runner, jobs=1).rows
