@@ -38,6 +38,8 @@ def loop_run(human: np.ndarray, robot: np.ndarray, receivers: dict, *, mode: str
 
 #: error of each synthetic method relative to hold's (hold's error at horizon k is 1e-3·k per feature)
 FACTORS = {"hold": 1.0, "good": 0.3, "worse": 1.2}
+#: packet counters of synthetic transports, per direction (of 600 ticks)
+TRANSPORTS = {"plain": {"packets": 100, "phantom_max_ms": 500.0}, "model": {"packets": 105, "phantom_max_ms": 12.0}}
 
 
 def synthetic_runner(cell, method: str) -> LoopRun:
@@ -64,6 +66,7 @@ def synthetic_runner(cell, method: str) -> LoopRun:
     reference = Trace(t, human, robot, name=cell.source)
     return LoopRun(mode=cell.mode, trace=Trace(t, ran_h, robot, name=cell.source), receivers=recs,
                    reference=reference if cell.mode == "closed-loop" else None,
-                   transport={"forward": {"scheme": cell.transport, "sent": int(n)}},
+                   transport={d: {"scheme": cell.transport, "ticks": n, **TRANSPORTS.get(cell.transport, {})}
+                              for d in ("forward", "backward")},
                    boundary=None if cell.mode == "closed-loop" else {"human": ["force"], "robot": ["all"]},
                    config={"method": method})

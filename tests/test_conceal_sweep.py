@@ -11,7 +11,8 @@ import pytest
 
 from lefo.conceal.sweep import SweepConfig, run_sweep, sweep_cells
 from lefo.conceal.sweep_figures import figures
-from lefo.conceal.sweep_tables import best_method, csv_text, goal_lines, markdown, mean_over_sources, to_json
+from lefo.conceal.sweep_report import markdown, write_sweep
+from lefo.conceal.sweep_tables import best_method, csv_text, goal_lines, mean_over_sources, to_json
 from lefo.errors import ConfigError
 
 from _loopruns import synthetic_runner
@@ -95,3 +96,17 @@ def test_parallel_equals_serial():
     cfg = SweepConfig(mode="closed-loop", sources=("a", "b"), methods=("good",), rates=(0.10,), bursts=(5.0,),
                       seeds=(0,))
     assert run_sweep(cfg, synthetic_runner, jobs=2).rows == run_sweep(cfg, synthetic_runner, jobs=1).rows
+
+
+def test_transport_table_and_goals(tmp_path):
+    cfg = SweepConfig(mode="closed-loop", sources=("holding",), methods=("good",), rates=(0.10,), bursts=(5.0, 20.0),
+                      seeds=(0,), transports=("plain", "model"))
+    res = run_sweep(cfg, synthetic_runner)
+    md = markdown(res, default_transport="model")
+    assert "| model | 20 | 0.175 | 1.050 | 12 |" in md      # 210 packets of 1200 slots; 105 / 100
+    assert "PASS  transport model, 10% loss, burst 20: longest phantom (ms, worst run, any method) <= 20: 12.000" in md
+    assert "PASS  transport model, burst 5: packets / plain deadband's <= 1.1: 1.050" in md
+    paths = write_sweep(res, tmp_path / "out", note="Made by `test`.", default_transport="model")
+    assert {"sweep.json", "sweep.csv", "loops.csv", "sweep.md", "sweep_ratio.png"} <= set(paths)
+    assert json.loads((tmp_path / "out" / "sweep.json").read_text())["mode"] == "closed-loop"
+    assert not list((tmp_path / "out").glob(".*tmp"))

@@ -21,8 +21,9 @@ import numpy as np
 from ..features import GROUPS, OTHER_SIDE, SIDES
 from .sweep import BASELINE, SweepResult
 
-__all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "markdown", "csv_text",
-           "to_json", "GOALS", "CONTACT", "TAPPING"]
+__all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "csv_text",
+           "to_json", "ratio_table", "jnd_table", "loop_table", "dataset_table",
+           "GOALS", "GOAL_RATE", "CONTACT", "TAPPING"]
 
 _GROUPS = tuple(GROUPS)
 _SHORT = {"position": "p", "velocity": "v", "force": "f"}
@@ -156,7 +157,7 @@ def _fmt(v: float) -> str:
     return "∞" if math.isinf(v) else f"{v:.2f}"
 
 
-def _ratio_table(result: SweepResult, side: str, transport: str) -> list[str]:
+def ratio_table(result: SweepResult, side: str, transport: str) -> list[str]:
     cfg = result.config
     settings = [(r, b) for r in cfg.rates for b in cfg.bursts]
     out = ["| method | " + " | ".join(f"{r:.0%} / {b:g}" for r, b in settings) + " |",
@@ -171,7 +172,7 @@ def _ratio_table(result: SweepResult, side: str, transport: str) -> list[str]:
     return out
 
 
-def _jnd_table(result: SweepResult, side: str, transport: str) -> list[str]:
+def jnd_table(result: SweepResult, side: str, transport: str) -> list[str]:
     cfg = result.config
     settings = [(r, b) for r in cfg.rates for b in cfg.bursts]
     out = ["| method | " + " | ".join(f"{r:.0%} / {b:g}" for r, b in settings) + " |", "|---|" + "---|" * len(settings)]
@@ -182,7 +183,7 @@ def _jnd_table(result: SweepResult, side: str, transport: str) -> list[str]:
     return out
 
 
-def _loop_table(result: SweepResult, transport: str) -> list[str]:
+def loop_table(result: SweepResult, transport: str) -> list[str]:
     cfg = result.config
     out = ["| method | loss / burst | felt force RMSE (N) | / hold | tracking RMSE (mm) | loss-free (mm) | "
            "generated, human port (mJ) | robot port (mJ) | loss-free human / robot (mJ) | active runs |",
@@ -207,7 +208,7 @@ def _loop_table(result: SweepResult, transport: str) -> list[str]:
     return out
 
 
-def _dataset_table(result: SweepResult, side: str, transport: str, rate: float, burst: float) -> list[str]:
+def dataset_table(result: SweepResult, side: str, transport: str, rate: float, burst: float) -> list[str]:
     cfg = result.config
     sources = list(dict.fromkeys(r["source"] for r in result.rows))
     out = ["| source | " + " | ".join(cfg.methods) + " |", "|---|" + "---|" * len(cfg.methods)]
@@ -219,45 +220,6 @@ def _dataset_table(result: SweepResult, side: str, transport: str, rate: float, 
             cells.append(" / ".join(_fmt(v) for v in vals))
         out.append(f"| {src} | " + " | ".join(cells) + " |")
     return out
-
-
-def markdown(result: SweepResult, note: str = "") -> str:
-    """The whole sweep as Markdown (goals first, then the tables; figures referenced by name)."""
-    cfg, j = result.config, result.config.jnd
-    head = [f"# Concealment sweep ({cfg.mode})", ""]
-    if note:
-        head += [note, ""]
-    head += [f"Mode: **{cfg.mode}**"
-             + (" (the losses inside the simulator's 1 kHz loop; each receiver conceals with the method, the "
-                "operator feels and the robot follows the concealed values; hold's run in the same cell is the "
-                "baseline)" if cfg.mode == "closed-loop" else
-                " (the recorded trace replayed with the information boundary: a receiver sees none of its own "
-                "samples that depend on the lost stream during a loss run)") + ".",
-             f"Grid: {len(set(r['source'] for r in result.rows))} sources × loss {', '.join(f'{r:.0%}' for r in cfg.rates)}"
-             f" × mean burst {', '.join(f'{b:g}' for b in cfg.bursts)} × {len(cfg.seeds)} seeds × transport "
-             f"{', '.join(cfg.transports)}; methods {', '.join(cfg.methods)}; "
-             f"{result.wall_s:.1f} s wall-clock on {result.jobs} process(es).",
-             f"JND: position {1e3 * j.position_m:g} mm; velocity {j.velocity.k:.0%} of the true value, floor "
-             f"{j.velocity.floor:g} m/s; force {j.force.k:.0%}, floor {j.force.floor:g} N (the deadband's). "
-             f"Passivity: a run is active when it generates more than {1e3 * j.active_margin_j:g} mJ beyond its "
-             "loss-free reference at a port.", ""]
-    lines = head
-    for tr in cfg.transports:
-        lines += [f"## Goals (issue 11), transport {tr}", "", "```", *goal_lines(result, tr), "```", ""]
-        for side in SIDES:
-            lines += [f"## {side} side (receives the {OTHER_SIDE[side]}'s rows), transport {tr}", "",
-                      "RMSE of the concealed rows / hold's, position / velocity / force, mean over sources; "
-                      "columns: loss / mean burst.", "", *_ratio_table(result, side, tr), "",
-                      "Fraction of concealed rows within the JND, position / velocity / force:", "",
-                      *_jnd_table(result, side, tr), "",
-                      f"Per source at {GOAL_RATE:.0%} loss, mean burst {max(cfg.bursts):g} (ratio to hold, p / v / f):", "",
-                      *_dataset_table(result, side, tr, GOAL_RATE if GOAL_RATE in cfg.rates else cfg.rates[-1],
-                                      max(cfg.bursts)), ""]
-        if result.loops:
-            lines += [f"## Closed loop, transport {tr}", "", *_loop_table(result, tr), ""]
-    lines += ["Figures: `sweep_ratio.png` (ratio to hold against loss), `sweep_horizon.png` (RMSE against the k-th "
-              "concealed sample, hold beside every method), `sweep_passivity.png` (energy generated per port).", ""]
-    return "\n".join(lines)
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:

@@ -1,0 +1,81 @@
+"""The concealment sweep's report: one Markdown page (goals first, then the tables, the figures
+by name) and the files of a sweep folder, each naming the mode (closed-loop / replay).
+
+:func:`write_sweep` writes ``sweep.json`` (everything), ``sweep.csv`` (one row per cell ×
+method × side), ``loops.csv`` (closed loop: one row per cell × method), ``sweep.md`` and the
+figures of :mod:`lefo.conceal.sweep_figures`, each file atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from ..features import OTHER_SIDE, SIDES
+from ..realtime._files import write_bytes
+from .sweep import SweepResult
+from .sweep_figures import figures
+from .sweep_tables import (GOAL_RATE, csv_text, dataset_table, goal_lines, jnd_table, loop_table, ratio_table,
+                           to_json)
+from .sweep_transport import transport_goal_lines, transport_table
+
+__all__ = ["markdown", "write_sweep"]
+
+
+def markdown(result: SweepResult, note: str = "", default_transport: str | None = None) -> str:
+    """The whole sweep as Markdown (goals first, then the tables; figures referenced by name)."""
+    cfg, j = result.config, result.config.jnd
+    head = [f"# Concealment sweep ({cfg.mode})", ""]
+    if note:
+        head += [note, ""]
+    head += [f"Mode: **{cfg.mode}**"
+             + (" (the losses inside the simulator's 1 kHz loop; each receiver conceals with the method, the "
+                "operator feels and the robot follows the concealed values; hold's run in the same cell is the "
+                "baseline)" if cfg.mode == "closed-loop" else
+                " (the recorded trace replayed with the information boundary: a receiver sees none of its own "
+                "samples that depend on the lost stream during a loss run)") + ".",
+             f"Grid: {len(set(r['source'] for r in result.rows))} sources × loss {', '.join(f'{r:.0%}' for r in cfg.rates)}"
+             f" × mean burst {', '.join(f'{b:g}' for b in cfg.bursts)} × {len(cfg.seeds)} seeds × transport "
+             f"{', '.join(cfg.transports)}; methods {', '.join(cfg.methods)}; "
+             f"{result.wall_s:.1f} s wall-clock on {result.jobs} process(es).",
+             f"JND: position {1e3 * j.position_m:g} mm; velocity {j.velocity.k:.0%} of the true value, floor "
+             f"{j.velocity.floor:g} m/s; force {j.force.k:.0%}, floor {j.force.floor:g} N (the deadband's). "
+             f"Passivity: a run is active when it generates more than {1e3 * j.active_margin_j:g} mJ beyond its "
+             "loss-free reference at a port.", ""]
+    lines = head
+    for tr in cfg.transports:
+        lines += [f"## Goals (issue 11), transport {tr}", "", "```", *goal_lines(result, tr), "```", ""]
+        for side in SIDES:
+            lines += [f"## {side} side (receives the {OTHER_SIDE[side]}'s rows), transport {tr}", "",
+                      "RMSE of the concealed rows / hold's, position / velocity / force, mean over sources; "
+                      "columns: loss / mean burst.", "", *ratio_table(result, side, tr), "",
+                      "Fraction of concealed rows within the JND, position / velocity / force:", "",
+                      *jnd_table(result, side, tr), "",
+                      f"Per source at {GOAL_RATE:.0%} loss, mean burst {max(cfg.bursts):g} (ratio to hold, p / v / f):", "",
+                      *dataset_table(result, side, tr, GOAL_RATE if GOAL_RATE in cfg.rates else cfg.rates[-1],
+                                      max(cfg.bursts)), ""]
+        if result.loops:
+            lines += [f"## Closed loop, transport {tr}", "", *loop_table(result, tr), ""]
+    if len(cfg.transports) > 1 or transport_table(result):
+        lines += ["## Transports (issue 15)", "", *transport_table(result), "", "```",
+                  *(transport_goal_lines(result, default_transport) if default_transport else []), "```", ""]
+    lines += ["Figures: `sweep_ratio.png` (ratio to hold against loss), `sweep_horizon.png` (RMSE against the k-th "
+              "concealed sample, hold beside every method), `sweep_passivity.png` (energy generated per port).", ""]
+    return "\n".join(lines)
+
+
+def write_sweep(result: SweepResult, folder: str | os.PathLike, note: str = "",
+                default_transport: str | None = None) -> dict[str, Path]:
+    """Write the sweep's files into ``folder`` (created); returns name → path."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = {"sweep.json": write_bytes(folder / "sweep.json",
+                                     (json.dumps(to_json(result), indent=1, allow_nan=False) + "\n").encode()),
+           "sweep.csv": write_bytes(folder / "sweep.csv", csv_text(result.rows).encode())}
+    if result.loops:
+        out["loops.csv"] = write_bytes(folder / "loops.csv", csv_text(result.loops).encode())
+    for name, png in figures(result).items():
+        out[name] = write_bytes(folder / name, png)
+    out["sweep.md"] = write_bytes(folder / "sweep.md", markdown(result, note, default_transport).encode())
+    return out

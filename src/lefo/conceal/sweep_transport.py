@@ -1,0 +1,103 @@
+"""The transports of the concealment sweep (issue 15): packet rates, phantoms, the force felt.
+
+Read from the loop rows of a closed-loop :class:`~lefo.conceal.sweep.SweepResult` (columns
+``transport.<direction>.<counter>`` from :func:`lefo.network.transport.direction_stats`):
+
+- packets per direction against the plain deadband's in the same cell and against sending
+  every sample (one packet per tick, the deadband's reason to exist);
+- the longest phantom (a receiver showing a value the sender's deadband would have corrected),
+  the largest over runs;
+- the force the operator felt against the loss-free run, with hold and with each method.
+
+:func:`transport_goal_lines` prints issue 15's goals for a chosen default scheme at 10 % loss:
+phantom ≤ 20 ms, packets ≤ 1.10 × plain, and the felt force with the default + hold below plain
++ hold at the longest burst.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .sweep import BASELINE, SweepResult
+from .sweep_tables import Goal, mean_over_sources
+
+__all__ = ["transport_table", "transport_goal_lines", "PHANTOM_GOAL_MS", "PACKET_GOAL", "DIRECTIONS"]
+
+DIRECTIONS = ("forward", "backward")
+PHANTOM_GOAL_MS = 20.0
+PACKET_GOAL = 1.10
+_RATE = 0.10
+
+
+def _has(result: SweepResult) -> bool:
+    return any(f"transport.{d}.packets" in r for r in result.loops for d in DIRECTIONS)
+
+
+def _packets(result: SweepResult, transport: str, rate: float, burst: float, method: str = BASELINE) -> float:
+    """Mean over sources of the packets of both directions per tick."""
+    vals = []
+    for r in result.loops:
+        if (r["transport"], r["rate"], r["burst"], r["method"]) == (transport, rate, burst, method):
+            sent = sum(float(r.get(f"transport.{d}.packets", math.nan)) for d in DIRECTIONS)
+            ticks = sum(float(r.get(f"transport.{d}.ticks", math.nan)) for d in DIRECTIONS)
+            vals.append(sent / ticks if ticks else math.nan)
+    return float(np.nanmean(vals)) if vals and not all(math.isnan(v) for v in vals) else math.nan
+
+
+def _phantom_max(result: SweepResult, transport: str, rate: float, burst: float, method: str | None = None) -> float:
+    vals = [float(r.get(f"transport.{d}.phantom_max_ms", math.nan)) for r in result.loops for d in DIRECTIONS
+            if (r["transport"], r["rate"], r["burst"]) == (transport, rate, burst)
+            and (method is None or r["method"] == method)]
+    vals = [v for v in vals if not math.isnan(v)]
+    return max(vals) if vals else math.nan
+
+
+def transport_table(result: SweepResult, rate: float = _RATE) -> list[str]:
+    """Markdown rows: transport × mean burst; empty when the runs carry no transport counters."""
+    if not _has(result):
+        return []
+    cfg = result.config
+    plain = "plain" if "plain" in cfg.transports else None
+    methods = [m for m in cfg.methods if m != BASELINE]
+    out = [f"Transports at {rate:.0%} loss (packets: both directions per tick, 1.00 = every sample sent; "
+           "phantom: the longest time a receiver showed a value the sender's deadband would have corrected, "
+           "worst run; felt force: RMSE of the operator's force against the loss-free run, N):", "",
+           "| transport | burst | packets / tick | / plain | phantom max (ms) | felt force, hold (N) | "
+           + " | ".join(f"felt force, {m} (N)" for m in methods) + " |",
+           "|---|---|---|---|---|---|" + "---|" * len(methods)]
+    for tr in cfg.transports:
+        for b in cfg.bursts:
+            pk = _packets(result, tr, rate, b)
+            base = _packets(result, plain, rate, b) if plain else math.nan
+            felt = [mean_over_sources(result.loops, "felt_force_rmse_n", method=m, transport=tr, rate=rate, burst=b)[0]
+                    for m in (BASELINE, *methods)]
+            out.append(f"| {tr} | {b:g} | {pk:.3f} | {pk / base if base else math.nan:.3f} | "
+                       f"{_phantom_max(result, tr, rate, b):.0f} | " + " | ".join(f"{v:.3f}" for v in felt) + " |")
+    return out
+
+
+def transport_goal_lines(result: SweepResult, default: str, rate: float = _RATE) -> list[str]:
+    """Issue 15's goals for the transport ``default`` as PASS / FAIL lines (none without counters)."""
+    cfg = result.config
+    if not _has(result) or default not in cfg.transports or rate not in cfg.rates:
+        return []
+    goals: list[Goal] = []
+    for b in cfg.bursts:
+        ph = _phantom_max(result, default, rate, b)
+        goals.append(Goal(f"transport {default}, {rate:.0%} loss, burst {b:g}: longest phantom (ms, worst run, "
+                          f"any method) <= {PHANTOM_GOAL_MS:g}", ph, ph <= PHANTOM_GOAL_MS))
+    if "plain" in cfg.transports:
+        for b in cfg.bursts:
+            ratio = _packets(result, default, rate, b) / _packets(result, "plain", rate, b)
+            goals.append(Goal(f"transport {default}, burst {b:g}: packets / plain deadband's <= {PACKET_GOAL:g}",
+                              ratio, ratio <= PACKET_GOAL))
+        b = max(cfg.bursts)
+        sel: dict[str, Any] = dict(method=BASELINE, rate=rate, burst=b)
+        mine = mean_over_sources(result.loops, "felt_force_rmse_n", transport=default, **sel)[0]
+        plain = mean_over_sources(result.loops, "felt_force_rmse_n", transport="plain", **sel)[0]
+        goals.append(Goal(f"burst {b:g}, hold: felt force with {default} / with plain ({plain:.3f} N) < 1",
+                          mine / plain if plain else math.nan, mine < plain))
+    return ["  " + g.line() for g in goals]
