@@ -22,7 +22,6 @@ from lefo.realtime.conceal import (BURST_CLASSES, ConcealConfig, conceal_stream,
 from lefo.realtime.lean import LeanModel
 from lefo.realtime.methods import streaming_predictors
 from lefo.realtime.streaming import StreamingPredictor
-from lefo.realtime.sweep import concealment_sweep
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
@@ -108,21 +107,6 @@ def test_conceal_trace_scores_every_method_on_one_schedule():
     assert h["extrapolation"]["concealed"]["metrics"]["rmse"][0] < h["hold"]["concealed"]["metrics"]["rmse"][0]
     json.dumps(result.to_json(), allow_nan=False)
     assert "| human | lefo | concealed |" in result.to_markdown()
-
-
-def test_sweep_table_and_files(tmp_path):
-    tr = smooth_trace(2500)
-    table = concealment_sweep([(tr, lean_pair(tr))], rates=(0.05, 0.2), bursts=(1.0, 5.0), seed=0,
-                              methods=("lefo", "hold", "extrapolation"))
-    assert len(table.rows) == 1 * 2 * 2 * 2 * 3
-    assert all(r["concealed"] > 0 for r in table.rows)
-    more = table.value("smooth", "human", "hold", 0.2, 5.0, "concealed")
-    less = table.value("smooth", "human", "hold", 0.05, 5.0, "concealed")
-    assert more > less
-    paths = table.write(tmp_path / "sweep")
-    assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "**" in paths["markdown"].read_text()
-    assert json.loads(paths["json"].read_text())["rates"] == [0.05, 0.2]
 
 
 def test_bad_settings_are_refused():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import sys
@@ -83,27 +84,54 @@ def _conceal(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from ..realtime.methods import runs_trace
-    from ..realtime.sweep import concealment_sweep
-    from ..errors import ConfigError
+    from ..conceal.sweep import run_sweep
+    from ..conceal.sweep_report import write_sweep
+    from ..conceal.sweep_tables import goal_lines
+    from ..conceal.sweep_transport import transport_goal_lines
+    from ..realtime.sweep import full_config, quick_config, runner_for, usable_methods
 
-    items = []
-    for folder in args.checkpoints:
-        trace = runs_trace(folder)
-        if trace is None:
-            raise ConfigError(f"{folder}: not a runs folder with a kept trace (make it with lefo train --out)")
-        items.append((trace, folder))
-    table = concealment_sweep(items, rates=args.rates, bursts=args.bursts, seed=args.seed,
-                              methods=tuple(args.methods.split(",")), guard=args.guard,
-                              progress=None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True)))
-    parts = ["lefo", "conceal-sweep", "--checkpoints", *args.checkpoints, "--out", args.out,
-             "--rates", *map(str, args.rates), "--bursts", *map(str, args.bursts), "--methods", args.methods,
-             "--seed", str(args.seed), *(["--no-guard"] if args.guard is None else ["--guard", str(args.guard)])]
-    paths = table.write(args.out, note="Made by `" + " ".join(shlex.quote(p) for p in parts) + "`.")
+    mode = "replay" if args.trace else "closed-loop"
+    sources = tuple(args.trace or args.datasets or ()) or None
+    transports = tuple(args.transports.replace(",", " ").split())
+    make = quick_config if args.quick else full_config
+    kw = {} if args.quick else {"seeds": args.seeds}
+    base = make(mode, sources, transports=transports, guard=args.guard, **kw)
+    methods, notes = usable_methods(mode, base.sources[0], None if args.methods is None else tuple(
+        args.methods.replace(",", " ").split()), base.duration_s, args.guard)
+    config = dataclasses.replace(base, methods=methods, rates=tuple(args.rates) if args.rates else base.rates,
+                                 bursts=tuple(args.bursts) if args.bursts else base.bursts,
+                                 duration_s=args.duration if args.duration is not None else base.duration_s)
+    for note in notes:
+        print(f"lefo conceal-sweep: {note}", file=sys.stderr)
+
+    def progress(i: int, n: int, cell: Any) -> None:
+        if not args.quiet and (i == n or i % max(1, n // 20) == 0):
+            print(f"{i}/{n} cells ({cell.source}, seed {cell.seed}, {cell.rate:.0%} / {cell.burst:g})",
+                  file=sys.stderr, flush=True)
+
+    result = run_sweep(config, runner_for(mode), jobs=args.jobs, progress=progress)
+    parts = ["lefo", "conceal-sweep", *(["--quick"] if args.quick else []), "--out", args.out, "--jobs", str(args.jobs)]
+    for flag, given in (("--datasets", args.datasets), ("--trace", args.trace), ("--rates", args.rates),
+                        ("--bursts", args.bursts)):
+        if given:
+            parts += [flag, *map(str, given)]
+    if args.methods is not None:
+        parts += ["--methods", args.methods]
+    if not args.quick:
+        parts += ["--seeds", str(args.seeds)]
+    parts += ["--transports", args.transports, *(["--no-guard"] if args.guard is None else ["--guard", str(args.guard)])]
+    if args.duration is not None:
+        parts += ["--duration", str(args.duration)]
+    note = (f"Made by `{' '.join(shlex.quote(p) for p in parts)}` in {result.wall_s:.0f} s "
+            f"({args.jobs} worker processes).")
+    paths = write_sweep(result, args.out, note=note, default_transport=transports[-1])
     if args.json:
-        print(json.dumps(table.to_json(), indent=2))
+        print(json.dumps({"mode": mode, "wall_s": result.wall_s, "files": {k: str(v) for k, v in paths.items()}}))
     else:
-        print(table.to_markdown())
+        print(f"concealment sweep ({mode}): {len(result.rows)} rows in {result.wall_s:.1f} s")
+        for tr in transports:
+            print("\n".join(goal_lines(result, tr)))
+        print("\n".join(transport_goal_lines(result, transports[-1])))
         print("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
@@ -150,15 +178,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_guard(p)
     p.set_defaults(func=_conceal)
 
-    p = sub.add_parser("conceal-sweep", help="concealment over loss rates x mean bursts x datasets: table + plot")
-    p.add_argument("--checkpoints", nargs="+", required=True, help="runs folders (lefo train --out), one per dataset")
-    p.add_argument("--out", required=True, help="folder for sweep.json, sweep.md, sweep.png")
-    p.add_argument("--rates", type=float, nargs="+", default=[0.01, 0.05, 0.10, 0.20])
-    p.add_argument("--bursts", type=float, nargs="+", default=[1.0, 5.0, 20.0])
-    p.add_argument("--methods", default="lefo,hold,extrapolation,kalman")
-    p.add_argument("--seed", type=int, default=0)
+    p = sub.add_parser("conceal-sweep", help="concealment over loss rates x mean bursts x datasets x seeds: tables + figures",
+                       description="Every method conceals both receivers over a grid of loss rates, mean bursts, "
+                                   "datasets and seeds: in the simulator's closed loop (datasets) or in the replay "
+                                   "of recorded traces with the information boundary (--trace). Writes sweep.md, "
+                                   "sweep.json, sweep.csv, loops.csv and figures; prints issue 11's goals as PASS/FAIL.")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--datasets", nargs="+", help="simulated datasets, closed loop (default: all nine)")
+    src.add_argument("--trace", nargs="+", help="recorded trace files, replay with the information boundary")
+    p.add_argument("--out", required=True, help="folder for the sweep's files")
+    p.add_argument("--quick", action="store_true",
+                   help="the small grid of make run: 10%% loss, mean bursts 5 and 20, one seed, 4 s runs")
+    p.add_argument("--rates", type=float, nargs="+", help="loss rates, fractions (default 0.01 0.05 0.10 0.20)")
+    p.add_argument("--bursts", type=float, nargs="+", help="mean loss bursts, packets (default 1 5 20)")
+    p.add_argument("--seeds", type=int, default=10, help="seeds 0 .. N-1 per dataset (default 10; --quick: 1)")
+    p.add_argument("--methods", default=None,
+                   help="comma-separated registered methods (default: every one that conceals in a running system)")
+    p.add_argument("--transports", default="plain",
+                   help="deadband transports, comma-separated scheme[:key=ms,...] (plain, refresh, model, ack; "
+                        "default plain); the last is the one issue 15's goals are checked for")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default: the dataset's)")
+    p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--quiet", action="store_true")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the files written as JSON")
     _add_guard(p)
     p.set_defaults(func=_sweep)
 

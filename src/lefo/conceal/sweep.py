@@ -61,6 +61,7 @@ class SweepCell:
     transport: str         # the deadband transport scheme (issue 15)
     methods: tuple[str, ...]
     duration_s: float | None = None  # simulated seconds (None: the dataset's own length)
+    guard: float | None = 0.5  # concealments clipped to the training range widened by this × its width
 
 
 Runner = Callable[[SweepCell, str], LoopRun]
@@ -78,6 +79,7 @@ class SweepConfig:
     seeds: tuple[int, ...] = tuple(range(10))
     transports: tuple[str, ...] = ("default",)
     duration_s: float | None = None
+    guard: float | None = 0.5
     jnd: JndConfig = JndConfig()
 
     def __post_init__(self) -> None:
@@ -97,6 +99,9 @@ class SweepConfig:
             raise ConfigError(f"SweepConfig.methods names a method twice: {self.methods}")
         if BASELINE not in self.methods:
             object.__setattr__(self, "methods", (BASELINE, *self.methods))
+        if self.guard is not None and not (self.guard >= 0):
+            raise ConfigError(f"SweepConfig.guard must be >= 0 (a fraction of the training range) or None; "
+                              f"got {self.guard!r}")
         if self.duration_s is not None and not (self.duration_s > 0):
             raise ConfigError(f"SweepConfig.duration_s must be > 0 s or None; got {self.duration_s!r}")
 
@@ -108,7 +113,8 @@ class SweepConfig:
 
 def sweep_cells(config: SweepConfig) -> list[SweepCell]:
     """Every cell of the grid, in report order (source, seed, transport, rate, burst)."""
-    return [SweepCell(config.mode, src, int(seed), float(rate), float(burst), tr, config.methods, config.duration_s)
+    return [SweepCell(config.mode, src, int(seed), float(rate), float(burst), tr, config.methods, config.duration_s,
+                      config.guard)
             for src in config.sources for seed in config.seeds for tr in config.transports
             for rate in config.rates for burst in config.bursts]
 
@@ -123,7 +129,7 @@ def _side_rows(cell: SweepCell, ys: dict[str, LoopYardsticks]) -> list[dict[str,
     for method, y in ys.items():
         for rec in y.receivers:
             hold = ys[BASELINE].receiver(rec.side)
-            row: dict[str, Any] = {**_key(cell), "method": method, "side": rec.side,
+            row: dict[str, Any] = {**_key(cell), "method": method, "side": rec.side, "kernel": rec.method,
                                    "rows_scored": rec.rows_scored, "rows_concealed": rec.rows_concealed}
             for g in _GROUPS:
                 row[f"rmse_{g}"] = rec.rmse_concealed[g]

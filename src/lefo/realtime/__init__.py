@@ -14,8 +14,6 @@ _EXPORTS = {
     "ConcealConfig": "lefo.realtime.conceal",
     "ConcealResult": "lefo.realtime.conceal",
     "conceal_trace": "lefo.realtime.conceal",
-    "SweepTable": "lefo.realtime.sweep",
-    "concealment_sweep": "lefo.realtime.sweep",
     "streaming_predictors": "lefo.realtime.methods",
     "lean_models": "lefo.realtime.methods",
     "TeleopConfig": "lefo.realtime.teleop",

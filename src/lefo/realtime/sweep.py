@@ -1,218 +1,145 @@
-"""The concealment sweep: loss rates × mean burst lengths × datasets, every method, both
-receivers, as a table (Markdown + JSON) and a plot (PNG).
+"""``lefo conceal-sweep``: the concealment sweep (:mod:`lefo.conceal.sweep`) with its two runners.
 
-Each cell is :func:`lefo.realtime.conceal.conceal_trace` on the dataset's chronological
-test part, with the baselines fitted on its training part and the same seeded loss
-schedule for every method. The headline number is the LeFo accuracy (the paper's metric,
-mean over the nine features) of the *concealed* rows; the JSON keeps every metric and
-subset.
+- **closed loop** (simulated datasets): :func:`lefo.conceal.loop.closed_loop_run`, the losses
+  inside the simulator's 1 kHz loop, both receivers concealing with the method, the loss-free
+  run of the same intent and seeds as the reference. Each method is fitted once per (dataset,
+  side) on a loss-free simulation at :data:`FIT_SEED` (a seed no sweep cell uses), its
+  chronological training and validation parts; the sweep cells use seeds 0, 1, …
+- **replay** (recorded traces): :func:`lefo.conceal.replay.replay_run` on the trace's test
+  part with the information boundary, each method fitted on its training and validation parts.
+
+A method with no streaming form (its predictor's ``kernel()`` raises) cannot conceal in a running
+system and is left out with a note; so is a method that needs a trained checkpoint (``lefo train``):
+the sweep does not train networks per dataset. Every concealment is clipped to the
+training range widened by ``guard`` × its width (:func:`lefo.realtime.methods.envelope`).
+
+Sizes: :func:`quick_config` (``make run``: 10 % loss, bursts 5 and 20, every dataset, 4 s runs,
+one seed) and :func:`full_config` (issue 10's grid: 4 rates × 3 bursts × 9 datasets × 10 seeds).
 """
 
 from __future__ import annotations
 
+import functools
 import logging
-import os
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
-import numpy as np
-
-from ..errors import ConfigError
+from .. import registry
+from ..conceal.kernel import ConcealKernel, hold_kernel
+from ..conceal.loop import closed_loop_run, reference_run
+from ..conceal.replay import replay_run
+from ..conceal.run import LoopRun
+from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, SweepConfig
+from ..errors import ConfigError, LefoError
 from ..features import SIDES
+from ..io import read_trace
+from ..network.transport import TransportConfig
+from ..sim import list_datasets, simulate
 from ..trace import Trace
-from ._files import write_bytes, write_json
-from .conceal import ConcealConfig, conceal_trace
-from .lean import LeanModel
-from .methods import METHODS, lean_models, streaming_predictors
+from .methods import envelope
 
-__all__ = ["SweepTable", "concealment_sweep", "DEFAULT_RATES", "DEFAULT_BURSTS"]
+__all__ = ["FIT_SEED", "closed_loop_runner", "replay_runner", "quick_config", "full_config", "usable_methods",
+           "runner_for"]
 
 log = logging.getLogger(__name__)
 
-DEFAULT_RATES: tuple[float, ...] = (0.01, 0.05, 0.10, 0.20)
-DEFAULT_BURSTS: tuple[float, ...] = (1.0, 5.0, 20.0)
+#: The seed of the loss-free simulation every method is fitted on (the cells use 0, 1, …).
+FIT_SEED = 1_000_003
+#: Simulated seconds per run in the quick sweep.
+QUICK_DURATION_S = 4.0
 
 
-@dataclass(frozen=True)
-class SweepTable:
-    """One row per (dataset, receiver, method, loss rate, mean burst)."""
-
-    rows: list[dict[str, Any]]
-    rates: tuple[float, ...]
-    bursts: tuple[float, ...]
-    methods: tuple[str, ...]
-    seed: int
-    guard: float | None = 0.5
-
-    def to_json(self) -> dict[str, Any]:
-        return {"rates": list(self.rates), "bursts": list(self.bursts), "methods": list(self.methods),
-                "seed": self.seed, "guard": self.guard, "rows": self.rows}
-
-    def value(self, dataset: str, receiver: str, method: str, rate: float, burst: float,
-              metric: str = "accuracy_concealed") -> float:
-        for r in self.rows:
-            if (r["dataset"], r["receiver"], r["method"], r["loss_rate"], r["burst_mean"]) == (dataset, receiver, method, rate, burst):
-                v = r.get(metric)
-                return float("nan") if v is None else float(v)
-        return float("nan")
-
-    @property
-    def datasets(self) -> list[str]:
-        return list(dict.fromkeys(r["dataset"] for r in self.rows))
-
-    def to_markdown(self, metric: str = "accuracy_concealed", higher_is_better: bool = True, scale: float = 1.0,
-                    label: str = "LeFo accuracy of the concealed rows") -> str:
-        """Per receiver, a table: rows = dataset × loss × burst, columns = methods (best in bold)."""
-        out = []
-        for side in SIDES:
-            out.append(f"**{side} side receiving the {'robot' if side == 'human' else 'human'}'s samples** — {label}\n")
-            out.append("| dataset | loss | burst | " + " | ".join(self.methods) + " |")
-            out.append("|---|---|---|" + "---|" * len(self.methods))
-            for ds in self.datasets:
-                for rate in self.rates:
-                    for burst in self.bursts:
-                        vals = [self.value(ds, side, m, rate, burst, metric) * scale for m in self.methods]
-                        finite = [v for v in vals if np.isfinite(v)]
-                        best = (max(finite) if higher_is_better else min(finite)) if finite else None
-                        cells = [("**%.4g**" % v) if best is not None and v == best else ("%.4g" % v if np.isfinite(v) else "–")
-                                 for v in vals]
-                        out.append(f"| {ds} | {rate:.0%} | {burst:g} | " + " | ".join(cells) + " |")
-            out.append("")
-        return "\n".join(out)
-
-    def to_markdown_summary(self, metric: str = "accuracy_concealed", higher_is_better: bool = True,
-                            scale: float = 1.0, label: str = "LeFo accuracy of the concealed rows") -> str:
-        """Per receiver: the mean over datasets per (loss, burst), and each method's wins (cells where it is best)."""
-        out = []
-        for side in SIDES:
-            wins = {m: 0 for m in self.methods}
-            for ds in self.datasets:
-                for rate in self.rates:
-                    for burst in self.bursts:
-                        vals = {m: self.value(ds, side, m, rate, burst, metric) for m in self.methods}
-                        finite = {m: v for m, v in vals.items() if np.isfinite(v)}
-                        if finite:
-                            best = (max if higher_is_better else min)(finite.values())
-                            for m, v in finite.items():
-                                wins[m] += int(v == best)
-            cells = len(self.datasets) * len(self.rates) * len(self.bursts)
-            out.append(f"**{side} side** (receives the {'robot' if side == 'human' else 'human'}'s samples), {label}: mean over "
-                       f"{len(self.datasets)} datasets; best of {cells} cells: "
-                       + ", ".join(f"{m} {wins[m]}" for m in self.methods) + "\n")
-            out.append("| loss | burst | " + " | ".join(self.methods) + " |")
-            out.append("|---|---|" + "---|" * len(self.methods))
-            for rate in self.rates:
-                for burst in self.bursts:
-                    vals = [scale * float(np.nanmean([self.value(ds, side, m, rate, burst, metric) for ds in self.datasets]))
-                            for m in self.methods]
-                    best = max(vals) if higher_is_better else min(vals)
-                    out.append(f"| {rate:.0%} | {burst:g} | " + " | ".join(
-                        ("**%.4f**" % v) if v == best else "%.4f" % v for v in vals) + " |")
-            out.append("")
-        return "\n".join(out)
-
-    def plot(self, path: str | os.PathLike, metric: str = "accuracy_concealed",
-             label: str = "LeFo accuracy, concealed rows (mean over datasets)") -> Path:
-        """PNG: one panel per (receiver, mean burst); x = loss rate, a line per method."""
-        import io
-
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(len(SIDES), len(self.bursts), figsize=(3.2 * len(self.bursts), 2.8 * len(SIDES)),
-                                 squeeze=False, sharex=True)
-        for i, side in enumerate(SIDES):
-            for j, burst in enumerate(self.bursts):
-                ax = axes[i][j]
-                for method in self.methods:
-                    ys = [np.nanmean([self.value(ds, side, method, r, burst, metric) for ds in self.datasets])
-                          for r in self.rates]
-                    ax.plot([100 * r for r in self.rates], ys, marker="o", label=method)
-                ax.set_title(f"{side} receiver, mean burst {burst:g}", fontsize=9)
-                ax.grid(alpha=0.3)
-                if i == len(SIDES) - 1:
-                    ax.set_xlabel("packet loss (%)")
-                if j == 0:
-                    ax.set_ylabel(label, fontsize=7)
-        axes[0][0].legend(fontsize=7)
-        fig.tight_layout()
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110)
-        plt.close(fig)
-        return write_bytes(path, buf.getvalue())
-
-    def write(self, folder: str | os.PathLike, note: str = "") -> dict[str, Path]:
-        """``sweep.json``, ``sweep.md`` and ``sweep.png`` in ``folder`` (created); ``note``
-        (e.g. the command that made it) heads the Markdown."""
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        guard = ("every method's concealment clipped to the training range widened by "
-                 f"{self.guard:g}× its width" if self.guard is not None else "no envelope guard")
-        md = (f"# Concealment sweep\n\n{note + chr(10) + chr(10) if note else ''}Seed {self.seed}; {guard}.\n\n## Summary\n\n" + self.to_markdown_summary() + "\n"
-              + self.to_markdown_summary("rmse_position_concealed", False, 1e3, "position RMSE of the concealed rows (mm)")
-              + "\n## Per dataset\n\n"
-              + self.to_markdown() + "\n"
-              + self.to_markdown("rmse_position_concealed", higher_is_better=False, scale=1e3,
-                                 label="position RMSE of the concealed rows (mm)"))
-        return {"json": write_json(folder / "sweep.json", self.to_json()),
-                "markdown": write_bytes(folder / "sweep.md", md.encode()),
-                "png": self.plot(folder / "sweep.png")}
+def _loss(burst: float) -> str:
+    return "bernoulli" if burst == 1.0 else "gilbert_elliott"
 
 
-def _cell_rows(dataset: str, config: ConcealConfig, result: Any) -> list[dict[str, Any]]:
-    rows = []
-    for side, methods in result.scores.items():
-        for method, subsets in methods.items():
-            row: dict[str, Any] = {"dataset": dataset, "receiver": side, "method": method,
-                                   "loss_rate": config.loss_rate, "burst_mean": config.burst_mean,
-                                   "rows": subsets["all"]["rows"], "concealed": subsets["concealed"]["rows"],
-                                   "measured_mean_burst": result.channel[side]["mean_burst"]}
-            for subset in ("all", "concealed"):
-                entry = subsets[subset]
-                for name in ("accuracy", "range_accuracy", "nrmse_accuracy"):
-                    vals = [v for v in entry.get("metrics", {}).get(name, []) if v is not None]
-                    row[f"{name}_{subset}"] = float(np.mean(vals)) if vals else None
-                for g, v in entry.get("rmse_group", {}).items():
-                    row[f"rmse_{g}_{subset}"] = v
-            rows.append(row)
-    return rows
+@functools.lru_cache(maxsize=4)
+def _training(mode: str, source: str, duration_s: float | None) -> tuple[Trace, Trace, Trace]:
+    """(train, validation, test) parts: of a loss-free simulation at FIT_SEED, or of the trace file."""
+    trace = simulate(source, seed=FIT_SEED, duration=duration_s) if mode == "closed-loop" else read_trace(Path(source))
+    return trace.split()
 
 
-def concealment_sweep(items: Sequence[tuple[Trace, Any]], rates: Sequence[float] = DEFAULT_RATES,
-                      bursts: Sequence[float] = DEFAULT_BURSTS, seed: int = 0,
-                      methods: Sequence[str] = METHODS, delay_ms: float = 0.0, jitter_ms: float = 0.0,
-                      progress: Callable[[str], None] | None = None, guard: float | None = 0.5) -> SweepTable:
-    """Run the sweep over ``items`` = (trace, checkpoint) pairs.
+@functools.lru_cache(maxsize=64)
+def _kernel(mode: str, source: str, duration_s: float | None, method: str, side: str,
+            guard: float | None) -> ConcealKernel:
+    train, val, _ = _training(mode, source, duration_s)
+    lo, hi = envelope(train, side, guard) if guard is not None else (None, None)
+    if method == BASELINE:
+        return hold_kernel(side, lo, hi)
+    return registry.fit(method, side, train, val).kernel(lo, hi)
 
-    ``trace`` is the whole trace (its test part is concealed, its training part fits the
-    baselines); ``checkpoint`` a path accepted by :func:`lefo.realtime.methods.side_folders`
-    or a dict side → :class:`LeanModel` (None when ``lefo`` is not among the methods).
-    ``guard``: envelope margin clipping every method's concealment (None: unguarded).
-    """
-    if not items:
-        raise ConfigError("the sweep needs at least one (trace, checkpoint) pair")
-    rows: list[dict[str, Any]] = []
-    for trace, checkpoint in items:
-        lean: dict[str, LeanModel] | None
-        if checkpoint is None:
-            lean = None
-        elif isinstance(checkpoint, dict):
-            lean = checkpoint
-        else:
-            lean = lean_models(checkpoint)
-        predictors = streaming_predictors(tuple(methods), trace, lean, guard=guard)
-        test = trace.split()[2]
-        name = str(trace.name)
-        for rate in rates:
-            for burst in bursts:
-                config = ConcealConfig(loss_rate=float(rate), burst_mean=float(burst), delay_ms=delay_ms,
-                                       jitter_ms=jitter_ms, seed=seed)
-                result = conceal_trace(test, predictors, config)
-                rows.extend(_cell_rows(name, config, result))
-                if progress is not None:
-                    progress(f"{name}: loss {rate:.0%}, burst {burst:g}")
-    return SweepTable(rows=rows, rates=tuple(float(r) for r in rates), bursts=tuple(float(b) for b in bursts),
-                      methods=tuple(methods), seed=seed, guard=guard)
+
+@functools.lru_cache(maxsize=8)
+def _reference(source: str, seed: int, duration_s: float | None, transport: str):
+    return reference_run(source, seed=seed, duration=duration_s, transport=TransportConfig.parse(transport))
+
+
+def _kernels(cell: SweepCell, method: str) -> dict[str, ConcealKernel]:
+    return {side: _kernel(cell.mode, cell.source, cell.duration_s, method, side, cell.guard) for side in SIDES}
+
+
+def closed_loop_runner(cell: SweepCell, method: str) -> LoopRun:
+    """One closed-loop run of a simulated dataset with ``method`` on both receivers."""
+    return closed_loop_run(cell.source, _kernels(cell, method), seed=cell.seed, duration=cell.duration_s,
+                           loss=_loss(cell.burst), loss_rate=cell.rate, burst_mean=cell.burst,
+                           transport=TransportConfig.parse(cell.transport),
+                           reference=_reference(cell.source, cell.seed, cell.duration_s, cell.transport))
+
+
+def replay_runner(cell: SweepCell, method: str) -> LoopRun:
+    """The replay of a recorded trace's test part, with the information boundary."""
+    test = _training(cell.mode, cell.source, None)[2]
+    return replay_run(test, _kernels(cell, method), seed=cell.seed, loss=_loss(cell.burst), loss_rate=cell.rate,
+                      burst_mean=cell.burst, transport=TransportConfig.parse(cell.transport))
+
+
+def runner_for(mode: str):
+    """The runner of a sweep mode (a module-level function: it goes to the worker processes)."""
+    return closed_loop_runner if mode == "closed-loop" else replay_runner
+
+
+def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, duration_s: float | None = None,
+                   guard: float | None = 0.5) -> tuple[tuple[str, ...], list[str]]:
+    """(methods that can conceal in a running system, notes on those left out).
+
+    ``methods`` None: every registered method. A named method that cannot run is an error; one
+    left out of the default list gets a note."""
+    asked = methods is not None
+    names = registry.parse_methods(methods)
+    keep, notes = [], []
+    for name in names:
+        if registry.get(name).needs_checkpoint:
+            if asked:
+                raise ConfigError(f"method {name!r} is a trained network from a checkpoint; the sweep does not train "
+                                  "one per dataset: leave it out of --methods")
+            notes.append(f"{name}: a trained network from a checkpoint, left out (the sweep trains none)")
+            continue
+        try:
+            _kernels(SweepCell(mode, source, 0, 0.1, 5.0, "plain", (name,), duration_s, guard), name)
+        except LefoError as exc:
+            if asked:
+                raise
+            notes.append(f"{name}: left out ({exc})")
+            continue
+        keep.append(name)
+    return tuple(keep), notes
+
+
+def quick_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = None,
+                 methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain",),
+                 guard: float | None = 0.5) -> SweepConfig:
+    """``make run``'s sweep: 10 % loss, mean bursts 5 and 20, one seed, 4 s per simulated run."""
+    return SweepConfig(mode=mode, sources=sources or tuple(n for n, _ in list_datasets()), methods=methods,
+                       rates=(0.10,), bursts=(5.0, 20.0), seeds=(0,), transports=transports,
+                       duration_s=QUICK_DURATION_S if mode == "closed-loop" else None, guard=guard)
+
+
+def full_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = None,
+                methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain",),
+                seeds: int = 10, guard: float | None = 0.5) -> SweepConfig:
+    """Issue 10's grid: loss 1, 5, 10, 20 % × mean burst 1, 5, 20 × every dataset × ``seeds`` seeds."""
+    return SweepConfig(mode=mode, sources=sources or tuple(n for n, _ in list_datasets()), methods=methods,
+                       rates=DEFAULT_RATES, bursts=DEFAULT_BURSTS, seeds=tuple(range(seeds)), transports=transports,
+                       guard=guard)
+
