@@ -110,3 +110,14 @@ def test_transport_table_and_goals(tmp_path):
     assert {"sweep.json", "sweep.csv", "loops.csv", "sweep.md", "sweep_ratio.png"} <= set(paths)
     assert json.loads((tmp_path / "out" / "sweep.json").read_text())["mode"] == "closed-loop"
     assert not list((tmp_path / "out").glob(".*tmp"))
+
+
+def test_json_round_trip(result):
+    from lefo.conceal.sweep_tables import from_json
+
+    back = from_json(json.loads(json.dumps(to_json(result), allow_nan=False)))
+    assert back.config == result.config
+    assert markdown(back) == markdown(result)
+    a, ca = back.horizon_rmse("robot", "good", 0.10, 5.0, "default")
+    b, cb = result.horizon_rmse("robot", "good", 0.10, 5.0, "default")
+    np.testing.assert_allclose(a, b, equal_nan=True) and np.testing.assert_array_equal(ca, cb)

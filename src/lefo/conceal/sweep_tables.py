@@ -19,10 +19,12 @@ from typing import Any, Iterable
 import numpy as np
 
 from ..features import GROUPS, OTHER_SIDE, SIDES
-from .sweep import BASELINE, SweepResult
+from ..network.deadband import DeadbandConfig
+from .sweep import BASELINE, SweepConfig, SweepResult
+from .yardsticks import MAX_K, JndConfig
 
 __all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "csv_text",
-           "to_json", "ratio_table", "jnd_table", "loop_table", "dataset_table",
+           "to_json", "from_json", "ratio_table", "jnd_table", "loop_table", "dataset_table",
            "GOALS", "GOAL_RATE", "CONTACT", "TAPPING"]
 
 _GROUPS = tuple(GROUPS)
@@ -252,3 +254,38 @@ def to_json(result: SweepResult) -> dict[str, Any]:
     return {"mode": result.config.mode, "config": result.config.to_json(), "wall_s": result.wall_s, "jobs": result.jobs,
             "rows": [{k: _clean(v) for k, v in r.items()} for r in result.rows],
             "loops": [{k: _clean(v) for k, v in r.items()} for r in result.loops], "horizon": horizon}
+
+
+def _unclean(v: Any) -> Any:
+    if v is None:
+        return math.nan
+    return {"inf": math.inf, "-inf": -math.inf}.get(v, v) if isinstance(v, str) else v
+
+
+def _jnd_from(d: dict[str, Any]) -> JndConfig:
+    return JndConfig(position_m=d["position_m"], velocity=DeadbandConfig(d["velocity"]["k"], d["velocity"]["floor_m_s"]),
+                     force=DeadbandConfig(d["force"]["k"], d["force"]["floor_n"]), active_margin_j=d["active_margin_j"])
+
+
+def from_json(d: dict[str, Any]) -> SweepResult:
+    """The inverse of :func:`to_json` (the horizon sums rebuilt from the pooled RMSE and counts)."""
+    c = dict(d["config"])
+    c["jnd"] = _jnd_from(c["jnd"])
+    for name in ("sources", "methods", "rates", "bursts", "seeds", "transports"):
+        c[name] = tuple(c[name])
+    config = SweepConfig(**c)
+    keep = {"source", "method", "side", "kernel", "transport", "constant_features"}
+    rows = [{k: (v if k in keep else _unclean(v)) for k, v in r.items()} for r in d["rows"]]
+    loops = [{k: (v if k in keep or k.endswith(".scheme") else _unclean(v)) for k, v in r.items()} for r in d["loops"]]
+    hsq, hcount = {}, {}
+    for h in d["horizon"]:
+        key = (h["side"], h["method"], float(h["rate"]), float(h["burst"]), h["transport"])
+        count = np.zeros(MAX_K, dtype=np.int64)
+        count[:len(h["count"])] = h["count"]
+        sq = np.zeros((MAX_K, len(_GROUPS)))
+        for i, g in enumerate(_GROUPS):
+            vals = np.array([_unclean(v) for v in h[g]], dtype=float)
+            sq[:len(vals), i] = np.where(count[:len(vals)] > 0, vals ** 2 * count[:len(vals)], 0.0)
+        hsq[key], hcount[key] = sq, count
+    return SweepResult(config=config, rows=rows, loops=loops, horizon_sq=hsq, horizon_count=hcount,
+                       wall_s=float(d.get("wall_s", math.nan)), jobs=int(d.get("jobs", 1)))
