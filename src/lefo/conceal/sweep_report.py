@@ -16,9 +16,9 @@ from ..features import OTHER_SIDE, SIDES
 from ..realtime._files import write_bytes
 from .sweep import SweepResult
 from .sweep_figures import figures
-from .sweep_tables import (GOAL_RATE, csv_text, dataset_table, goal_lines, jnd_table, loop_table, ratio_table,
-                           to_json)
-from .sweep_transport import transport_goal_lines, transport_table
+from .sweep_tables import (GOAL_RATE, csv_text, dataset_table, goal_lines, jnd_table, loop_table, md,
+                           ratio_table, to_json)
+from .sweep_transport import TRANSPORT_NOTE, transport_goal_lines, transport_table
 
 __all__ = ["markdown", "write_sweep"]
 
@@ -49,16 +49,18 @@ def markdown(result: SweepResult, note: str = "", default_transport: str | None 
         for side in SIDES:
             lines += [f"## {side} side (receives the {OTHER_SIDE[side]}'s rows), transport {tr}", "",
                       "RMSE of the concealed rows / hold's, position / velocity / force, mean over sources; "
-                      "columns: loss / mean burst.", "", *ratio_table(result, side, tr), "",
+                      "columns: loss / mean burst.", "", *md(ratio_table(result, side, tr)), "",
                       "Fraction of concealed rows within the JND, position / velocity / force:", "",
-                      *jnd_table(result, side, tr), "",
+                      *md(jnd_table(result, side, tr)), "",
                       f"Per source at {GOAL_RATE:.0%} loss, mean burst {max(cfg.bursts):g} (ratio to hold, p / v / f):", "",
-                      *dataset_table(result, side, tr, GOAL_RATE if GOAL_RATE in cfg.rates else cfg.rates[-1],
-                                      max(cfg.bursts)), ""]
+                      *md(dataset_table(result, side, tr, GOAL_RATE if GOAL_RATE in cfg.rates else cfg.rates[-1],
+                                      max(cfg.bursts))), ""]
         if result.loops:
-            lines += [f"## Closed loop, transport {tr}", "", *loop_table(result, tr), ""]
-    if len(cfg.transports) > 1 or transport_table(result):
-        lines += ["## Transports (issue 15)", "", *transport_table(result), "", "```",
+            lines += [f"## Closed loop, transport {tr}", "", *md(loop_table(result, tr)), ""]
+    if len(cfg.transports) > 1 or transport_table(result) is not None:
+        grid = transport_table(result)
+        lines += ["## Transports (issue 15)", "", f"At 10 % loss ({TRANSPORT_NOTE}):", "",
+                  *(md(grid) if grid else []), "", "```",
                   *(transport_goal_lines(result, default_transport) if default_transport else []), "```", ""]
     lines += ["Figures: `sweep_ratio.png` (ratio to hold against loss), `sweep_horizon.png` (RMSE against the k-th "
               "concealed sample, hold beside every method), `sweep_passivity.png` (energy generated per port).", ""]

@@ -24,7 +24,7 @@ from .sweep import BASELINE, SweepConfig, SweepResult
 from .yardsticks import MAX_K, JndConfig
 
 __all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "csv_text",
-           "to_json", "from_json", "ratio_table", "jnd_table", "loop_table", "dataset_table",
+           "to_json", "from_json", "md", "Grid", "goals", "ratio_table", "jnd_table", "loop_table", "dataset_table",
            "GOALS", "GOAL_RATE", "CONTACT", "TAPPING"]
 
 _GROUPS = tuple(GROUPS)
@@ -138,18 +138,28 @@ def _human_goals(result: SweepResult, m: str, transport: str) -> list[Goal]:
     return out
 
 
-def goal_lines(result: SweepResult, transport: str | None = None) -> list[str]:
-    """Issue 11's goals for the best method per side, as PASS / FAIL lines with the numbers."""
+def goals(result: SweepResult, transport: str | None = None) -> list[tuple[str, str | None, list[Goal]]]:
+    """Issue 11's goals for the best method per side: (side, method or None if only hold ran, goals)."""
     transport = transport or result.config.transports[0]
-    lines = []
+    out = []
     for side in SIDES:
         m = best_method(result, side, transport)
+        found = [] if m is None else _side_goals(result, side, m, transport) + (
+            _human_goals(result, m, transport) if side == "human" else [])
+        out.append((side, m, found))
+    return out
+
+
+def goal_lines(result: SweepResult, transport: str | None = None) -> list[str]:
+    """:func:`goals` as PASS / FAIL lines with the numbers."""
+    transport = transport or result.config.transports[0]
+    lines = []
+    for side, m, found in goals(result, transport):
         if m is None:
             lines.append(f"{side} side: only {BASELINE} ran; no goal to check")
             continue
         lines.append(f"{side} side (receives the {OTHER_SIDE[side]}'s rows): best method {m} (transport {transport})")
-        goals = _side_goals(result, side, m, transport) + (_human_goals(result, m, transport) if side == "human" else [])
-        lines += ["  " + g.line() for g in goals]
+        lines += ["  " + g.line() for g in found]
     return lines
 
 
@@ -159,69 +169,73 @@ def _fmt(v: float) -> str:
     return "∞" if math.isinf(v) else f"{v:.2f}"
 
 
-def ratio_table(result: SweepResult, side: str, transport: str) -> list[str]:
-    cfg = result.config
-    settings = [(r, b) for r in cfg.rates for b in cfg.bursts]
-    out = ["| method | " + " | ".join(f"{r:.0%} / {b:g}" for r, b in settings) + " |",
-           "|---|" + "---|" * len(settings)]
-    for m in cfg.methods:
+Grid = tuple[list[str], list[list[str]]]  # (header, body rows) of a table
+
+
+def md(grid: Grid) -> list[str]:
+    """A grid as Markdown table lines."""
+    header, body = grid
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header), *("| " + " | ".join(r) + " |" for r in body)]
+
+
+def _settings(result: SweepResult) -> list[tuple[float, float]]:
+    return [(r, b) for r in result.config.rates for b in result.config.bursts]
+
+
+def _group_cells(rows: list[dict[str, Any]], prefix: str, result: SweepResult, **sel: Any) -> list[str]:
+    return [" / ".join(_fmt(mean_over_sources(rows, f"{prefix}_{g}", rate=r, burst=b, **sel)[0]) for g in _GROUPS)
+            for r, b in _settings(result)]
+
+
+def ratio_table(result: SweepResult, side: str, transport: str) -> Grid:
+    """Rows: methods; columns: loss / burst; cells: RMSE concealed / hold's, p / v / f, mean over sources."""
+    header = ["method", *(f"{r:.0%} / {b:g}" for r, b in _settings(result))]
+    return header, [[m, *_group_cells(result.rows, "ratio", result, method=m, side=side, transport=transport)]
+                    for m in result.config.methods]
+
+
+def jnd_table(result: SweepResult, side: str, transport: str) -> Grid:
+    """As :func:`ratio_table`, the fraction of concealed rows within the JND."""
+    header = ["method", *(f"{r:.0%} / {b:g}" for r, b in _settings(result))]
+    return header, [[m, *_group_cells(result.rows, "jnd", result, method=m, side=side, transport=transport)]
+                    for m in result.config.methods]
+
+
+_LOOP_COLUMNS = ("felt_force_rmse_n", "felt_force_ratio", "tracking_rmse_m", "reference_tracking_rmse_m",
+                 "generated_human_j", "generated_robot_j", "reference_generated_human_j", "reference_generated_robot_j")
+
+
+def loop_table(result: SweepResult, transport: str) -> Grid:
+    """Closed loop, per (loss, burst, method): felt force, tracking, energy generated per port, active runs."""
+    header = ["method", "loss / burst", "felt force RMSE (N)", "/ hold", "tracking RMSE (mm)", "loss-free (mm)",
+              "generated, human port (mJ)", "robot port (mJ)", "loss-free human / robot (mJ)", "active runs"]
+    body = []
+    for r, b in _settings(result):
+        for m in result.config.methods:
+            sel = dict(method=m, rate=r, burst=b, transport=transport)
+            loops = _select(result.loops, **sel)
+            if not loops:
+                continue
+            v = {c: mean_over_sources(result.loops, c, **sel)[0] for c in _LOOP_COLUMNS}
+            body.append([m, f"{r:.0%} / {b:g}", f"{v['felt_force_rmse_n']:.3f}", _fmt(v["felt_force_ratio"]),
+                         f"{1e3 * v['tracking_rmse_m']:.2f}", f"{1e3 * v['reference_tracking_rmse_m']:.2f}",
+                         f"{1e3 * v['generated_human_j']:.1f}", f"{1e3 * v['generated_robot_j']:.1f}",
+                         f"{1e3 * v['reference_generated_human_j']:.1f} / {1e3 * v['reference_generated_robot_j']:.1f}",
+                         f"{sum(bool(x['active']) for x in loops)} of {len(loops)}"])
+    return header, body
+
+
+def dataset_table(result: SweepResult, side: str, transport: str, rate: float, burst: float) -> Grid:
+    """Rows: sources; columns: methods; cells: ratio to hold p / v / f at one setting (mean over seeds)."""
+    body = []
+    for src in dict.fromkeys(r["source"] for r in result.rows):
         cells = []
-        for r, b in settings:
-            vals = [mean_over_sources(result.rows, f"ratio_{g}", method=m, side=side, rate=r, burst=b,
-                                      transport=transport)[0] for g in _GROUPS]
-            cells.append(" / ".join(_fmt(v) for v in vals))
-        out.append(f"| {m} | " + " | ".join(cells) + " |")
-    return out
-
-
-def jnd_table(result: SweepResult, side: str, transport: str) -> list[str]:
-    cfg = result.config
-    settings = [(r, b) for r in cfg.rates for b in cfg.bursts]
-    out = ["| method | " + " | ".join(f"{r:.0%} / {b:g}" for r, b in settings) + " |", "|---|" + "---|" * len(settings)]
-    for m in cfg.methods:
-        cells = [" / ".join(_fmt(mean_over_sources(result.rows, f"jnd_{g}", method=m, side=side, rate=r, burst=b,
-                                                   transport=transport)[0]) for g in _GROUPS) for r, b in settings]
-        out.append(f"| {m} | " + " | ".join(cells) + " |")
-    return out
-
-
-def loop_table(result: SweepResult, transport: str) -> list[str]:
-    cfg = result.config
-    out = ["| method | loss / burst | felt force RMSE (N) | / hold | tracking RMSE (mm) | loss-free (mm) | "
-           "generated, human port (mJ) | robot port (mJ) | loss-free human / robot (mJ) | active runs |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in cfg.rates:
-        for b in cfg.bursts:
-            for m in cfg.methods:
-                sel = dict(method=m, rate=r, burst=b, transport=transport)
-                loops = _select(result.loops, **sel)
-                if not loops:
-                    continue
-                mean = {c: mean_over_sources(result.loops, c, **sel)[0] for c in (
-                    "felt_force_rmse_n", "felt_force_ratio", "tracking_rmse_m", "reference_tracking_rmse_m",
-                    "generated_human_j", "generated_robot_j", "reference_generated_human_j",
-                    "reference_generated_robot_j")}
-                active = sum(bool(x["active"]) for x in loops)
-                out.append(f"| {m} | {r:.0%} / {b:g} | {mean['felt_force_rmse_n']:.3f} | {_fmt(mean['felt_force_ratio'])} | "
-                           f"{1e3 * mean['tracking_rmse_m']:.2f} | {1e3 * mean['reference_tracking_rmse_m']:.2f} | "
-                           f"{1e3 * mean['generated_human_j']:.1f} | {1e3 * mean['generated_robot_j']:.1f} | "
-                           f"{1e3 * mean['reference_generated_human_j']:.1f} / {1e3 * mean['reference_generated_robot_j']:.1f} | "
-                           f"{active} of {len(loops)} |")
-    return out
-
-
-def dataset_table(result: SweepResult, side: str, transport: str, rate: float, burst: float) -> list[str]:
-    cfg = result.config
-    sources = list(dict.fromkeys(r["source"] for r in result.rows))
-    out = ["| source | " + " | ".join(cfg.methods) + " |", "|---|" + "---|" * len(cfg.methods)]
-    for src in sources:
-        cells = []
-        for m in cfg.methods:
+        for m in result.config.methods:
             vals = [source_means(result.rows, f"ratio_{g}", method=m, side=side, rate=rate, burst=burst,
                                  transport=transport).get(src, math.nan) for g in _GROUPS]
             cells.append(" / ".join(_fmt(v) for v in vals))
-        out.append(f"| {src} | " + " | ".join(cells) + " |")
-    return out
+        body.append([src, *cells])
+    return ["source", *result.config.methods], body
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:

@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 
 from .sweep import BASELINE, SweepResult
-from .sweep_tables import Goal, mean_over_sources
+from .sweep_tables import Goal, Grid, mean_over_sources
 
-__all__ = ["transport_table", "transport_goal_lines", "PHANTOM_GOAL_MS", "PACKET_GOAL", "DIRECTIONS"]
+__all__ = ["transport_table", "transport_goal_lines", "transport_goals", "TRANSPORT_NOTE", "PHANTOM_GOAL_MS", "PACKET_GOAL", "DIRECTIONS"]
 
 DIRECTIONS = ("forward", "backward")
 PHANTOM_GOAL_MS = 20.0
@@ -55,32 +55,35 @@ def _phantom_max(result: SweepResult, transport: str, rate: float, burst: float,
     return max(vals) if vals else math.nan
 
 
-def transport_table(result: SweepResult, rate: float = _RATE) -> list[str]:
-    """Markdown rows: transport × mean burst; empty when the runs carry no transport counters."""
+#: What :func:`transport_table`'s columns mean.
+TRANSPORT_NOTE = ("packets: both directions per tick, 1.00 = every sample sent; phantom: the longest time a receiver "
+                  "showed a value the sender's deadband would have corrected, worst run; felt force: RMSE of the "
+                  "operator's force against the loss-free run, N")
+
+
+def transport_table(result: SweepResult, rate: float = _RATE) -> Grid | None:
+    """Transport × mean burst at ``rate``; None when the runs carry no transport counters."""
     if not _has(result):
-        return []
+        return None
     cfg = result.config
     plain = "plain" if "plain" in cfg.transports else None
     methods = [m for m in cfg.methods if m != BASELINE]
-    out = [f"Transports at {rate:.0%} loss (packets: both directions per tick, 1.00 = every sample sent; "
-           "phantom: the longest time a receiver showed a value the sender's deadband would have corrected, "
-           "worst run; felt force: RMSE of the operator's force against the loss-free run, N):", "",
-           "| transport | burst | packets / tick | / plain | phantom max (ms) | felt force, hold (N) | "
-           + " | ".join(f"felt force, {m} (N)" for m in methods) + " |",
-           "|---|---|---|---|---|---|" + "---|" * len(methods)]
+    header = ["transport", "burst", "packets / tick", "/ plain", "phantom max (ms)", "felt force, hold (N)",
+              *(f"felt force, {m} (N)" for m in methods)]
+    body = []
     for tr in cfg.transports:
         for b in cfg.bursts:
             pk = _packets(result, tr, rate, b)
             base = _packets(result, plain, rate, b) if plain else math.nan
             felt = [mean_over_sources(result.loops, "felt_force_rmse_n", method=m, transport=tr, rate=rate, burst=b)[0]
                     for m in (BASELINE, *methods)]
-            out.append(f"| {tr} | {b:g} | {pk:.3f} | {pk / base if base else math.nan:.3f} | "
-                       f"{_phantom_max(result, tr, rate, b):.0f} | " + " | ".join(f"{v:.3f}" for v in felt) + " |")
-    return out
+            body.append([tr, f"{b:g}", f"{pk:.3f}", f"{pk / base if base else math.nan:.3f}",
+                         f"{_phantom_max(result, tr, rate, b):.0f}", *(f"{v:.3f}" for v in felt)])
+    return header, body
 
 
-def transport_goal_lines(result: SweepResult, default: str, rate: float = _RATE) -> list[str]:
-    """Issue 15's goals for the transport ``default`` as PASS / FAIL lines (none without counters)."""
+def transport_goals(result: SweepResult, default: str, rate: float = _RATE) -> list[Goal]:
+    """Issue 15's goals for the transport ``default`` (none without transport counters)."""
     cfg = result.config
     if not _has(result) or default not in cfg.transports or rate not in cfg.rates:
         return []
@@ -100,4 +103,9 @@ def transport_goal_lines(result: SweepResult, default: str, rate: float = _RATE)
         plain = mean_over_sources(result.loops, "felt_force_rmse_n", transport="plain", **sel)[0]
         goals.append(Goal(f"burst {b:g}, hold: felt force with {default} / with plain ({plain:.3f} N) < 1",
                           mine / plain if plain else math.nan, mine < plain))
-    return ["  " + g.line() for g in goals]
+    return goals
+
+
+def transport_goal_lines(result: SweepResult, default: str, rate: float = _RATE) -> list[str]:
+    """:func:`transport_goals` as PASS / FAIL lines."""
+    return ["  " + g.line() for g in transport_goals(result, default, rate)]
