@@ -69,11 +69,11 @@ def test_every_file_and_figure_is_written(report):
     for name in ("report.html", "report.md", "results.csv", "results.json", "reproduce.log"):
         assert (report / name).is_file(), name
     figs = sorted(p.name for p in (report / "figures").glob("*.png"))
-    assert figs == ["conceal_stretch.png", "conceal_sweep.png", "fig2_accuracy.png", "fig3_bound.png",
-                    "fig4_parameter_space.png"]
+    assert figs == ["conceal_horizon.png", "conceal_passivity.png", "conceal_ratio.png", "fig2_accuracy.png",
+                    "fig3_bound.png", "fig4_parameter_space.png"]
     html = (report / "report.html").read_text()
     uris = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
-    assert len(uris) == 5
+    assert len(uris) == 6
     assert all(base64.b64decode(u)[:8] == b"\x89PNG\r\n\x1a\n" for u in uris)
     assert not re.search(r'(src|href)="(?!data:|#)', html)  # nothing outside the page
     md = (report / "report.md").read_text()
@@ -148,13 +148,14 @@ def test_report_sections_have_real_content(report):
         assert v["fraction_held"] == pytest.approx(held)
     assert [p["setting"] for p in data["bound"]["sweep"]] == ["plain", "dropout, decay"]
     conceal = data["conceal"]
-    assert len(conceal) == 2 * 2 * 2 * 2 * 3  # datasets × losses × bursts × sides × methods
-    st = data["stretch"]
-    assert st["dataset"] == DATASETS[0] and any(st["lost"]) and set(st["methods"]) == {"lefo", "hold", "extrapolation"}
-    # where a sample arrived, every method used the true value
-    truth, lost = np.asarray(st["truth"]), np.asarray(st["lost"])
-    for vals in st["methods"].values():
-        np.testing.assert_allclose(np.asarray(vals)[~lost], truth[~lost])
+    assert conceal["mode"] == "closed-loop"  # simulated datasets: the losses inside the loop
+    # datasets × losses × bursts × seeds (one per run) × sides × methods (lefo, a checkpoint network, left out)
+    assert len(conceal["rows"]) == 2 * 2 * 2 * 2 * 2 * 2
+    assert {r["method"] for r in conceal["rows"]} == {"hold", "extrapolation"}
+    assert all(r["ratio_position"] == 1.0 for r in conceal["rows"] if r["method"] == "hold")
+    assert any("lefo" in n and "left out" in n for n in data["summary"]["notes"])
+    md = (report / "report.md").read_text()
+    assert "## Loss concealment (closed-loop)" in md and "concealment goals (issue 11)" in md
 
 
 def test_best_marks_ties_and_not_all_equal_rows():

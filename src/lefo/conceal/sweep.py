@@ -22,6 +22,7 @@ cell is seeded by its own fields, and rows are sorted back into grid order).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import multiprocessing
@@ -37,7 +38,7 @@ from ..features import GROUPS
 from .run import MODES, LoopRun
 from .yardsticks import MAX_K, JndConfig, LoopYardsticks, ratio_to_hold, yardsticks
 
-__all__ = ["SweepCell", "SweepConfig", "SweepResult", "Runner", "sweep_cells", "run_cell", "run_sweep",
+__all__ = ["SweepCell", "SweepConfig", "SweepResult", "Runner", "sweep_cells", "run_cell", "run_sweep", "merge",
            "DEFAULT_RATES", "DEFAULT_BURSTS", "BASELINE"]
 
 log = logging.getLogger(__name__)
@@ -275,3 +276,24 @@ def run_sweep(config: SweepConfig, runner: Runner, jobs: int = 1,
     log.info("concealment sweep: %d cells × %d methods in %.1f s (%d jobs)", len(cells), len(config.methods), wall, jobs)
     return SweepResult(config=config, rows=rows, loops=loops, horizon_sq=hsq, horizon_count=hcount,
                        wall_s=wall, jobs=jobs)
+
+
+def merge(results: Sequence[SweepResult]) -> SweepResult:
+    """Sweeps of the same grid over different sources as one (sources and methods joined in order,
+    horizon sums pooled, wall times added)."""
+    if not results:
+        raise ConfigError("merge needs at least one sweep result")
+    first = results[0].config
+    for r in results[1:]:
+        c = r.config
+        if (c.mode, c.rates, c.bursts, c.seeds, c.transports) != (first.mode, first.rates, first.bursts, first.seeds,
+                                                                   first.transports):
+            raise ConfigError("the sweeps to merge differ in mode, rates, bursts, seeds or transports")
+    sources = tuple(dict.fromkeys(s for r in results for s in r.config.sources))
+    methods = tuple(dict.fromkeys(m for r in results for m in r.config.methods))
+    config = dataclasses.replace(first, sources=sources, methods=methods)
+    parts = [{"rows": r.rows, "loops": r.loops,
+              "horizon": {k: (r.horizon_sq[k], r.horizon_count[k]) for k in r.horizon_sq}} for r in results]
+    rows, loops, hsq, hcount = _merge(parts)
+    return SweepResult(config=config, rows=rows, loops=loops, horizon_sq=hsq, horizon_count=hcount,
+                       wall_s=float(sum(r.wall_s for r in results)), jobs=max(r.jobs for r in results))

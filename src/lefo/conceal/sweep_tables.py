@@ -20,11 +20,11 @@ import numpy as np
 
 from ..features import GROUPS, OTHER_SIDE, SIDES
 from ..network.deadband import DeadbandConfig
-from .sweep import BASELINE, SweepConfig, SweepResult
+from .sweep import BASELINE, SweepConfig, SweepResult, merge
 from .yardsticks import MAX_K, JndConfig
 
 __all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "csv_text",
-           "to_json", "from_json", "md", "Grid", "goals", "ratio_table", "jnd_table", "loop_table", "dataset_table",
+           "to_json", "from_json", "merge_json", "md", "Grid", "goals", "ratio_table", "jnd_table", "loop_table", "dataset_table",
            "GOALS", "GOAL_RATE", "CONTACT", "TAPPING"]
 
 _GROUPS = tuple(GROUPS)
@@ -303,3 +303,8 @@ def from_json(d: dict[str, Any]) -> SweepResult:
         hsq[key], hcount[key] = sq, count
     return SweepResult(config=config, rows=rows, loops=loops, horizon_sq=hsq, horizon_count=hcount,
                        wall_s=float(d.get("wall_s", math.nan)), jobs=int(d.get("jobs", 1)))
+
+
+def merge_json(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """:func:`lefo.conceal.sweep.merge` on JSON sweeps (e.g. one reproduce cell per dataset)."""
+    return to_json(merge([from_json(r) for r in results]))

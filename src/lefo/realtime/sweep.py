@@ -100,12 +100,12 @@ def runner_for(mode: str):
 
 
 def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, duration_s: float | None = None,
-                   guard: float | None = 0.5) -> tuple[tuple[str, ...], list[str]]:
+                   guard: float | None = 0.5, strict: bool = True) -> tuple[tuple[str, ...], list[str]]:
     """(methods that can conceal in a running system, notes on those left out).
 
-    ``methods`` None: every registered method. A named method that cannot run is an error; one
-    left out of the default list gets a note."""
-    asked = methods is not None
+    ``methods`` None: every registered method. With ``strict``, a named method that cannot run is
+    an error; otherwise (and for the default list) it is left out with a note."""
+    asked = methods is not None and strict
     names = registry.parse_methods(methods)
     keep, notes = [], []
     for name in names:

@@ -4,24 +4,21 @@ and loss concealment through a lossy channel.
 - ``bound_cell``: :func:`lefo.bound.verify.verify_bound` on run 0's human-side (leader)
   network, online updates along the part of the trace it was not trained on;
 - ``sweep_cell``: one point of Fig. 4, :func:`lefo.bound.sweep.run_sweep` with one setting;
-- ``conceal_cell``: :func:`lefo.realtime.conceal.conceal_trace` on the test part with every
-  method behind the same :class:`~lefo.realtime.StreamingPredictor` interface (LeFo through
-  the lean path of run 0's checkpoints, the baselines fitted on the training part); the
-  cell of the report's stretch plot also keeps the signals of one stretch.
+- ``conceal_cell``: the concealment sweep of one dataset, closed loop for a simulated dataset,
+  the replay with the information boundary for a trace from a file (:mod:`lefo.conceal.sweep`).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
+from ..conceal.sweep import SweepConfig
+from ..conceal.sweep import run_sweep as run_conceal_sweep
+from ..conceal.sweep_tables import to_json
+from ..realtime.sweep import runner_for, usable_methods
+from .cells import TRACE_FILE, load_trace
 
-from ..features import FEATURES, GROUPS, OTHER_SIDE, SIDES
-from .cells import load_trace
-
-__all__ = ["bound_cell", "sweep_cell", "conceal_cell", "stretch_window"]
-
-STRETCH_ROWS = 400
+__all__ = ["bound_cell", "sweep_cell", "conceal_cell"]
 
 
 def bound_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
@@ -72,83 +69,32 @@ def sweep_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str,
             "segment": segment}
 
 
-def stretch_window(concealed: np.ndarray, rows: int = STRETCH_ROWS) -> slice:
-    """Rows around the longest run of concealed samples (the most telling stretch to draw)."""
-    n = concealed.shape[0]
-    if not concealed.any() or n <= rows:
-        return slice(0, min(n, rows))
-    edges = np.diff(np.concatenate([[0], concealed.astype(np.int8), [0]]))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    i = int(np.argmax(stops - starts))
-    mid = (starts[i] + stops[i]) // 2
-    a = int(np.clip(mid - rows // 2, 0, n - rows))
-    return slice(a, a + rows)
-
-
-def _rows(res, loss: float, burst: float) -> list[dict[str, Any]]:
-    rows = []
-    for side, methods in res.scores.items():
-        for method, subsets in methods.items():
-            row = {"side": side, "method": method, "loss": loss, "burst": burst,
-                   "concealed_rows": subsets["concealed"]["rows"]}
-            for subset, key in (("all", "accuracy"), ("concealed", "accuracy_concealed")):
-                m = subsets[subset].get("metrics")
-                row[key] = float(np.mean(m["accuracy"])) if m else None
-            m = subsets["concealed"].get("metrics")
-            row["nrmse_accuracy_concealed"] = float(np.mean(m["nrmse_accuracy"])) if m else None
-            row["rmse_force_concealed_n"] = subsets["concealed"].get("rmse_group", {}).get("force")
-            rows.append(row)
-    return rows
-
-
-def _stretch(res, test) -> dict[str, Any]:
-    side = "human"  # the operator's receiver: the robot's force is what the hand feels
-    concealed = ~res.arrived[side]
-    sl = stretch_window(concealed)
-    remote = res.true[side]
-    forces = GROUPS["force"]
-    feat = forces.start + int(np.argmax(remote[sl, forces].std(axis=0)))
-    return {"side": side, "sender": OTHER_SIDE[side], "feature": FEATURES[feat], "unit_label": f"{FEATURES[feat]} (N)",
-            "time_s": (test.time[sl] - test.time[0]).tolist(), "truth": remote[sl, feat].tolist(),
-            "lost": concealed[sl].tolist(),
-            "methods": {m: used[sl, feat].tolist() for m, used in res.used[side].items()}}
-
-
 def conceal_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[str, Any]:
-    """The concealment sweep of one dataset: every (loss rate, mean burst), every method, both receivers.
+    """The concealment sweep of one dataset (:mod:`lefo.conceal.sweep`): every (loss rate, mean
+    burst, seed), every method that conceals in a running system, both receivers.
 
-    The baselines are fitted once on the training part; each setting runs on the test part
-    with its own seeded channel (all methods see the same losses).
+    A simulated dataset runs in the closed loop (:func:`lefo.realtime.sweep.closed_loop_runner`:
+    the losses inside the simulator's loop, the loss-free run as the reference); a trace from a
+    file is replayed with the information boundary (:func:`lefo.realtime.sweep.replay_runner`).
+    The result is the sweep's JSON (its ``mode`` names which) plus ``notes`` on the methods left out.
     """
-    from ..predictors.baselines import BASELINES
-    from ..realtime import StreamingPredictor
-    from ..realtime.conceal import ConcealConfig, conceal_trace
-    from ..windows import WindowSpec
-
-    trace = load_trace(inputs)
-    train, val, test = trace.split()
-    fitted = {(side, m): BASELINES[m](WindowSpec(side)).fit(train, val)
-              for side in SIDES for m in params["methods"] if m != "lefo"}
-    settings = [(float(lo), float(b)) for lo in params["losses"] for b in params["bursts"]]
-    stretch_at = tuple(params["stretch"]) if params.get("stretch") else None
-    rows, channel, out = [], {}, {}
-    for i, (loss, burst) in enumerate(settings):
-        config = ConcealConfig(loss_rate=loss, burst_mean=burst, seed=int(params["seed"]))
-        predictors: dict[str, dict[str, Any]] = {}
-        for side in SIDES:
-            predictors[side] = {}
-            for method in params["methods"]:
-                if method == "lefo":
-                    sp = StreamingPredictor.from_checkpoint(inputs["model"].dir / side, max_lag=config.max_lag)
-                else:
-                    sp = StreamingPredictor.from_predictor(fitted[(side, method)], max_lag=config.max_lag)
-                predictors[side][method] = sp
-        keep = stretch_at == (loss, burst)
-        res = conceal_trace(test, predictors, config, keep_signals=keep)
-        rows += _rows(res, loss, burst)
-        channel[f"loss={loss:g} burst={burst:g}"] = res.channel
-        if keep:
-            out["stretch"] = {**_stretch(res, test), "loss": loss, "burst": burst}
-        ctx.progress(i + 1, len(settings), "setting")
-    out.update({"rows": rows, "channel": channel})
+    source = params["source"]
+    if source.get("source") == "sim":
+        mode, name, duration = "closed-loop", source["name"], source.get("duration_s")
+    else:
+        mode, name, duration = "replay", str(inputs["data"].file(TRACE_FILE)), None
+    guard = params.get("guard", 0.5)
+    given = None if params["methods"] is None else tuple(params["methods"])
+    methods, notes = usable_methods(mode, name, given, duration, guard, strict=False)
+    config = SweepConfig(mode=mode, sources=(name,), methods=methods, rates=tuple(params["losses"]),
+                         bursts=tuple(params["bursts"]), seeds=tuple(params["seeds"]),
+                         transports=tuple(params.get("transports", ("plain",))), duration_s=duration, guard=guard)
+    result = run_conceal_sweep(config, runner_for(mode), jobs=1, progress=lambda i, n, cell: ctx.progress(i, n, "setting"))
+    out = to_json(result)
+    if mode == "replay":  # the cache path of the trace file is no name for a table
+        label = load_trace(inputs).name
+        out["config"]["sources"] = [label]
+        for r in out["rows"] + out["loops"]:
+            r["source"] = label
+    out["notes"] = notes
     return out

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..features import FEATURES
+from .conceal_section import merge_conceal
 from .plan import Plan
 from .runner import GridRun
 
@@ -88,15 +89,12 @@ def assemble(plan: Plan, run: GridRun, *, command: str, wall_s: float, machine: 
                 inference.append({"dataset": meta["dataset"], "side": side, "path": path, **t})
     verification = {meta["dataset"]: res.result for meta, res in _done(run, plan.bound)}
     sweep = [{**res.result, "setting": meta["setting"]} for meta, res in _done(run, plan.sweep)]
-    conceal, stretch = [], {}
-    for meta, res in _done(run, plan.conceal):
-        for row in res.result.get("rows", []):
-            conceal.append({"dataset": meta["dataset"], **row})
-        if res.result.get("stretch"):
-            stretch = {"dataset": meta["dataset"], **res.result["stretch"]}
+    conceal = merge_conceal([res.result for _, res in _done(run, plan.conceal)])
     trains = [r for _, r in _done(run, plan.trains)]
     train_s = [r.meta.get("wall_s", 0.0) for r in trains]
     all_notes = list(notes or [])
+    all_notes += [f"concealment: {n}" for n in dict.fromkeys(
+        n for _, res in _done(run, plan.conceal) for n in res.result.get("notes", []))]
     constant = sorted({(m["dataset"], side, f) for m, r in evals + base
                        for side, feats in r.get("constant_features", {}).items() for f in feats})
     if constant:
@@ -133,5 +131,4 @@ def assemble(plan: Plan, run: GridRun, *, command: str, wall_s: float, machine: 
         "inference": inference,
         "bound": {"dataset": sweep_ds, "verification": verification, "sweep": sweep},
         "conceal": conceal,
-        "stretch": stretch,
     }

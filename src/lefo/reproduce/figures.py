@@ -14,7 +14,7 @@ import numpy as np
 from ..features import FEATURES
 from .published import DATASET_TITLES, FIG2_RANGE_PERCENT
 
-__all__ = ["fig2_accuracy", "fig3_bound", "fig4_parameter_space", "conceal_sweep", "conceal_stretch",
+__all__ = ["fig2_accuracy", "fig3_bound", "fig4_parameter_space",
            "METHOD_COLOURS", "SIDE_COLOURS"]
 
 SIDE_COLOURS = {"human": "#1f5fa8", "robot": "#d9822b"}
@@ -131,59 +131,5 @@ def fig4_parameter_space(points: list[dict[str, Any]]) -> bytes | None:
     ax.set_xlabel("‖Δθ‖²")
     ax.set_ylabel("λ_max of the Hessian")
     ax.set_title("parameter space of the bound: one point per training setting", fontsize=9)
-    fig.tight_layout()
-    return _png(fig)
-
-
-def conceal_sweep(rows: list[dict[str, Any]], metric: str = "accuracy_concealed") -> bytes | None:
-    """Concealment accuracy on the lost samples against loss rate, one panel per mean burst length."""
-    rows = [r for r in rows if r.get(metric) is not None]
-    if not rows:
-        return None
-    plt = _plt()
-    bursts = sorted({r["burst"] for r in rows})
-    methods = sorted({r["method"] for r in rows}, key=lambda m: list(METHOD_COLOURS).index(m)
-                     if m in METHOD_COLOURS else 99)
-    fig, axes = plt.subplots(1, len(bursts), figsize=(3.6 * len(bursts), 3.0), sharey=True, squeeze=False)
-    for ax, burst in zip(axes[0], bursts):
-        for m in methods:
-            sel = [r for r in rows if r["burst"] == burst and r["method"] == m]
-            losses = sorted({r["loss"] for r in sel})
-            mean = [np.mean([r[metric] for r in sel if r["loss"] == lo]) for lo in losses]
-            ax.plot(100 * np.array(losses), 100 * np.array(mean), marker="o", ms=3,
-                    color=METHOD_COLOURS.get(m, None), label=m)
-        ax.set_title(f"mean burst {burst:g} samples", fontsize=9)
-        ax.set_xlabel("loss rate (%)")
-    axes[0, 0].set_ylabel("accuracy on lost samples (%)")
-    axes[0, -1].legend(fontsize=8, frameon=False)
-    fig.tight_layout()
-    return _png(fig)
-
-
-def conceal_stretch(stretch: dict[str, Any]) -> bytes | None:
-    """A stretch of one feature: the truth, the lost samples shaded, each method's concealment over it."""
-    if not stretch or not stretch.get("time_s"):
-        return None
-    plt = _plt()
-    t = np.asarray(stretch["time_s"], dtype=float)
-    truth = np.asarray(stretch["truth"], dtype=float)
-    lost = np.asarray(stretch["lost"], dtype=bool)
-    fig, ax = plt.subplots(figsize=(10, 3.2))
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], lost.astype(int), [0]])))
-    for a, b in zip(edges[::2], edges[1::2]):
-        ax.axvspan(t[a] - 0.0005, t[min(b, len(t)) - 1] + 0.0005, color="#f4a6a6", alpha=0.45, lw=0)
-    ax.plot(t, truth, color="#9aa3ad", lw=3.0, label="truth", zorder=1)
-    # each method's output only where it concealed (plus the samples either side of each gap):
-    # where a sample arrived, every method passes the true value through
-    near = lost | np.concatenate([lost[1:], [False]]) | np.concatenate([[False], lost[:-1]])
-    for name, vals in stretch["methods"].items():
-        v = np.where(near, np.asarray(vals, dtype=float), np.nan)
-        ax.plot(t, v, lw=1.4, color=METHOD_COLOURS.get(name), label=name, marker=".", ms=3, zorder=2)
-    ax.plot([], [], color="#f4a6a6", lw=6, alpha=0.6, label="lost samples")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(stretch.get("unit_label", stretch.get("feature", "")))
-    ax.set_title(f"{title(stretch['dataset'])}, {stretch['side']} side receives {stretch['feature']}: "
-                 f"{100 * stretch.get('loss', 0):.0f} % loss, mean burst {stretch.get('burst', 0):g}", fontsize=9)
-    ax.legend(fontsize=8, frameon=False, ncol=4, loc="best")
     fig.tight_layout()
     return _png(fig)

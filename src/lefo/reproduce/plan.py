@@ -38,7 +38,7 @@ KINDS = {
     "inference": Kind("inference", f"{_C}:inference_cell", version=1, cost_s=3.0),
     "bound": Kind("bound", f"{_A}:bound_cell", version=1, cost_s=15.0),
     "bound_sweep": Kind("bound_sweep", f"{_A}:sweep_cell", version=1, cost_s=8.0),
-    "conceal": Kind("conceal", f"{_A}:conceal_cell", version=1, cost_s=15.0),
+    "conceal": Kind("conceal", f"{_A}:conceal_cell", version=2, cost_s=15.0),
 }
 
 FULL_TRAIN_COST_S = 30.0
@@ -76,7 +76,8 @@ class Settings:
         sweep: Fig. 4's training settings (:class:`lefo.bound.sweep.SweepSetting` fields each).
         sweep_segment: samples per segment of the sweep's two-segment trainings.
         conceal_losses / conceal_bursts: the concealment sweep's loss rates and mean bursts.
-        conceal_methods: methods compared in concealment.
+        conceal_methods: methods compared in concealment (None: every registered method that conceals
+            in a running system).
         inference_repeats: timed predictions per side for Table 1.
     """
 
@@ -94,7 +95,7 @@ class Settings:
     sweep_segment: int = 2000
     conceal_losses: tuple[float, ...] = (0.01, 0.05, 0.10, 0.20)
     conceal_bursts: tuple[float, ...] = (1.0, 5.0, 20.0)
-    conceal_methods: tuple[str, ...] = ("lefo", "hold", "extrapolation", "kalman")
+    conceal_methods: tuple[str, ...] | None = None
     inference_repeats: int = 3000
 
     def __post_init__(self) -> None:
@@ -187,11 +188,11 @@ def build_plan(settings: Settings, sources: dict[str, dict[str, Any]]) -> Plan:
         plan.bound.append(({"dataset": name}, Cell(k["bound"], bound,
                                                    deps={"data": data, "model": first["lefo"]},
                                                    label=f"{name}: bound verification")))
-        stretch = list(_stretch_setting(s)) if name == _stretch_dataset(s) else None
         plan.conceal.append(({"dataset": name}, Cell(
             k["conceal"], {"losses": list(s.conceal_losses), "bursts": list(s.conceal_bursts),
-                           "methods": list(s.conceal_methods), "seed": s.seed, "stretch": stretch},
-            deps={"data": data, "model": first["lefo"]}, label=f"{name}: concealment sweep")))
+                           "methods": None if s.conceal_methods is None else list(s.conceal_methods), "seeds": list(range(s.seed, s.seed + s.runs)),
+                           "source": sources[name]},
+            deps={"data": data}, label=f"{name}: concealment sweep")))
     sweep_ds = SWEEP_DATASET if SWEEP_DATASET in plan.datasets else s.datasets[0]
     for setting in s.sweep:
         label = setting["name"]
@@ -201,11 +202,6 @@ def build_plan(settings: Settings, sources: dict[str, dict[str, Any]]) -> Plan:
     return plan
 
 
+
 def _stretch_dataset(s: Settings) -> str:
     return SWEEP_DATASET if SWEEP_DATASET in s.datasets else s.datasets[0]
-
-
-def _stretch_setting(s: Settings) -> tuple[float, float]:
-    want = (0.10, 5.0)
-    settings = [(lo, b) for lo in s.conceal_losses for b in s.conceal_bursts]
-    return want if want in settings else settings[len(settings) // 2]

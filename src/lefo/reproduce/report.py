@@ -15,8 +15,8 @@ The report data (also ``results.json``) is a dict:
 - ``bound``: ``{"dataset": name, "verification": {dataset: {side, steps: [{L, second_order,
   bound, first_order}], fraction_held, why}}, "sweep": [{setting, lambda_max, dtheta_sq, L,
   bound, held}]}``;
-- ``conceal``: rows ``{dataset, side, method, loss, burst, accuracy, accuracy_concealed, rmse}``;
-- ``stretch``: ``{dataset, side, feature, time_s, truth, lost, methods: {name: values}, loss, burst}``.
+- ``conceal``: the concealment sweep's JSON (:func:`lefo.conceal.sweep_tables.to_json`, every
+  dataset's cell merged; ``mode`` closed-loop or replay), or None.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from typing import Any
 
 from ..features import GROUPS
 from . import figures, tables
+from .conceal_section import CONCEAL_FIGURES, conceal_csv_rows, conceal_figures, conceal_items
 from .cache import atomic_write_bytes, atomic_write_text, to_jsonable
 from .tables import Table
 
@@ -46,11 +47,7 @@ FIGURES = {
     "fig4_parameter_space.png": "Fig. 4: parameter space: λ_max against ‖Δθ‖² for trainings under different "
                                 "settings (dropout, learning-rate decay, initial learning rate, batch size), "
                                 "coloured by the measured L.",
-    "conceal_sweep.png": "Loss concealment sweep: accuracy on the lost samples against the loss rate, per mean "
-                         "burst length (mean over datasets and sides).",
-    "conceal_stretch.png": "A stretch of one received signal: the truth (grey), the lost samples (shaded) and each "
-                           "method's concealment drawn over it (where a sample arrived every method uses it, so "
-                           "methods are drawn only across the gaps).",
+    **CONCEAL_FIGURES,
 }
 
 CSS = """
@@ -83,8 +80,7 @@ def _figures(data: dict[str, Any]) -> dict[str, bytes]:
         "fig2_accuracy.png": figures.fig2_accuracy(data.get("accuracy", []), datasets),
         "fig3_bound.png": figures.fig3_bound(bound.get("verification", {}), bound.get("dataset", "")),
         "fig4_parameter_space.png": figures.fig4_parameter_space(bound.get("sweep", [])),
-        "conceal_sweep.png": figures.conceal_sweep(data.get("conceal", [])),
-        "conceal_stretch.png": figures.conceal_stretch(data.get("stretch", {})),
+        **conceal_figures(data.get("conceal")),
     }
     return {k: v for k, v in made.items() if v is not None}
 
@@ -96,7 +92,7 @@ def _sections(data: dict[str, Any]) -> list[tuple[str, list[Any]]]:
     acc = data.get("accuracy", [])
     inf = data.get("inference", [])
     bound = data.get("bound", {}) or {}
-    conceal = data.get("conceal", [])
+    conceal = data.get("conceal")
     sections: list[tuple[str, list[Any]]] = []
     sections.append(("Fig. 2: prediction accuracy per dataset and feature",
                      ["fig2_accuracy.png", *tables.fig2_tables(acc, datasets)]))
@@ -108,11 +104,8 @@ def _sections(data: dict[str, Any]) -> list[tuple[str, list[Any]]]:
                                                                           "nrmse_accuracy")]
     comp.append(tables.comparison_table(acc, datasets, "rmse", GROUPS["force"]))
     sections.append(("LeFo against the baselines and the MSE ablation", comp))
-    settings = sorted({(r["loss"], r["burst"]) for r in conceal})
-    mid = (0.1, 5) if (0.1, 5) in settings else (settings[len(settings) // 2] if settings else None)
-    sections.append(("Loss concealment", [tables.conceal_table(conceal), "conceal_sweep.png",
-                                          tables.conceal_dataset_table(conceal, datasets, *mid) if mid else None,
-                                          "conceal_stretch.png"]))
+    mode = (conceal or {}).get("mode")
+    sections.append((f"Loss concealment ({mode})" if mode else "Loss concealment", conceal_items(conceal)))
     sections.append(("Published numbers beside ours", [tables.published_table(acc, inf, s.get("constant_features"),
                                                                    s.get("data_source", "").startswith("simulated")), tables.later_work_table()]))
     return [(h, [x for x in items if x is not None]) for h, items in sections]
@@ -240,11 +233,8 @@ def results_csv(data: dict[str, Any]) -> str:
         for k in ("lambda_max", "dtheta_sq", "L", "bound"):
             w.writerow({"table": "bound_sweep", "dataset": bound.get("dataset"), "setting": p.get("setting"),
                         "metric": k, "mean": p.get(k)})
-    for r in data.get("conceal", []):
-        for k in ("accuracy", "accuracy_concealed", "rmse"):
-            if k in r:
-                w.writerow({"table": "conceal", "dataset": r["dataset"], "side": r["side"], "method": r["method"],
-                            "metric": k, "setting": f"loss={r['loss']:g} burst={r['burst']:g}", "mean": r[k]})
+    for row in conceal_csv_rows(data.get("conceal")):
+        w.writerow(row)
     return buf.getvalue()
 
 

@@ -16,7 +16,7 @@ from .figures import title
 from .published import FIG2_RANGE_PERCENT, LATER_WORK, TABLE1_MS
 
 __all__ = ["Table", "METHOD_ORDER", "METRICS", "fig2_tables", "table1", "inference_detail", "comparison_table",
-           "bound_table", "sweep_table", "conceal_table", "conceal_dataset_table", "published_table",
+           "bound_table", "sweep_table", "published_table",
            "later_work_table", "ordered_methods"]
 
 METHOD_ORDER = ("lefo", "mse", "hold", "extrapolation", "kalman", "var")
@@ -191,45 +191,6 @@ def sweep_table(points: list[dict[str, Any]]) -> Table | None:
              "yes" if p.get("held") else "no"] for p in points]
     return Table("Fig. 4 as numbers: one training setting per row", ["setting", "λ_max", "‖Δθ‖²", "L",
                  "½ λ_max ‖Δθ‖²", "L ≤ bound"], body)
-
-
-def conceal_table(rows: list[dict[str, Any]], metric: str = "accuracy_concealed") -> Table | None:
-    """Concealment sweep: per (loss, burst), each method's accuracy on the lost samples (mean over datasets, sides)."""
-    rows = [r for r in rows if r.get(metric) is not None]
-    if not rows:
-        return None
-    methods = ordered_methods({r["method"] for r in rows})
-    settings = sorted({(r["loss"], r["burst"]) for r in rows})
-    body, bold = [], set()
-    for loss, burst in settings:
-        vals = [np.mean([r[metric] for r in rows if (r["loss"], r["burst"], r["method"]) == (loss, burst, m)] or [np.nan])
-                for m in methods]
-        bold.update((len(body), 2 + j) for j in best_of(vals))
-        body.append([f"{100 * loss:g} %", f"{burst:g}"] + [_pct(v) for v in vals])
-    return Table("loss concealment: LeFo accuracy on the lost samples (%), mean over datasets and sides",
-                 ["loss", "mean burst", *[METHOD_TITLES.get(m, m) for m in methods]], body, bold,
-                 note="each side's received stream on the chronological test part through a lossy channel (Bernoulli "
-                      "loss at mean burst 1, Gilbert–Elliott above, same seeded losses for every method); every "
-                      "method conceals through the same streaming interface; best per row in bold.")
-
-
-def conceal_dataset_table(rows: list[dict[str, Any]], datasets: list[str], loss: float, burst: float,
-                          metric: str = "accuracy_concealed") -> Table | None:
-    sel = [r for r in rows if r["loss"] == loss and r["burst"] == burst and r.get(metric) is not None]
-    if not sel:
-        return None
-    methods = ordered_methods({r["method"] for r in sel})
-    idx = {(r["dataset"], r["side"], r["method"]): r[metric] for r in sel}
-    body, bold = [], set()
-    for ds in datasets:
-        for side in ("human", "robot"):
-            vals = [idx.get((ds, side, m), np.nan) for m in methods]
-            if not np.isfinite(vals).any():
-                continue
-            bold.update((len(body), 2 + j) for j in best_of(vals))
-            body.append([title(ds), side] + [_pct(v) for v in vals])
-    return Table(f"loss concealment per dataset at {100 * loss:g} % loss, mean burst {burst:g}: accuracy on the "
-                 "lost samples (%)", ["dataset", "side", *[METHOD_TITLES.get(m, m) for m in methods]], body, bold)
 
 
 def published_table(rows: list[dict[str, Any]], inference: list[dict[str, Any]],
