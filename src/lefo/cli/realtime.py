@@ -106,7 +106,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     def progress(i: int, n: int, cell: Any) -> None:
         if not args.quiet and (i == n or i % max(1, n // 20) == 0):
-            print(f"{i}/{n} cells ({cell.source}, seed {cell.seed}, {cell.rate:.0%} / {cell.burst:g})",
+            print(f"{i}/{n} cells ({cell.source}, seed {cell.seed}, {cell.rate:.0%} / {cell.burst:g}, {cell.transport})",
                   file=sys.stderr, flush=True)
 
     result = run_sweep(config, runner_for(mode), jobs=args.jobs, progress=progress)

@@ -27,7 +27,6 @@ from typing import Any
 from .. import registry
 from ..conceal.kernel import ConcealKernel, hold_kernel
 from ..conceal.loop import closed_loop_run, reference_run
-from ..conceal.replay import replay_run
 from ..conceal.run import LoopRun
 from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, SweepConfig
 from ..errors import ConfigError, LefoError
@@ -89,6 +88,8 @@ def closed_loop_runner(cell: SweepCell, method: str) -> LoopRun:
 
 def replay_runner(cell: SweepCell, method: str) -> LoopRun:
     """The replay of a recorded trace's test part, with the information boundary."""
+    from ..conceal.replay import replay_run  # lands with the conceal helper's replay module
+
     test = _training(cell.mode, cell.source, None)[2]
     return replay_run(test, _kernels(cell, method), seed=cell.seed, loss=_loss(cell.burst), loss_rate=cell.rate,
                       burst_mean=cell.burst, transport=TransportConfig.parse(cell.transport))
