@@ -38,7 +38,7 @@ def tiny_settings() -> Settings:
         runs=2, quick=True, datasets=DATASETS, duration_s=3.0,
         train={"max_iterations": 1, "max_steps_per_epoch": 4, "eval_samples": 300, "human_depth": 2,
                "robot_depth": 2, "width": 16},
-        baselines=("hold", "extrapolation"), bound={"segment": 120, "steps": 2, "steps_fig3": 3, "updates": 2},
+        methods=("lefo", "mse", "hold", "extrapolation"), bound={"segment": 120, "steps": 2, "steps_fig3": 3, "updates": 2},
         sweep=sweep, sweep_segment=120, conceal_losses=(0.1, 0.2), conceal_bursts=(1.0, 5.0),
         conceal_methods=("lefo", "hold", "extrapolation"), inference_repeats=300,
     )

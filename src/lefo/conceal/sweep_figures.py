@@ -22,6 +22,8 @@ from .sweep_tables import mean_over_sources
 
 __all__ = ["ratio_figure", "horizon_figure", "passivity_figure", "figures"]
 
+#: A horizon is drawn where at least this many concealed samples sit at it.
+MIN_ROWS = 10
 _STYLES = {"position": "-", "velocity": "--", "force": ":"}
 _SCALE = {"position": (1e3, "mm"), "velocity": (1e3, "mm/s"), "force": (1.0, "N")}
 
@@ -96,7 +98,7 @@ def horizon_figure(result: SweepResult, rate: float | None = None, burst: float 
             scale, unit = _SCALE[g]
             for m in cfg.methods:
                 rmse, count = result.horizon_rmse(side, m, rate, burst, tr)
-                k = np.flatnonzero(count) + 1
+                k = np.flatnonzero(count >= MIN_ROWS) + 1
                 if k.size:
                     ax.plot(k, scale * rmse[k - 1, j], color=col[m], lw=1.8 if m == BASELINE else 1.1, label=m)
             ax.set_title(f"{side} receiver: {OTHER_SIDE[side]}'s {g}", fontsize=8)
@@ -105,7 +107,7 @@ def horizon_figure(result: SweepResult, rate: float | None = None, burst: float 
             ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7, frameon=False)
     fig.suptitle(f"Error against horizon ({cfg.mode}, {rate:.0%} loss, mean burst {burst:g}, transport {tr}), "
-                 "pooled over sources and seeds; hold in black", fontsize=9)
+                 f"pooled over sources and seeds, k with >= {MIN_ROWS} samples; hold in black", fontsize=9)
     fig.tight_layout()
     return _png(fig)
 
@@ -132,6 +134,7 @@ def passivity_figure(result: SweepResult, rate: float | None = None, transport: 
         ax.bar(x + len(cfg.methods) * width, ref, width, color="#cccccc", hatch="//", label="loss-free reference")
         ax.set_xticks(x + 0.4 - width / 2, [f"burst {b:g}" for b in cfg.bursts])
         ax.set_ylabel("energy generated (mJ)")
+        ax.set_ylim(bottom=0.0)
         ax.set_title(f"{side} port: max(0, −min E), E = −Σ F·v·Δt", fontsize=8)
         ax.grid(alpha=0.3, axis="y")
     axes[0][0].legend(fontsize=7, frameon=False)
