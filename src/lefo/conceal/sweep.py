@@ -34,12 +34,12 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from ..errors import ConfigError
-from ..features import GROUPS
+from ..features import GROUPS, SIDES
 from .run import MODES, LoopRun
 from .yardsticks import MAX_K, JndConfig, LoopYardsticks, ratio_to_hold, yardsticks
 
 __all__ = ["SweepCell", "SweepConfig", "SweepResult", "Runner", "sweep_cells", "run_cell", "run_sweep", "merge",
-           "DEFAULT_RATES", "DEFAULT_BURSTS", "BASELINE"]
+           "DEFAULT_RATES", "DEFAULT_BURSTS", "BASELINE", "method_parts"]
 
 log = logging.getLogger(__name__)
 
@@ -48,6 +48,17 @@ DEFAULT_BURSTS: tuple[float, ...] = (1.0, 5.0, 20.0)
 #: The method every ratio is taken against.
 BASELINE = "hold"
 _GROUPS = tuple(GROUPS)
+
+
+def method_parts(method: str) -> dict[str, str]:
+    """A sweep method: one registered name for both receivers, or ``"HUMAN/ROBOT"`` (e.g.
+    ``contact/reach``: the human receiver conceals with ``contact``, the robot's with ``reach``)."""
+    parts = method.split("/")
+    if len(parts) == 1:
+        return {side: method for side in SIDES}
+    if len(parts) != 2 or not all(parts):
+        raise ConfigError(f"sweep method {method!r}: expected NAME or HUMAN_NAME/ROBOT_NAME")
+    return dict(zip(SIDES, parts))
 
 
 @dataclass(frozen=True)

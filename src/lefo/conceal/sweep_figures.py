@@ -52,6 +52,16 @@ def _colours(methods: tuple[str, ...]) -> dict[str, Any]:
     return out
 
 
+def _legend(axes, **kw: Any) -> None:
+    """One legend, in the first panel that drew something labelled (methods of every panel)."""
+    seen: dict[str, Any] = {}
+    for ax in np.ravel(axes):
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(label, h)
+    if seen:
+        np.ravel(axes)[0].legend(list(seen.values()), list(seen), frameon=False, **kw)
+
+
 def ratio_figure(result: SweepResult, transport: str | None = None) -> bytes:
     cfg = result.config
     tr = transport or cfg.transports[0]
@@ -76,7 +86,7 @@ def ratio_figure(result: SweepResult, transport: str | None = None) -> bytes:
                 ax.set_xlabel("packet loss (%)")
             if j == 0:
                 ax.set_ylabel("RMSE concealed / hold", fontsize=8)
-    axes[0][0].legend(fontsize=6, ncol=2, frameon=False)
+    _legend(axes, fontsize=6, ncol=2)
     fig.suptitle(f"Concealment ({cfg.mode}, transport {tr}): ratio to hold, mean over sources; "
                  "position solid, velocity dashed, force dotted", fontsize=9)
     fig.tight_layout()
@@ -105,7 +115,7 @@ def horizon_figure(result: SweepResult, rate: float | None = None, burst: float 
             ax.set_xlabel("k-th concealed sample of a loss run (ms)")
             ax.set_ylabel(f"RMSE ({unit})", fontsize=8)
             ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=7, frameon=False)
+    _legend(axes, fontsize=7)
     fig.suptitle(f"Error against horizon ({cfg.mode}, {rate:.0%} loss, mean burst {burst:g}, transport {tr}), "
                  f"pooled over sources and seeds, k with >= {MIN_ROWS} samples; hold in black", fontsize=9)
     fig.tight_layout()
@@ -137,7 +147,7 @@ def passivity_figure(result: SweepResult, rate: float | None = None, transport: 
         ax.set_ylim(bottom=0.0)
         ax.set_title(f"{side} port: max(0, −min E), E = −Σ F·v·Δt", fontsize=8)
         ax.grid(alpha=0.3, axis="y")
-    axes[0][0].legend(fontsize=7, frameon=False)
+    _legend(axes, fontsize=7)
     fig.suptitle(f"Passivity observer ({cfg.mode}, {rate:.0%} loss, transport {tr}), mean over sources", fontsize=9)
     fig.tight_layout()
     return _png(fig)

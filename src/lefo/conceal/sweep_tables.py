@@ -20,7 +20,7 @@ import numpy as np
 
 from ..features import GROUPS, OTHER_SIDE, SIDES
 from ..network.deadband import DeadbandConfig
-from .sweep import BASELINE, SweepConfig, SweepResult, merge
+from .sweep import BASELINE, SweepConfig, SweepResult, merge, method_parts
 from .yardsticks import MAX_K, JndConfig
 
 __all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "csv_text",
@@ -76,7 +76,7 @@ def best_method(result: SweepResult, side: str, transport: str) -> str | None:
     (smallest worst ratio / goal over the groups and both bursts); None if only hold ran."""
     best, score = None, math.inf
     for m in result.config.methods:
-        if m == BASELINE:
+        if method_parts(m)[side] == BASELINE:  # hold itself, or a pair that holds on this side
             continue
         worst = -math.inf
         for burst in GOAL_BURSTS:

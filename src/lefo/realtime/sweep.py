@@ -28,7 +28,7 @@ from .. import registry
 from ..conceal.kernel import ConcealKernel, hold_kernel
 from ..conceal.loop import closed_loop_run, reference_run
 from ..conceal.run import LoopRun
-from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, SweepConfig
+from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, SweepConfig, method_parts
 from ..errors import ConfigError, LefoError
 from ..features import SIDES
 from ..io import read_trace
@@ -75,7 +75,8 @@ def _reference(source: str, seed: int, duration_s: float | None, transport: str)
 
 
 def _kernels(cell: SweepCell, method: str) -> dict[str, ConcealKernel]:
-    return {side: _kernel(cell.mode, cell.source, cell.duration_s, method, side, cell.guard) for side in SIDES}
+    return {side: _kernel(cell.mode, cell.source, cell.duration_s, name, side, cell.guard)
+            for side, name in method_parts(method).items()}
 
 
 def closed_loop_runner(cell: SweepCell, method: str) -> LoopRun:
@@ -100,30 +101,56 @@ def runner_for(mode: str):
     return closed_loop_runner if mode == "closed-loop" else replay_runner
 
 
+def _side_error(mode: str, source: str, name: str, side: str, duration_s: float | None,
+                guard: float | None) -> LefoError | None:
+    """Why ``name`` cannot conceal on ``side`` (None: it can)."""
+    try:
+        _kernel(mode, source, duration_s, name, side, guard)
+    except LefoError as exc:
+        return exc
+    return None
+
+
+def _check(mode: str, source: str, method: str, duration_s: float | None,
+           guard: float | None) -> tuple[str | None, str | None]:
+    """(the method as it runs — a one-sided method becomes a pair with hold on the other side —
+    or None if it cannot run; a note)."""
+    parts = method_parts(method)
+    for name in set(parts.values()):
+        if registry.get(name).needs_checkpoint:
+            return None, f"{name}: a trained network from a checkpoint, left out (the sweep trains none)"
+    errors = {side: _side_error(mode, source, name, side, duration_s, guard) for side, name in parts.items()}
+    if "/" not in method and sum(e is None for e in errors.values()) == 1:
+        bad = next(side for side, e in errors.items() if e is not None)
+        pair = "/".join(BASELINE if side == bad else method for side in SIDES)
+        return pair, f"{method}: conceals on one side only, run as {pair} (the {bad} receiver holds: {errors[bad]})"
+    if any(e is not None for e in errors.values()):
+        side, exc = next((s, e) for s, e in errors.items() if e is not None)
+        return None, f"{method}: left out ({side} side: {exc})"
+    return method, None
+
+
 def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, duration_s: float | None = None,
                    guard: float | None = 0.5, strict: bool = True) -> tuple[tuple[str, ...], list[str]]:
-    """(methods that can conceal in a running system, notes on those left out).
+    """(the methods as they run, notes on those left out or paired with hold).
 
-    ``methods`` None: every registered method. With ``strict``, a named method that cannot run is
+    ``methods`` None: every registered method. An entry is a name or a ``HUMAN/ROBOT`` pair
+    (:func:`lefo.conceal.sweep.method_parts`). With ``strict``, a named method that cannot run is
     an error; otherwise (and for the default list) it is left out with a note."""
     asked = methods is not None and strict
-    names = registry.parse_methods(methods)
+    entries = registry.names() if methods is None else tuple(methods)
+    for entry in entries:
+        for name in method_parts(entry).values():
+            registry.get(name)  # unknown names: a ConfigError listing the registered ones
     keep, notes = [], []
-    for name in names:
-        if registry.get(name).needs_checkpoint:
-            if asked:
-                raise ConfigError(f"method {name!r} is a trained network from a checkpoint; the sweep does not train "
-                                  "one per dataset: leave it out of --methods")
-            notes.append(f"{name}: a trained network from a checkpoint, left out (the sweep trains none)")
-            continue
-        try:
-            _kernels(SweepCell(mode, source, 0, 0.1, 5.0, "plain", (name,), duration_s, guard), name)
-        except LefoError as exc:
-            if asked:
-                raise
-            notes.append(f"{name}: left out ({exc})")
-            continue
-        keep.append(name)
+    for entry in dict.fromkeys(entries):
+        runs, note = _check(mode, source, entry, duration_s, guard)
+        if runs is None and asked:
+            raise ConfigError(f"--methods {entry}: {note}")
+        if note:
+            notes.append(note)
+        if runs is not None and runs not in keep:
+            keep.append(runs)
     return tuple(keep), notes
 
 
