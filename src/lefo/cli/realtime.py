@@ -84,6 +84,7 @@ def _conceal(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from ..conceal.loop import DEFAULT_TRANSPORT
     from ..conceal.sweep import run_sweep
     from ..conceal.sweep_report import write_sweep
     from ..conceal.sweep_tables import goal_lines
@@ -124,14 +125,15 @@ def _sweep(args: argparse.Namespace) -> int:
         parts += ["--duration", str(args.duration)]
     note = (f"Made by `{' '.join(shlex.quote(p) for p in parts)}` in {result.wall_s:.0f} s "
             f"({args.jobs} worker processes).")
-    paths = write_sweep(result, args.out, note=note, default_transport=transports[-1])
+    default = DEFAULT_TRANSPORT.scheme if DEFAULT_TRANSPORT.scheme in transports else transports[-1]
+    paths = write_sweep(result, args.out, note=note, default_transport=default)
     if args.json:
         print(json.dumps({"mode": mode, "wall_s": result.wall_s, "files": {k: str(v) for k, v in paths.items()}}))
     else:
         print(f"concealment sweep ({mode}): {len(result.rows)} rows in {result.wall_s:.1f} s")
         for tr in transports:
             print("\n".join(goal_lines(result, tr)))
-        print("\n".join(transport_goal_lines(result, transports[-1])))
+        print("\n".join(transport_goal_lines(result, default)))
         print("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
@@ -194,9 +196,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, default=10, help="seeds 0 .. N-1 per dataset (default 10; --quick: 1)")
     p.add_argument("--methods", default=None,
                    help="comma-separated registered methods (default: every one that conceals in a running system)")
-    p.add_argument("--transports", default="plain",
+    p.add_argument("--transports", default="plain,ack",
                    help="deadband transports, comma-separated scheme[:key=ms,...] (plain, refresh, model, ack; "
-                        "default plain); the last is the one issue 15's goals are checked for")
+                        "default plain,ack); issue 15's goals are checked for the closed loop's default (ack) "
+                        "or else the last")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default: the dataset's)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--quiet", action="store_true")

@@ -155,7 +155,7 @@ def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, dura
 
 
 def quick_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = None,
-                 methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain",),
+                 methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain", "ack"),
                  guard: float | None = 0.5) -> SweepConfig:
     """``make run``'s sweep: 10 % loss, mean bursts 5 and 20, one seed, 4 s per simulated run."""
     return SweepConfig(mode=mode, sources=sources or tuple(n for n, _ in list_datasets()), methods=methods,
@@ -164,7 +164,7 @@ def quick_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = No
 
 
 def full_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = None,
-                methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain",),
+                methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain", "ack"),
                 seeds: int = 10, guard: float | None = 0.5) -> SweepConfig:
     """Issue 10's grid: loss 1, 5, 10, 20 % × mean burst 1, 5, 20 × every dataset × ``seeds`` seeds."""
     return SweepConfig(mode=mode, sources=sources or tuple(n for n, _ in list_datasets()), methods=methods,

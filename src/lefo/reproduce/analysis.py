@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..conceal.loop import DEFAULT_TRANSPORT
 from ..conceal.sweep import SweepConfig
 from ..conceal.sweep import run_sweep as run_conceal_sweep
 from ..conceal.sweep_tables import to_json
@@ -88,7 +89,7 @@ def conceal_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
     methods, notes = usable_methods(mode, name, given, duration, guard, strict=False)
     config = SweepConfig(mode=mode, sources=(name,), methods=methods, rates=tuple(params["losses"]),
                          bursts=tuple(params["bursts"]), seeds=tuple(params["seeds"]),
-                         transports=tuple(params.get("transports", ("plain",))), duration_s=duration, guard=guard)
+                         transports=tuple(params.get("transports", (DEFAULT_TRANSPORT.scheme,))), duration_s=duration, guard=guard)
     result = run_conceal_sweep(config, runner_for(mode), jobs=1, progress=lambda i, n, cell: ctx.progress(i, n, "setting"))
     out = to_json(result)
     if mode == "replay":  # the cache path of the trace file is no name for a table
