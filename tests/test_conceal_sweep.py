@@ -76,6 +76,8 @@ def test_outputs_markdown_csv_json_figures(result):
     md = markdown(result, note="Made by `test`.")
     assert md.startswith("# Concealment sweep (closed-loop)") and "Mode: **closed-loop**" in md
     assert "| good | " in md and "0.30 / 0.30 / 0.30" in md
+    # headline: per side and method at 10 % loss, bursts 1 / 5 / 20; worse's felt force is its own over hold's
+    assert "| robot | worse | 1.20 / 1.20 / 1.20 | 1.20 / 1.20 / 1.20 | 1.20 / 1.20 / 1.20 |" in md
     rows = list(csv.DictReader(io.StringIO(csv_text(result.rows))))
     assert len(rows) == len(result.rows) and rows[0]["method"] == "hold"
     json.dumps(to_json(result), allow_nan=False)

@@ -16,7 +16,7 @@ from ..features import OTHER_SIDE, SIDES
 from ..realtime._files import write_bytes
 from .sweep import SweepResult
 from .sweep_figures import figures
-from .sweep_tables import (GOAL_RATE, csv_text, dataset_table, goal_lines, jnd_table, loop_table, md,
+from .sweep_tables import (GOAL_RATE, csv_text, dataset_table, goal_lines, headline_table, jnd_table, loop_table, md,
                            ratio_table, to_json)
 from .sweep_transport import TRANSPORT_NOTE, transport_goal_lines, transport_table
 
@@ -46,6 +46,10 @@ def markdown(result: SweepResult, note: str = "", default_transport: str | None 
     lines = head
     for tr in cfg.transports:
         lines += [f"## Goals (issue 11), transport {tr}", "", "```", *goal_lines(result, tr), "```", ""]
+        if GOAL_RATE in cfg.rates:
+            lines += [f"Headline, transport {tr}, {GOAL_RATE:.0%} loss: RMSE of the concealed rows / hold's (mean over "
+                      "sources), the fraction of concealed force samples within the JND, and the force the operator "
+                      "felt against the loss-free run over hold's:", "", *md(headline_table(result, tr)), ""]
         for side in SIDES:
             lines += [f"## {side} side (receives the {OTHER_SIDE[side]}'s rows), transport {tr}", "",
                       "RMSE of the concealed rows / hold's, position / velocity / force, mean over sources; "

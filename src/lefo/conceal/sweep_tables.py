@@ -24,7 +24,7 @@ from .sweep import BASELINE, SweepConfig, SweepResult, merge, method_parts
 from .yardsticks import MAX_K, JndConfig
 
 __all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "csv_text",
-           "to_json", "from_json", "merge_json", "md", "Grid", "goals", "ratio_table", "jnd_table", "loop_table", "dataset_table",
+           "to_json", "from_json", "merge_json", "md", "Grid", "goals", "headline_table", "ratio_table", "jnd_table", "loop_table", "dataset_table",
            "GOALS", "GOAL_RATE", "CONTACT", "TAPPING"]
 
 _GROUPS = tuple(GROUPS)
@@ -199,6 +199,27 @@ def jnd_table(result: SweepResult, side: str, transport: str) -> Grid:
     header = ["method", *(f"{r:.0%} / {b:g}" for r, b in _settings(result))]
     return header, [[m, *_group_cells(result.rows, "jnd", result, method=m, side=side, transport=transport)]
                     for m in result.config.methods]
+
+
+def headline_table(result: SweepResult, transport: str, rate: float = GOAL_RATE) -> Grid:
+    """Rows: side × method; at ``rate``, per mean burst: ratio to hold p / v / f; then the force JND
+    fraction and (closed loop) the felt force over hold's at the longest burst."""
+    bursts = result.config.bursts
+    long = max(bursts)
+    header = ["side", "method", *(f"burst {b:g}: p / v / f" for b in bursts), f"force JND, burst {long:g} (hold)",
+              f"felt force / hold, burst {long:g}"]
+    body = []
+    for side in SIDES:
+        for m in result.config.methods:
+            sel = dict(method=m, side=side, transport=transport, rate=rate)
+            cells = [" / ".join(_fmt(mean_over_sources(result.rows, f"ratio_{g}", burst=b, **sel)[0]) for g in _GROUPS)
+                     for b in bursts]
+            jnd = mean_over_sources(result.rows, "jnd_force", burst=long, **sel)[0]
+            hold = mean_over_sources(result.rows, "jnd_hold_force", burst=long, **sel)[0]
+            felt = mean_over_sources(result.loops, "felt_force_ratio", method=m, transport=transport, rate=rate,
+                                     burst=long)[0]
+            body.append([side, m, *cells, f"{_fmt(jnd)} ({_fmt(hold)})", _fmt(felt)])
+    return header, body
 
 
 _LOOP_COLUMNS = ("felt_force_rmse_n", "felt_force_ratio", "tracking_rmse_m", "reference_tracking_rmse_m",
