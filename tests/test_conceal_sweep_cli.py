@@ -34,9 +34,9 @@ def test_conceal_sweep_command_closed_loop(tmp_path, capsys):
 
 def test_named_method_that_cannot_conceal_is_an_error():
     with pytest.raises(ConfigError, match="lefo"):
-        usable_methods("closed-loop", "holding", ("lefo",), 1.0)
+        usable_methods("closed-loop", "holding", ("lefo",))
     with pytest.raises(ConfigError, match="unknown method"):
-        usable_methods("closed-loop", "holding", ("nope",), 1.0)
+        usable_methods("closed-loop", "holding", ("nope",))
 
 
 def test_bad_arguments_are_named():

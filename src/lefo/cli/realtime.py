@@ -98,7 +98,7 @@ def _sweep(args: argparse.Namespace) -> int:
     kw = {} if args.quick else {"seeds": args.seeds}
     base = make(mode, sources, transports=transports, guard=args.guard, **kw)
     methods, notes = usable_methods(mode, base.sources[0], None if args.methods is None else tuple(
-        args.methods.replace(",", " ").split()), base.duration_s, args.guard)
+        args.methods.replace(",", " ").split()), args.guard)
     config = dataclasses.replace(base, methods=methods, rates=tuple(args.rates) if args.rates else base.rates,
                                  bursts=tuple(args.bursts) if args.bursts else base.bursts,
                                  duration_s=args.duration if args.duration is not None else base.duration_s)

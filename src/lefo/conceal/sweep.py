@@ -16,8 +16,9 @@ of every run become rows:
 - ``horizon``: the error-against-horizon curves, pooled per (side, method, rate, burst,
   transport) over sources and seeds: Σ squared error and rows at each k = 1 … 200.
 
-Cells run in worker processes (``jobs``); the result is the same whatever ``jobs`` is (each
-cell is seeded by its own fields, and rows are sorted back into grid order).
+The cells of one source run in one worker process (``jobs`` of them, one BLAS thread each), so
+each method is fitted once per source; the result is the same whatever ``jobs`` is (each cell is
+seeded by its own fields, and rows come back in grid order).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..errors import ConfigError
 from ..features import GROUPS, SIDES
@@ -240,8 +242,11 @@ class SweepResult:
         return rmse, count
 
 
-def _cell_task(args: tuple[SweepCell, Runner, JndConfig]) -> dict[str, Any]:
-    return run_cell(*args)
+def _source_task(args: tuple[list[SweepCell], Runner, JndConfig]) -> list[dict[str, Any]]:
+    """Every cell of one source, in order, on one thread (a worker fits each method of a source once)."""
+    cells, runner, jnd = args
+    with threadpool_limits(1):  # one BLAS thread per worker: oversubscribed fits ran 5-15x slower
+        return [run_cell(c, runner, jnd) for c in cells]
 
 
 def _merge(results: Iterable[dict[str, Any]]) -> tuple[list, list, dict, dict]:
@@ -268,20 +273,29 @@ def run_sweep(config: SweepConfig, runner: Runner, jobs: int = 1,
         raise ConfigError(f"jobs must be a whole number >= 1 (worker processes); got {jobs!r}")
     cells = sweep_cells(config)
     start = time.perf_counter()
-    tasks = [(c, runner, config.jnd) for c in cells]
+    by_source: dict[str, list[SweepCell]] = {}
+    for c in cells:
+        by_source.setdefault(c.source, []).append(c)
+    tasks = [(group, runner, config.jnd) for group in by_source.values()]
     results: list[dict[str, Any]] = []
+    done = 0
+
+    def collect(part: list[dict[str, Any]], group: list[SweepCell]) -> None:
+        nonlocal done
+        results.extend(part)
+        done += len(group)
+        if progress is not None:
+            progress(done, len(cells), group[-1])
+
     if jobs == 1:
-        for i, t in enumerate(tasks):
-            results.append(_cell_task(t))
-            if progress is not None:
-                progress(i + 1, len(tasks), t[0])
+        for t in tasks:
+            collect(_source_task(t), t[0])
     else:
-        # spawn: a worker starts clean (no copied numba / thread state); order is kept by map
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for i, res in enumerate(pool.map(_cell_task, tasks, chunksize=1)):
-                results.append(res)
-                if progress is not None:
-                    progress(i + 1, len(tasks), tasks[i][0])
+        # spawn: a worker starts clean (no copied numba / thread state); map keeps the grid order
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)),
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            for t, part in zip(tasks, pool.map(_source_task, tasks, chunksize=1)):
+                collect(part, t[0])
     rows, loops, hsq, hcount = _merge(results)
     wall = time.perf_counter() - start
     log.info("concealment sweep: %d cells × %d methods in %.1f s (%d jobs)", len(cells), len(config.methods), wall, jobs)

@@ -24,6 +24,8 @@ import logging
 from pathlib import Path
 from typing import Any
 
+from threadpoolctl import threadpool_limits
+
 from .. import registry
 from ..conceal.kernel import ConcealKernel, hold_kernel
 from ..conceal.loop import closed_loop_run, reference_run
@@ -53,16 +55,16 @@ def _loss(burst: float) -> str:
 
 
 @functools.lru_cache(maxsize=4)
-def _training(mode: str, source: str, duration_s: float | None) -> tuple[Trace, Trace, Trace]:
-    """(train, validation, test) parts: of a loss-free simulation at FIT_SEED, or of the trace file."""
-    trace = simulate(source, seed=FIT_SEED, duration=duration_s) if mode == "closed-loop" else read_trace(Path(source))
+def _training(mode: str, source: str) -> tuple[Trace, Trace, Trace]:
+    """(train, validation, test) parts: of a loss-free simulation of the dataset's own length at
+    FIT_SEED (whatever the cells' length), or of the trace file."""
+    trace = simulate(source, seed=FIT_SEED) if mode == "closed-loop" else read_trace(Path(source))
     return trace.split()
 
 
 @functools.lru_cache(maxsize=64)
-def _kernel(mode: str, source: str, duration_s: float | None, method: str, side: str,
-            guard: float | None) -> ConcealKernel:
-    train, val, _ = _training(mode, source, duration_s)
+def _kernel(mode: str, source: str, method: str, side: str, guard: float | None) -> ConcealKernel:
+    train, val, _ = _training(mode, source)
     lo, hi = envelope(train, side, guard) if guard is not None else (None, None)
     if method == BASELINE:
         return hold_kernel(side, lo, hi)
@@ -75,7 +77,7 @@ def _reference(source: str, seed: int, duration_s: float | None, transport: str)
 
 
 def _kernels(cell: SweepCell, method: str) -> dict[str, ConcealKernel]:
-    return {side: _kernel(cell.mode, cell.source, cell.duration_s, name, side, cell.guard)
+    return {side: _kernel(cell.mode, cell.source, name, side, cell.guard)
             for side, name in method_parts(method).items()}
 
 
@@ -91,7 +93,7 @@ def replay_runner(cell: SweepCell, method: str) -> LoopRun:
     """The replay of a recorded trace's test part, with the information boundary."""
     from ..conceal.replay import replay_run  # lands with the conceal helper's replay module
 
-    test = _training(cell.mode, cell.source, None)[2]
+    test = _training(cell.mode, cell.source)[2]
     return replay_run(test, _kernels(cell, method), seed=cell.seed, loss=_loss(cell.burst), loss_rate=cell.rate,
                       burst_mean=cell.burst, transport=TransportConfig.parse(cell.transport))
 
@@ -101,25 +103,33 @@ def runner_for(mode: str):
     return closed_loop_runner if mode == "closed-loop" else replay_runner
 
 
-def _side_error(mode: str, source: str, name: str, side: str, duration_s: float | None,
-                guard: float | None) -> LefoError | None:
-    """Why ``name`` cannot conceal on ``side`` (None: it can)."""
+#: Seconds of the short simulation a method is tried on before a sweep (can it conceal, on which side).
+PROBE_S = 3.0
+
+
+def _side_error(mode: str, source: str, name: str, side: str, guard: float | None) -> LefoError | None:
+    """Why ``name`` cannot conceal on ``side`` (None: it can), tried on a short trace."""
+    if name == BASELINE:
+        return None
+    trace = simulate(source, seed=FIT_SEED, duration=PROBE_S) if mode == "closed-loop" else read_trace(Path(source))
+    train, val, _ = trace.split()
+    lo, hi = envelope(train, side, guard) if guard is not None else (None, None)
     try:
-        _kernel(mode, source, duration_s, name, side, guard)
+        with threadpool_limits(1):
+            registry.fit(name, side, train, val).kernel(lo, hi)
     except LefoError as exc:
         return exc
     return None
 
 
-def _check(mode: str, source: str, method: str, duration_s: float | None,
-           guard: float | None) -> tuple[str | None, str | None]:
+def _check(mode: str, source: str, method: str, guard: float | None) -> tuple[str | None, str | None]:
     """(the method as it runs — a one-sided method becomes a pair with hold on the other side —
     or None if it cannot run; a note)."""
     parts = method_parts(method)
     for name in set(parts.values()):
         if registry.get(name).needs_checkpoint:
             return None, f"{name}: a trained network from a checkpoint, left out (the sweep trains none)"
-    errors = {side: _side_error(mode, source, name, side, duration_s, guard) for side, name in parts.items()}
+    errors = {side: _side_error(mode, source, name, side, guard) for side, name in parts.items()}
     if "/" not in method and sum(e is None for e in errors.values()) == 1:
         bad = next(side for side, e in errors.items() if e is not None)
         pair = "/".join(BASELINE if side == bad else method for side in SIDES)
@@ -130,11 +140,12 @@ def _check(mode: str, source: str, method: str, duration_s: float | None,
     return method, None
 
 
-def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, duration_s: float | None = None,
-                   guard: float | None = 0.5, strict: bool = True) -> tuple[tuple[str, ...], list[str]]:
+def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, guard: float | None = 0.5,
+                   strict: bool = True) -> tuple[tuple[str, ...], list[str]]:
     """(the methods as they run, notes on those left out or paired with hold).
 
-    ``methods`` None: every registered method. An entry is a name or a ``HUMAN/ROBOT`` pair
+    ``methods`` None: every registered method (and each human-only method paired with each
+    robot-only one). An entry is a name or a ``HUMAN/ROBOT`` pair
     (:func:`lefo.conceal.sweep.method_parts`). With ``strict``, a named method that cannot run is
     an error; otherwise (and for the default list) it is left out with a note."""
     asked = methods is not None and strict
@@ -144,13 +155,17 @@ def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, dura
             registry.get(name)  # unknown names: a ConfigError listing the registered ones
     keep, notes = [], []
     for entry in dict.fromkeys(entries):
-        runs, note = _check(mode, source, entry, duration_s, guard)
+        runs, note = _check(mode, source, entry, guard)
         if runs is None and asked:
             raise ConfigError(f"--methods {entry}: {note}")
         if note:
             notes.append(note)
         if runs is not None and runs not in keep:
             keep.append(runs)
+    if methods is None:  # one-sided methods: also each operator-side one with each robot-side one
+        human = [m.split("/")[0] for m in keep if m.endswith(f"/{BASELINE}") and "/" in m]
+        robot = [m.split("/")[1] for m in keep if m.startswith(f"{BASELINE}/")]
+        keep += [f"{h}/{r}" for h in human for r in robot]
     return tuple(keep), notes
 
 

@@ -86,7 +86,7 @@ def conceal_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
         mode, name, duration = "replay", str(inputs["data"].file(TRACE_FILE)), None
     guard = params.get("guard", 0.5)
     given = None if params["methods"] is None else tuple(params["methods"])
-    methods, notes = usable_methods(mode, name, given, duration, guard, strict=False)
+    methods, notes = usable_methods(mode, name, given, guard, strict=False)
     config = SweepConfig(mode=mode, sources=(name,), methods=methods, rates=tuple(params["losses"]),
                          bursts=tuple(params["bursts"]), seeds=tuple(params["seeds"]),
                          transports=tuple(params.get("transports", (DEFAULT_TRANSPORT.scheme,))), duration_s=duration, guard=guard)
