@@ -22,7 +22,7 @@ def test_conceal_sweep_command_closed_loop(tmp_path, capsys):
     assert "concealment sweep (closed-loop)" in printed
     data = json.loads((out / "sweep.json").read_text())
     assert data["mode"] == "closed-loop" and data["config"]["seeds"] == [0, 1]
-    assert len(data["rows"]) == 2 * 2 * 2  # bursts × seeds × sides
+    assert len(data["rows"]) == 2 * 2 * 2 * 2  # bursts × seeds × transports (plain, ack) × sides
     assert all(r["ratio_position"] in (1.0, None) for r in data["rows"])  # hold over hold
     # the closed loop: the loss-free reference and the lossy run differ, so the operator felt something else
     assert any(r["felt_force_rmse_n"] > 0 for r in data["loops"])
