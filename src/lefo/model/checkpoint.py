@@ -9,23 +9,25 @@ Folder layout (never a pickle):
   method, architecture, tensor shapes, training config, history, seed, and the weights
   file's size and SHA-256 (so a truncated or altered weights file is caught).
 
-Both files are written atomically (temporary file in the same folder, then ``os.replace``).
+Both files are written atomically through :mod:`lefo._files`.
+
+Loading checks, before anything is allocated: the architecture within :data:`LIMITS`
+(depth, width, window: a hostile ``checkpoint.json`` cannot make lefo build a huge network),
+the weights file's size and SHA-256; after reading: the tensors' shapes, and that every
+weight and normalisation value is finite (a NaN or infinite network is refused, never served).
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
-import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from .. import __version__
+from .. import __version__, _files
 from ..errors import CheckpointError, LefoError
 from ..features import FEATURES, N_FEATURES
 from ..windows import WindowSpec
@@ -33,44 +35,15 @@ from .nets import build_network, hidden_linears
 from .normalise import Normaliser
 from .predictor import LefoPredictor
 
-__all__ = ["save_checkpoint", "load_checkpoint", "FORMAT", "FORMAT_VERSION", "atomic_write_bytes"]
+__all__ = ["save_checkpoint", "load_checkpoint", "FORMAT", "FORMAT_VERSION", "LIMITS"]
 
 FORMAT = "lefo-checkpoint"
 FORMAT_VERSION = 1
 WEIGHTS = "weights.safetensors"
 META = "checkpoint.json"
 _NORM = ("in_mean", "in_std", "out_mean", "out_std")
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _jsonable(value: Any) -> Any:
-    # Strict JSON: non-finite floats become null; numpy scalars become Python numbers.
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
+#: The largest architecture a checkpoint may declare (far above the paper's depth 12, width 100).
+LIMITS = {"depth": 256, "width": 8192, "window": 10_000, "output_dim": 64}
 
 
 def save_checkpoint(predictor: LefoPredictor, folder: str | os.PathLike) -> Path:
@@ -98,8 +71,8 @@ def save_checkpoint(predictor: LefoPredictor, folder: str | os.PathLike) -> Path
         "config": predictor.config, "history": predictor.history, "seed": predictor.seed,
         "weights_file": WEIGHTS, "weights_bytes": len(data), "weights_sha256": hashlib.sha256(data).hexdigest(),
     }
-    atomic_write_bytes(folder / WEIGHTS, data)
-    atomic_write_bytes(folder / META, json.dumps(_jsonable(meta), indent=1, allow_nan=False).encode())
+    _files.write_bytes(folder / WEIGHTS, data)
+    _files.write_json(folder / META, meta)
     return folder
 
 
@@ -108,15 +81,8 @@ def _read_meta(folder: Path) -> dict[str, Any]:
     if not path.is_file():
         raise CheckpointError(f"{path} is missing: {folder} is not a lefo checkpoint folder "
                               f"(save one with save_checkpoint or `lefo train`)")
-    try:
-        meta = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{path} is corrupt or truncated (not valid JSON: {exc}); retrain or restore it") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a {FORMAT} file (format {meta.get('format') if isinstance(meta, dict) else None!r})")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path} has format version {meta.get('format_version')!r}; this lefo "
-                              f"({__version__}) reads version {FORMAT_VERSION}: retrain with this version")
+    meta = _files.read_versioned(path, FORMAT, FORMAT_VERSION, "checkpoint metadata",
+                                 f"retrain or restore it with lefo {__version__}")
     if meta.get("features") != list(FEATURES):
         raise CheckpointError(f"{path} was trained on features {meta.get('features')}; this lefo uses "
                               f"{list(FEATURES)}: the feature layout differs, retrain on this layout")
@@ -124,7 +90,22 @@ def _read_meta(folder: Path) -> dict[str, Any]:
                            "shapes", "weights_sha256", "weights_bytes") if k not in meta]
     if missing:
         raise CheckpointError(f"{path} lacks the fields {missing}; it is incomplete")
+    arch = meta["architecture"]
+    if not isinstance(arch, dict):
+        raise CheckpointError(f"{path}: architecture must be an object; got {type(arch).__name__}")
+    for name, value in (("window", meta["window"]), *((k, arch.get(k)) for k in ("depth", "width", "output_dim"))):
+        if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= LIMITS[name]:
+            raise CheckpointError(f"{path}: {name} is {value!r}; a lefo checkpoint has an integer {name} in "
+                                  f"[1, {LIMITS[name]}] (the file is damaged or not lefo's)")
     return meta
+
+
+def _check_finite(tensors: dict[str, torch.Tensor], wpath: Path) -> None:
+    for name, t in sorted(tensors.items()):
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            bad = int((~torch.isfinite(t)).sum())
+            raise CheckpointError(f"{wpath}: tensor {name!r} holds {bad} NaN or infinite value(s); a network or "
+                                  f"normaliser that is not finite cannot predict (retrain: the training diverged)")
 
 
 def load_checkpoint(folder: str | os.PathLike) -> LefoPredictor:
@@ -136,6 +117,9 @@ def load_checkpoint(folder: str | os.PathLike) -> LefoPredictor:
     wpath = folder / WEIGHTS
     if not wpath.is_file():
         raise CheckpointError(f"{wpath} is missing (the checkpoint folder is incomplete)")
+    size = wpath.stat().st_size
+    if size != meta["weights_bytes"]:
+        raise CheckpointError(f"{wpath} is corrupt or truncated: {size} bytes, expected {meta['weights_bytes']}")
     data = wpath.read_bytes()
     if len(data) != meta["weights_bytes"] or hashlib.sha256(data).hexdigest() != meta["weights_sha256"]:
         raise CheckpointError(f"{wpath} is corrupt or truncated: {len(data)} bytes, expected "
@@ -144,6 +128,7 @@ def load_checkpoint(folder: str | os.PathLike) -> LefoPredictor:
         tensors = load(data)
     except Exception as exc:  # safetensors raises its own error types for malformed headers
         raise CheckpointError(f"{wpath} cannot be read as safetensors ({exc})") from None
+    _check_finite(tensors, wpath)
     try:
         spec = WindowSpec(meta["side"], int(meta["window"]), bool(meta["leader_sees_next"]))
         arch = meta["architecture"]

@@ -1,8 +1,9 @@
 """Run a grid of cells: cached, resumable, in parallel over local processes or on Ray.
 
 :func:`run_grid` takes the cells the report needs (their dependencies are found by itself),
-skips every cell whose result is already in ``OUT/cache`` (``done`` marker present), and
-runs the rest as soon as their dependencies are finished:
+skips every cell whose result is already in ``OUT/cache`` and matches its digests
+(:func:`cache_status`: a corrupt cell is recomputed with a warning, and so is every cell that
+depends on one), and runs the rest as soon as their dependencies are finished:
 
 - ``backend="local"``, ``jobs=1``: one after the other in this process;
 - ``backend="local"``, ``jobs=N``: a ``ProcessPoolExecutor`` of N spawned workers, each with
@@ -12,8 +13,9 @@ runs the rest as soon as their dependencies are finished:
   cluster). Results and files come back to this process and go into the same cache.
 
 A failing cell is logged with its traceback in ``OUT/reproduce.log``, its dependents are
-skipped, the others go on; the outcome lists all three. Ctrl-C stops the workers; the next
-run resumes from what finished.
+skipped, the others go on; the outcome lists all three. Ctrl-C or SIGTERM stops the workers
+(terminated at once; each also dies on its own if this process is killed); the next run
+resumes from what finished.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ import json
 import logging
 import multiprocessing
 import os
+import signal
+import threading
 import time
 from collections.abc import Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -31,13 +35,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
+from .._optional import require, require_extra
 from ..errors import ConfigError
 from .cache import Cache, CellResult
 from .execute import init_worker, make_task, ray_payload, run_local_task, run_ray_task
 from .grid import Cell, collect, topological_order
 from .progress import GridProgress
 
-__all__ = ["GridRun", "run_grid", "BACKENDS"]
+__all__ = ["GridRun", "run_grid", "cache_status", "check_out", "BACKENDS"]
 
 log = logging.getLogger(__name__)
 
@@ -76,9 +81,26 @@ class GridRun:
         return not self.failed and not self.skipped
 
 
+def check_out(out: str | os.PathLike) -> Path:
+    """``out`` as a Path if it is (or can become) the run's folder; a ConfigError says why not."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: is a file, not a folder; give a new folder or one from an earlier run")
+    parent = next((p for p in (out, *out.parents) if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise ConfigError(f"--out {out}: {parent} is a file, so the folder cannot be made there")
+    if parent is not None and not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: {parent} is not writable; choose a folder you can write")
+    return out
+
+
 @contextmanager
 def _lock(out: Path) -> Iterator[None]:
-    out.mkdir(parents=True, exist_ok=True)
+    check_out(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror}); choose another path") from None
     fh = open(out / ".lock", "w")
     try:
         try:
@@ -89,6 +111,23 @@ def _lock(out: Path) -> Iterator[None]:
         yield
     finally:
         fh.close()
+
+
+@contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """While the grid runs, SIGTERM stops it as Ctrl-C does (workers terminated, the lock released)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"stopped by signal {signal.Signals(signum).name}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @contextmanager
@@ -183,7 +222,7 @@ def _run_serial(s: _Scheduler) -> None:
 def _run_pool(s: _Scheduler, jobs: int) -> None:
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=init_worker,
-                               initargs=(str(s.log_path), logging.INFO))
+                               initargs=(str(s.log_path), logging.INFO, os.getpid()))
     futures: dict[Future, str] = {}
     queue: list[Cell] = []
     try:
@@ -205,13 +244,18 @@ def _run_pool(s: _Scheduler, jobs: int) -> None:
                 s.finished(key, reply)
             s.poll()
     except BaseException:
+        # Python 3.11 has no public way to stop running workers (3.14: terminate_workers()); without
+        # this, exiting would wait for every running cell to finish
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
 
 
 def _run_ray(s: _Scheduler, address: str | None) -> None:
-    import ray
+    # Ray is the optional extra lefo[ray] (about 250 MB): imported only when this backend runs
+    ray = require("ray", "the Ray backend (lefo reproduce --backend ray)")
 
     started_here = False
     if not ray.is_initialized():
@@ -246,6 +290,24 @@ def _run_ray(s: _Scheduler, address: str | None) -> None:
             ray.shutdown()
 
 
+def cache_status(grid: dict[str, Cell], cache: Cache) -> dict[str, str | None]:
+    """For every cell (by key), why it must be computed, or None when its cached copy is served.
+
+    Reasons: not computed yet; its cached copy is corrupt (which file, see
+    :meth:`Cache.check`); or a cell it depends on is recomputed (its inputs may change).
+    """
+    status: dict[str, str | None] = {}
+    for key in topological_order(grid):
+        cell = grid[key]
+        reason = cache.check(cell)
+        if reason is None:
+            redo = [dep for dep in cell.deps.values() if status[dep.key] is not None]
+            if redo:
+                reason = f"depends on {redo[0].label}, which is recomputed"
+        status[key] = reason
+    return status
+
+
 def run_grid(cells: Iterable[Cell], out: str | os.PathLike, *, jobs: int = 1, backend: str = "local",
              address: str | None = None, progress: bool = True) -> GridRun:
     """Run every cell (and its dependencies) not yet in ``OUT/cache``; returns the outcome.
@@ -260,6 +322,8 @@ def run_grid(cells: Iterable[Cell], out: str | os.PathLike, *, jobs: int = 1, ba
     """
     if backend not in BACKENDS:
         raise ConfigError(f"backend must be one of {BACKENDS}; got {backend!r}")
+    if backend == "ray":  # before anything is read or locked
+        require_extra("ray", "the Ray backend (lefo reproduce --backend ray)")
     if not isinstance(jobs, int) or jobs < 1:
         raise ConfigError(f"jobs must be an integer >= 1; got {jobs!r}")
     out = Path(out)
@@ -267,14 +331,18 @@ def run_grid(cells: Iterable[Cell], out: str | os.PathLike, *, jobs: int = 1, ba
     grid = collect(cells)
     run = GridRun(cells=grid)
     cache = Cache(out / "cache")
-    with _lock(out), _log_file(out / LOG_NAME):
+    with _lock(out), _log_file(out / LOG_NAME), _sigterm_interrupts():
         removed = cache.clean_temporaries()
         if removed:
             log.info("removed %d unfinished cell folder(s) of an interrupted run", removed)
-        for key, cell in grid.items():
-            if cache.is_done(cell):
+        for key, reason in cache_status(grid, cache).items():
+            cell = grid[key]
+            if reason is None:
                 run.results[key] = cache.load(cell)
                 run.cached.append(key)
+            elif cache.is_done(cell):  # finished once, but not to be served: corrupt or stale inputs
+                log.warning("cell %s (%s/%s) is recomputed: %s", cell.label, cell.kind.name, key, reason)
+                cache.discard(cell)
         todo = [c for k, c in grid.items() if k not in run.results]
         log.info("grid: %d cells, %d cached, %d to compute (backend %s, jobs %d)",
                  len(grid), len(run.cached), len(todo), backend, jobs)

@@ -11,20 +11,16 @@ from typing import Any
 
 import numpy as np
 
+from .. import registry
 from ..features import FEATURES
+from ..metrics import TABLE
 from .figures import title
 from .published import FIG2_RANGE_PERCENT, LATER_WORK, TABLE1_MS
 
-__all__ = ["Table", "METHOD_ORDER", "METRICS", "fig2_tables", "table1", "inference_detail", "comparison_table",
+__all__ = ["Table", "fig2_tables", "table1", "inference_detail", "comparison_table",
            "bound_table", "sweep_table", "published_table",
            "later_work_table", "ordered_methods"]
 
-METHOD_ORDER = ("lefo", "mse", "hold", "extrapolation", "kalman", "var")
-METHOD_TITLES = {"lefo": "LeFo", "mse": "MSE ablation", "hold": "hold last", "extrapolation": "linear extrap.",
-                 "kalman": "Kalman (CV)", "var": "VAR"}
-#: metric -> (title, higher is better)
-METRICS = {"lefo_accuracy": ("LeFo accuracy (%)", True), "range_accuracy": ("range accuracy (%)", True),
-           "nrmse_accuracy": ("NRMSE accuracy (%)", True), "rmse": ("RMSE", False)}
 
 
 @dataclass
@@ -60,7 +56,8 @@ def best_of(vals, higher: bool = True) -> list[int]:
 
 def ordered_methods(names) -> list[str]:
     names = set(names)
-    return [m for m in METHOD_ORDER if m in names] + sorted(names - set(METHOD_ORDER))
+    order = registry.names()
+    return [m for m in order if m in names] + sorted(names - set(order))
 
 
 def _index(rows: list[dict[str, Any]], metric: str) -> dict[tuple, dict[str, Any]]:
@@ -69,7 +66,7 @@ def _index(rows: list[dict[str, Any]], metric: str) -> dict[tuple, dict[str, Any
 
 def fig2_tables(rows: list[dict[str, Any]], datasets: list[str]) -> list[Table]:
     """Fig. 2 as numbers: LeFo accuracy mean ± std (%) per dataset and feature, one table per side."""
-    idx = _index(rows, "lefo_accuracy")
+    idx = _index(rows, "accuracy")
     out = []
     for side, what in (("human", "robot's"), ("robot", "human's")):
         body = []
@@ -132,7 +129,8 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
     if not methods:
         return None
     feats = FEATURES[feature_group] if feature_group is not None else FEATURES
-    name, higher = METRICS[metric]
+    higher = TABLE[metric].higher_is_better
+    name = TABLE[metric].label + (" (%)" if TABLE[metric].percent else "")
     body, bold = [], set()
     wins = ties = 0
     for ds in datasets:
@@ -140,8 +138,9 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
             vals = []
             for m in methods:
                 cells = [idx.get((ds, side, m, f)) for f in feats]
+                # not scored (absent, or constant over the test part: None for every method) stays out of the mean
                 ok = [c for c in cells if c and c["mean"] is not None]
-                if len(ok) != len(feats):
+                if not ok or any(c is None for c in cells):
                     vals.append((None, None))
                     continue
                 stds = [c["std"] or 0.0 for c in ok]
@@ -156,10 +155,11 @@ def comparison_table(rows: list[dict[str, Any]], datasets: list[str], metric: st
     units = {"position": "m", "velocity": "m/s", "force": "N"}
     scope = "" if feature_group is None else f" of the {group} features ({units.get(group, '')})"
     note = (f"mean over {'features' if feature_group is None else 'the ' + feats[0].split('_')[0] + ' features'}"
-            f" of mean ± std over runs; best in each row in bold (ties all bold); LeFo alone is best in {wins} of "
+            " that are scored (present and not constant over the test part) of mean ± std over runs; "
+            f"best in each row in bold (ties all bold); LeFo alone is best in {wins} of "
             f"{len(body)} rows" + (f"; every method ties in {ties}." if ties else "."))
     return Table(f"{name}{scope}: LeFo against the baselines", ["dataset", "side"] +
-                 [METHOD_TITLES.get(m, m) for m in methods], body, bold, note)
+                 [registry.title(m) for m in methods], body, bold, note)
 
 
 def bound_table(verification: dict[str, Any], datasets: list[str]) -> Table | None:
@@ -203,7 +203,7 @@ def published_table(rows: list[dict[str, Any]], inference: list[dict[str, Any]],
     skip = {tuple(c) for c in constant or []}
     body = []
     for side in ("human", "robot"):
-        sel = [r for r in rows if r["metric"] == "lefo_accuracy" and r["method"] == "lefo"
+        sel = [r for r in rows if r["metric"] == "accuracy" and r["method"] == "lefo"
                and r["side"] == side and r["mean"] is not None]
         vals = [r["mean"] for r in sel]
         kept = [r["mean"] for r in sel if (r["dataset"], side, r["feature"]) not in skip]
