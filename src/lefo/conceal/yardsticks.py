@@ -13,8 +13,8 @@ For every receiver (one side, one method) of a run, on its scored rows (after wa
 - **Error against horizon**: the RMSE at the k-th concealed row of a loss run, k = 1 … 200,
   per group, with the number of rows behind each value.
 - **The paper's accuracy** (:func:`lefo.metrics.accuracy`) over the features that vary in the
-  scored rows of the true remote signal; a feature constant there is listed in
-  ``constant_features`` and left out of the mean (never scored 0 % or 100 %).
+  scored rows of the true remote signal (and that the recording has); any other feature is listed
+  in ``constant_features`` and left out of the mean (never scored 0 % or 100 %).
 
 For a closed-loop run (it carries the loss-free reference), also:
 
@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import ConfigError, DataError
 from ..features import FEATURES, GROUPS, SIDES
-from ..metrics import accuracy
+from ..metrics import accuracy, scored_features
 from ..network.deadband import DeadbandConfig
 from ..sim.link import LinkParams
 from .run import LoopRun, ReceiverRun
@@ -225,10 +225,11 @@ def _horizon(err: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, count
 
 
-def _accuracy(used: np.ndarray, true: np.ndarray, scored: np.ndarray, concealed: np.ndarray):
-    """Per-feature LeFo accuracy on the concealed and on the scored rows, varying features only."""
-    t_scored = true[scored]
-    varying = np.ptp(t_scored, axis=0) > 0 if t_scored.shape[0] else np.zeros(true.shape[1], dtype=bool)
+def _accuracy(used: np.ndarray, true: np.ndarray, scored: np.ndarray, concealed: np.ndarray,
+              present: np.ndarray | None):
+    """Per-feature LeFo accuracy on the concealed and on the scored rows, scored features only
+    (:func:`lefo.metrics.scored_features`: present in the recording and varying in the scored rows)."""
+    varying = scored_features(true[scored], present)
     constant = tuple(FEATURES[i] for i in np.flatnonzero(~varying))
     per: dict[str, dict[str, float]] = {}
     means = {}
@@ -252,8 +253,10 @@ def _check_receiver(rr: ReceiverRun) -> None:
                         "(the concealer produced NaN or inf)")
 
 
-def receiver_yardsticks(rr: ReceiverRun, jnd: JndConfig = JndConfig()) -> ReceiverYardsticks:
-    """The yardsticks of one receiver (see the module docstring)."""
+def receiver_yardsticks(rr: ReceiverRun, jnd: JndConfig = JndConfig(),
+                        present: np.ndarray | None = None) -> ReceiverYardsticks:
+    """The yardsticks of one receiver (see the module docstring); ``present`` (9,) bool: the remote
+    features the recording has (all by default)."""
     _check_receiver(rr)
     used = np.asarray(rr.used, dtype=np.float64)
     true = np.asarray(rr.true, dtype=np.float64)
@@ -263,7 +266,7 @@ def receiver_yardsticks(rr: ReceiverRun, jnd: JndConfig = JndConfig()) -> Receiv
     mask = scored & concealed
     horizon = np.where(scored, np.asarray(rr.horizon, dtype=np.int64), 0)
     h_rmse, h_count = _horizon(err, horizon)
-    means, per, constant = _accuracy(used, true, scored, concealed)
+    means, per, constant = _accuracy(used, true, scored, concealed, present)
     return ReceiverYardsticks(
         side=rr.side, method=rr.method, rows_scored=int(scored.sum()), rows_concealed=int(mask.sum()),
         rmse_concealed=_rmse_groups(err[mask]), rmse_all=_rmse_groups(err[scored]),
@@ -313,7 +316,7 @@ def yardsticks(run: LoopRun, jnd: JndConfig = JndConfig()) -> LoopYardsticks:
         raise DataError(f"LoopRun.mode must be 'closed-loop' or 'replay'; got {run.mode!r}")
     if not run.receivers:
         raise DataError("the run has no receiver to measure")
-    recs = tuple(receiver_yardsticks(rr, jnd) for rr in run.receivers.values())
+    recs = tuple(receiver_yardsticks(rr, jnd, run.trace.present_mask(rr.remote)) for rr in run.receivers.values())
     loop = None
     if run.mode == "closed-loop":
         if run.reference is None:
