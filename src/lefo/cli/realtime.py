@@ -101,6 +101,7 @@ def _sweep(args: argparse.Namespace) -> int:
     make = quick_config if args.quick else full_config
     kw = {} if args.quick else {"seeds": args.seeds}
     base = make(mode, sources, transports=transports, guard=args.guard, **kw)
+    transports = base.transports  # a replay has no deadband transport
     methods, notes = usable_methods(mode, base.sources[0], None if args.methods is None else tuple(
         args.methods.replace(",", " ").split()), args.guard)
     config = dataclasses.replace(base, methods=methods, rates=tuple(args.rates) if args.rates else base.rates,
@@ -124,7 +125,7 @@ def _sweep(args: argparse.Namespace) -> int:
         parts += ["--methods", args.methods]
     if not args.quick:
         parts += ["--seeds", str(args.seeds)]
-    parts += ["--transports", args.transports, *(["--no-guard"] if args.guard is None else ["--guard", str(args.guard)])]
+    parts += [*(["--transports", args.transports] if mode == "closed-loop" else []), *(["--no-guard"] if args.guard is None else ["--guard", str(args.guard)])]
     if args.duration is not None:
         parts += ["--duration", str(args.duration)]
     note = (f"Made by `{' '.join(shlex.quote(p) for p in parts)}` in {result.wall_s:.0f} s "
@@ -206,9 +207,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--methods", default=None,
                    help="comma-separated registered methods (default: every one that conceals in a running system)")
     p.add_argument("--transports", default="plain,ack",
-                   help="deadband transports, comma-separated scheme[:key=ms,...] (plain, refresh, model, ack; "
-                        "default plain,ack); issue 15's goals are checked for the closed loop's default (ack) "
-                        "or else the last")
+                   help="closed loop: deadband transports, comma-separated scheme[:key=ms,...] (plain, refresh, "
+                        "model, ack; default plain,ack); issue 15's goals are checked for the closed loop's default "
+                        "(ack) or else the last. A replay sends every sample")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default: the dataset's)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--quiet", action="store_true")

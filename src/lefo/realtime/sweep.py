@@ -29,6 +29,7 @@ from threadpoolctl import threadpool_limits
 from .. import registry
 from ..conceal.kernel import ConcealKernel, hold_kernel
 from ..conceal.loop import closed_loop_run, reference_run
+from ..conceal.replay import replay_run
 from ..conceal.run import LoopRun
 from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, SweepConfig, method_parts
 from ..errors import ConfigError, LefoError
@@ -40,12 +41,14 @@ from ..trace import Trace
 from .methods import envelope
 
 __all__ = ["FIT_SEED", "closed_loop_runner", "replay_runner", "quick_config", "full_config", "usable_methods",
-           "runner_for"]
+           "runner_for", "REPLAY_TRANSPORT"]
 
 log = logging.getLogger(__name__)
 
 #: The seed of the loss-free simulation every method is fitted on (the cells use 0, 1, …).
 FIT_SEED = 1_000_003
+#: The transport column of a replay sweep: every sample is its own packet.
+REPLAY_TRANSPORT = "per-sample"
 #: Simulated seconds per run in the quick sweep.
 QUICK_DURATION_S = 4.0
 
@@ -90,12 +93,11 @@ def closed_loop_runner(cell: SweepCell, method: str) -> LoopRun:
 
 
 def replay_runner(cell: SweepCell, method: str) -> LoopRun:
-    """The replay of a recorded trace's test part, with the information boundary."""
-    from ..conceal.replay import replay_run  # lands with the conceal helper's replay module
-
+    """The replay of a recorded trace's test part with the information boundary (every sample its
+    own packet: the replay has no deadband transport, so ``cell.transport`` is :data:`REPLAY_TRANSPORT`)."""
     test = _training(cell.mode, cell.source)[2]
     return replay_run(test, _kernels(cell, method), seed=cell.seed, loss=_loss(cell.burst), loss_rate=cell.rate,
-                      burst_mean=cell.burst, transport=TransportConfig.parse(cell.transport))
+                      burst_mean=cell.burst)
 
 
 def runner_for(mode: str):
@@ -169,12 +171,16 @@ def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, guar
     return tuple(keep), notes
 
 
+def _transports(mode: str, transports: tuple[str, ...]) -> tuple[str, ...]:
+    return transports if mode == "closed-loop" else (REPLAY_TRANSPORT,)
+
+
 def quick_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = None,
                  methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain", "ack"),
                  guard: float | None = 0.5) -> SweepConfig:
     """``make run``'s sweep: 10 % loss, mean bursts 5 and 20, one seed, 4 s per simulated run."""
     return SweepConfig(mode=mode, sources=sources or tuple(n for n, _ in list_datasets()), methods=methods,
-                       rates=(0.10,), bursts=(5.0, 20.0), seeds=(0,), transports=transports,
+                       rates=(0.10,), bursts=(5.0, 20.0), seeds=(0,), transports=_transports(mode, transports),
                        duration_s=QUICK_DURATION_S if mode == "closed-loop" else None, guard=guard)
 
 
@@ -183,6 +189,7 @@ def full_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = Non
                 seeds: int = 10, guard: float | None = 0.5) -> SweepConfig:
     """Issue 10's grid: loss 1, 5, 10, 20 % × mean burst 1, 5, 20 × every dataset × ``seeds`` seeds."""
     return SweepConfig(mode=mode, sources=sources or tuple(n for n, _ in list_datasets()), methods=methods,
-                       rates=DEFAULT_RATES, bursts=DEFAULT_BURSTS, seeds=tuple(range(seeds)), transports=transports,
+                       rates=DEFAULT_RATES, bursts=DEFAULT_BURSTS, seeds=tuple(range(seeds)),
+                       transports=_transports(mode, transports),
                        guard=guard)
 

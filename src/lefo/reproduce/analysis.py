@@ -16,7 +16,7 @@ from ..conceal.loop import DEFAULT_TRANSPORT
 from ..conceal.sweep import SweepConfig
 from ..conceal.sweep import run_sweep as run_conceal_sweep
 from ..conceal.sweep_tables import to_json
-from ..realtime.sweep import runner_for, usable_methods
+from ..realtime.sweep import REPLAY_TRANSPORT, runner_for, usable_methods
 from .cells import TRACE_FILE, load_trace
 
 __all__ = ["bound_cell", "sweep_cell", "conceal_cell"]
@@ -89,7 +89,8 @@ def conceal_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
     methods, notes = usable_methods(mode, name, given, guard, strict=False)
     config = SweepConfig(mode=mode, sources=(name,), methods=methods, rates=tuple(params["losses"]),
                          bursts=tuple(params["bursts"]), seeds=tuple(params["seeds"]),
-                         transports=tuple(params.get("transports", (DEFAULT_TRANSPORT.scheme,))), duration_s=duration, guard=guard)
+                         transports=(DEFAULT_TRANSPORT.scheme,) if mode == "closed-loop" else (REPLAY_TRANSPORT,),
+                         duration_s=duration, guard=guard)
     result = run_conceal_sweep(config, runner_for(mode), jobs=1, progress=lambda i, n, cell: ctx.progress(i, n, "setting"))
     out = to_json(result)
     if mode == "replay":  # the cache path of the trace file is no name for a table
