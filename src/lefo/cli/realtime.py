@@ -200,7 +200,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--trace", nargs="+", help="recorded trace files, replay with the information boundary")
     p.add_argument("--out", required=True, help="folder for the sweep's files")
     p.add_argument("--quick", action="store_true",
-                   help="the small grid of make run: 10%% loss, mean bursts 5 and 20, one seed, 4 s runs")
+                   help="the small grid of make run: 10%% loss, mean bursts 5 and 20, one seed, 4 s runs, four "
+                        "datasets (tapping, tap-and-hold, drag, free air) unless --datasets")
     p.add_argument("--rates", type=float, nargs="+", help="loss rates, fractions (default 0.01 0.05 0.10 0.20)")
     p.add_argument("--bursts", type=float, nargs="+", help="mean loss bursts, packets (default 1 5 20)")
     p.add_argument("--seeds", type=int, default=10, help="seeds 0 .. N-1 per dataset (default 10; --quick: 1)")

@@ -13,8 +13,8 @@ system and is left out with a note; so is a method that needs a trained checkpoi
 the sweep does not train networks per dataset. Every concealment is clipped to the
 training range widened by ``guard`` × its width (:func:`lefo.realtime.methods.envelope`).
 
-Sizes: :func:`quick_config` (``make run``: 10 % loss, bursts 5 and 20, every dataset, 4 s runs,
-one seed) and :func:`full_config` (issue 10's grid: 4 rates × 3 bursts × 9 datasets × 10 seeds).
+Sizes: :func:`quick_config` (``make run``: 10 % loss, bursts 5 and 20, four datasets of four kinds,
+4 s runs, one seed) and :func:`full_config` (issue 10's grid: 4 rates × 3 bursts × 9 datasets × 10 seeds).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from ..trace import Trace
 from .methods import envelope
 
 __all__ = ["FIT_SEED", "closed_loop_runner", "replay_runner", "quick_config", "full_config", "usable_methods",
-           "runner_for", "REPLAY_TRANSPORT"]
+           "runner_for", "REPLAY_TRANSPORT", "QUICK_DATASETS"]
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +49,10 @@ log = logging.getLogger(__name__)
 FIT_SEED = 1_000_003
 #: The transport column of a replay sweep: every sample is its own packet.
 REPLAY_TRANSPORT = "per-sample"
+#: The quick sweep's datasets: one of each kind (tapping, tap-and-hold, drag, free air); fitting every
+#: method on all nine takes longer than make run's budget on 2 cores.
+QUICK_DATASETS = ("tapping_max_stiffness_z", "tap_and_hold_max_stiffness_z_fast", "drag_max_stiffness_y",
+                  "horizontal_movement_fast")
 #: Simulated seconds per run in the quick sweep.
 QUICK_DURATION_S = 4.0
 
@@ -178,8 +182,10 @@ def _transports(mode: str, transports: tuple[str, ...]) -> tuple[str, ...]:
 def quick_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = None,
                  methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain", "ack"),
                  guard: float | None = 0.5) -> SweepConfig:
-    """``make run``'s sweep: 10 % loss, mean bursts 5 and 20, one seed, 4 s per simulated run."""
-    return SweepConfig(mode=mode, sources=sources or tuple(n for n, _ in list_datasets()), methods=methods,
+    """``make run``'s sweep: 10 % loss, mean bursts 5 and 20, one seed, 4 s per simulated run, on
+    :data:`QUICK_DATASETS` (closed loop) unless ``sources`` are given."""
+    default = QUICK_DATASETS if mode == "closed-loop" else ()
+    return SweepConfig(mode=mode, sources=sources or default, methods=methods,
                        rates=(0.10,), bursts=(5.0, 20.0), seeds=(0,), transports=_transports(mode, transports),
                        duration_s=QUICK_DURATION_S if mode == "closed-loop" else None, guard=guard)
 
