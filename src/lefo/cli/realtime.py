@@ -100,10 +100,10 @@ def _sweep(args: argparse.Namespace) -> int:
     transports = tuple(args.transports.replace(",", " ").split())
     make = quick_config if args.quick else full_config
     kw = {} if args.quick else {"seeds": args.seeds}
-    base = make(mode, sources, transports=transports, guard=args.guard, **kw)
+    base = dataclasses.replace(make(mode, sources, transports=transports, guard=args.guard, **kw), mapping=args.map)
     transports = base.transports  # a replay has no deadband transport
     methods, notes = usable_methods(mode, base.sources[0], None if args.methods is None else tuple(
-        args.methods.replace(",", " ").split()), args.guard)
+        args.methods.replace(",", " ").split()), args.guard, mapping=args.map)
     config = dataclasses.replace(base, methods=methods, rates=tuple(args.rates) if args.rates else base.rates,
                                  bursts=tuple(args.bursts) if args.bursts else base.bursts,
                                  duration_s=args.duration if args.duration is not None else base.duration_s)
@@ -117,8 +117,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
     result = run_sweep(config, runner_for(mode), jobs=args.jobs, progress=progress)
     parts = ["lefo", "conceal-sweep", *(["--quick"] if args.quick else []), "--out", args.out, "--jobs", str(args.jobs)]
-    for flag, given in (("--datasets", args.datasets), ("--trace", args.trace), ("--rates", args.rates),
-                        ("--bursts", args.bursts)):
+    for flag, given in (("--datasets", args.datasets), ("--trace", args.trace), ("--map", args.map and [args.map]),
+                        ("--rates", args.rates), ("--bursts", args.bursts)):
         if given:
             parts += [flag, *map(str, given)]
     if args.methods is not None:
@@ -198,6 +198,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--datasets", nargs="+", help="simulated datasets, closed loop (default: all nine)")
     src.add_argument("--trace", nargs="+", help="recorded trace files, replay with the information boundary")
+    add_map_option(p)
     p.add_argument("--out", required=True, help="folder for the sweep's files")
     p.add_argument("--quick", action="store_true",
                    help="the small grid of make run: 10%% loss, mean bursts 5 and 20, one seed, 4 s runs, four "

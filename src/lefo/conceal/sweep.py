@@ -76,6 +76,7 @@ class SweepCell:
     methods: tuple[str, ...]
     duration_s: float | None = None  # simulated seconds (None: the dataset's own length)
     guard: float | None = 0.5  # concealments clipped to the training range widened by this × its width
+    mapping: str | None = None  # replay: the mapping file the recording is read through (lefo.io.mapping)
 
 
 Runner = Callable[[SweepCell, str], LoopRun]
@@ -94,6 +95,7 @@ class SweepConfig:
     transports: tuple[str, ...] = ("default",)
     duration_s: float | None = None
     guard: float | None = 0.5
+    mapping: str | None = None
     jnd: JndConfig = JndConfig()
 
     def __post_init__(self) -> None:
@@ -128,7 +130,7 @@ class SweepConfig:
 def sweep_cells(config: SweepConfig) -> list[SweepCell]:
     """Every cell of the grid, in report order (source, seed, transport, rate, burst)."""
     return [SweepCell(config.mode, src, int(seed), float(rate), float(burst), tr, config.methods, config.duration_s,
-                      config.guard)
+                      config.guard, config.mapping)
             for src in config.sources for seed in config.seeds for tr in config.transports
             for rate in config.rates for burst in config.bursts]
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import functools
 import logging
-from pathlib import Path
 from typing import Any
 
 from threadpoolctl import threadpool_limits
@@ -34,8 +33,8 @@ from ..conceal.run import LoopRun
 from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, SweepConfig, method_parts
 from ..errors import ConfigError, LefoError
 from ..features import SIDES
-from ..io import read_trace
 from ..network.transport import TransportConfig
+from ..runs import load_source
 from ..sim import list_datasets, simulate
 from ..trace import Trace
 from .methods import envelope
@@ -61,17 +60,22 @@ def _loss(burst: float) -> str:
     return "bernoulli" if burst == 1.0 else "gilbert_elliott"
 
 
+def _recording(source: str, mapping: str | None) -> Trace:
+    return load_source(None, source, mapping=mapping)[0]
+
+
 @functools.lru_cache(maxsize=4)
-def _training(mode: str, source: str) -> tuple[Trace, Trace, Trace]:
+def _training(mode: str, source: str, mapping: str | None = None) -> tuple[Trace, Trace, Trace]:
     """(train, validation, test) parts: of a loss-free simulation of the dataset's own length at
-    FIT_SEED (whatever the cells' length), or of the trace file."""
-    trace = simulate(source, seed=FIT_SEED) if mode == "closed-loop" else read_trace(Path(source))
+    FIT_SEED (whatever the cells' length), or of the recording (read through ``mapping``)."""
+    trace = simulate(source, seed=FIT_SEED) if mode == "closed-loop" else _recording(source, mapping)
     return trace.split()
 
 
 @functools.lru_cache(maxsize=64)
-def _kernel(mode: str, source: str, method: str, side: str, guard: float | None) -> ConcealKernel:
-    train, val, _ = _training(mode, source)
+def _kernel(mode: str, source: str, method: str, side: str, guard: float | None,
+            mapping: str | None = None) -> ConcealKernel:
+    train, val, _ = _training(mode, source, mapping)
     lo, hi = envelope(train, side, guard) if guard is not None else (None, None)
     if method == BASELINE:
         return hold_kernel(side, lo, hi)
@@ -84,7 +88,7 @@ def _reference(source: str, seed: int, duration_s: float | None, transport: str)
 
 
 def _kernels(cell: SweepCell, method: str) -> dict[str, ConcealKernel]:
-    return {side: _kernel(cell.mode, cell.source, name, side, cell.guard)
+    return {side: _kernel(cell.mode, cell.source, name, side, cell.guard, cell.mapping)
             for side, name in method_parts(method).items()}
 
 
@@ -99,7 +103,7 @@ def closed_loop_runner(cell: SweepCell, method: str) -> LoopRun:
 def replay_runner(cell: SweepCell, method: str) -> LoopRun:
     """The replay of a recorded trace's test part with the information boundary (every sample its
     own packet: the replay has no deadband transport, so ``cell.transport`` is :data:`REPLAY_TRANSPORT`)."""
-    test = _training(cell.mode, cell.source)[2]
+    test = _training(cell.mode, cell.source, cell.mapping)[2]
     return replay_run(test, _kernels(cell, method), seed=cell.seed, loss=_loss(cell.burst), loss_rate=cell.rate,
                       burst_mean=cell.burst)
 
@@ -113,11 +117,12 @@ def runner_for(mode: str):
 PROBE_S = 3.0
 
 
-def _side_error(mode: str, source: str, name: str, side: str, guard: float | None) -> LefoError | None:
+def _side_error(mode: str, source: str, name: str, side: str, guard: float | None,
+                mapping: str | None) -> LefoError | None:
     """Why ``name`` cannot conceal on ``side`` (None: it can), tried on a short trace."""
     if name == BASELINE:
         return None
-    trace = simulate(source, seed=FIT_SEED, duration=PROBE_S) if mode == "closed-loop" else read_trace(Path(source))
+    trace = simulate(source, seed=FIT_SEED, duration=PROBE_S) if mode == "closed-loop" else _recording(source, mapping)
     train, val, _ = trace.split()
     lo, hi = envelope(train, side, guard) if guard is not None else (None, None)
     try:
@@ -128,14 +133,15 @@ def _side_error(mode: str, source: str, name: str, side: str, guard: float | Non
     return None
 
 
-def _check(mode: str, source: str, method: str, guard: float | None) -> tuple[str | None, str | None]:
+def _check(mode: str, source: str, method: str, guard: float | None,
+           mapping: str | None) -> tuple[str | None, str | None]:
     """(the method as it runs — a one-sided method becomes a pair with hold on the other side —
     or None if it cannot run; a note)."""
     parts = method_parts(method)
     for name in set(parts.values()):
         if registry.get(name).needs_checkpoint:
             return None, f"{name}: a trained network from a checkpoint, left out (the sweep trains none)"
-    errors = {side: _side_error(mode, source, name, side, guard) for side, name in parts.items()}
+    errors = {side: _side_error(mode, source, name, side, guard, mapping) for side, name in parts.items()}
     if "/" not in method and sum(e is None for e in errors.values()) == 1:
         bad = next(side for side, e in errors.items() if e is not None)
         pair = "/".join(BASELINE if side == bad else method for side in SIDES)
@@ -147,7 +153,7 @@ def _check(mode: str, source: str, method: str, guard: float | None) -> tuple[st
 
 
 def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, guard: float | None = 0.5,
-                   strict: bool = True) -> tuple[tuple[str, ...], list[str]]:
+                   strict: bool = True, mapping: str | None = None) -> tuple[tuple[str, ...], list[str]]:
     """(the methods as they run, notes on those left out or paired with hold).
 
     ``methods`` None: every registered method (and each human-only method paired with each
@@ -161,7 +167,7 @@ def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, guar
             registry.get(name)  # unknown names: a ConfigError listing the registered ones
     keep, notes = [], []
     for entry in dict.fromkeys(entries):
-        runs, note = _check(mode, source, entry, guard)
+        runs, note = _check(mode, source, entry, guard, mapping)
         if runs is None and asked:
             raise ConfigError(f"--methods {entry}: {note}")
         if note:
