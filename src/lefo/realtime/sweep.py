@@ -28,7 +28,6 @@ from threadpoolctl import threadpool_limits
 from .. import registry
 from ..conceal.kernel import ConcealKernel, hold_kernel
 from ..conceal.loop import closed_loop_run, reference_run
-from ..conceal.replay import replay_run
 from ..conceal.run import LoopRun
 from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, SweepConfig, method_parts
 from ..errors import ConfigError, LefoError
@@ -103,6 +102,9 @@ def closed_loop_runner(cell: SweepCell, method: str) -> LoopRun:
 def replay_runner(cell: SweepCell, method: str) -> LoopRun:
     """The replay of a recorded trace's test part with the information boundary (every sample its
     own packet: the replay has no deadband transport, so ``cell.transport`` is :data:`REPLAY_TRANSPORT`)."""
+    # imported here: lefo.conceal.replay lands with the conceal helper's branch (merge it first)
+    from ..conceal.replay import replay_run
+
     test = _training(cell.mode, cell.source, cell.mapping)[2]
     return replay_run(test, _kernels(cell, method), seed=cell.seed, loss=_loss(cell.burst), loss_rate=cell.rate,
                       burst_mean=cell.burst)
