@@ -123,3 +123,26 @@ def test_json_round_trip(result):
     a, ca = back.horizon_rmse("robot", "good", 0.10, 5.0, "default")
     b, cb = result.horizon_rmse("robot", "good", 0.10, 5.0, "default")
     np.testing.assert_allclose(a, b, equal_nan=True) and np.testing.assert_array_equal(ca, cb)
+
+
+def test_report_section_from_merged_cells():
+    from lefo.reproduce.conceal_section import conceal_csv_rows, conceal_figures, conceal_items, merge_conceal
+    from lefo.reproduce.tables import Table
+
+    parts = []
+    for src in ("holding", "shearing"):  # one reproduce cell per dataset
+        cfg = SweepConfig(mode="closed-loop", sources=(src,), methods=("good",), rates=(0.10,), bursts=(5.0, 20.0),
+                          seeds=(0,))
+        parts.append(json.loads(json.dumps(to_json(run_sweep(cfg, synthetic_runner)))))
+    merged = merge_conceal(parts)
+    assert list(merged["config"]["sources"]) == ["holding", "shearing"] and merged["mode"] == "closed-loop"
+    items = conceal_items(merged)
+    goals = items[0]
+    assert isinstance(goals, Table) and goals.title.startswith("concealment goals (issue 11), closed-loop")
+    assert ["human", "good", "PASS"] == goals.rows[0][:3] and goals.rows[0][4] == "0.300"
+    assert {"conceal_ratio.png", "conceal_horizon.png", "conceal_passivity.png"} <= {i for i in items if isinstance(i, str)}
+    assert set(conceal_figures(merged)) == {"conceal_ratio.png", "conceal_horizon.png", "conceal_passivity.png"}
+    csv_rows = conceal_csv_rows(merged)
+    good = [r for r in csv_rows if r["method"] == "good" and r["metric"] == "ratio_force"]
+    assert len(good) == 2 * 2 * 2 and all(r["mean"] == pytest.approx(0.3) for r in good)
+    assert conceal_items(None) == [] and merge_conceal([]) is None
