@@ -105,9 +105,10 @@ def test_transport_table_and_goals(tmp_path):
                       seeds=(0,), transports=("plain", "model"))
     res = run_sweep(cfg, synthetic_runner)
     md = markdown(res, default_transport="model")
-    assert "| model | 20 | 0.175 | 1.050 | 12 |" in md      # 210 packets of 1200 slots; 105 / 100
+    assert "| model | 20 | 0.175 | 1.050 | 1.020 | 12 |" in md      # 210 packets of 1200 slots; 105 / 100
     assert "PASS  transport model, 10% loss, burst 20: longest phantom (ms, worst run, any method) <= 20: 12.000" in md
-    assert "PASS  transport model, burst 5: packets / plain deadband's <= 1.1: 1.050" in md
+    assert "PASS  transport model, burst 5: packets (headers included) / plain deadband's <= 1.1: 1.050" in md
+    assert "PASS  transport model, burst 5: data packets / plain deadband's <= 1.1: 1.020" in md
     paths = write_sweep(res, tmp_path / "out", note="Made by `test`.", default_transport="model")
     assert {"sweep.json", "sweep.csv", "loops.csv", "sweep.md", "sweep_ratio.png"} <= set(paths)
     assert json.loads((tmp_path / "out" / "sweep.json").read_text())["mode"] == "closed-loop"

@@ -36,12 +36,14 @@ def _has(result: SweepResult) -> bool:
     return any(f"transport.{d}.packets" in r for r in result.loops for d in DIRECTIONS)
 
 
-def _packets(result: SweepResult, transport: str, rate: float, burst: float, method: str = BASELINE) -> float:
-    """Mean over sources of the packets of both directions per tick."""
+def _packets(result: SweepResult, transport: str, rate: float, burst: float, method: str = BASELINE,
+             counter: str = "packets") -> float:
+    """Mean over sources of the packets of both directions per tick (``counter``: every packet, or
+    ``data_packets``: those carrying a sample, without header-only keep-alives and acknowledgements)."""
     vals = []
     for r in result.loops:
         if (r["transport"], r["rate"], r["burst"], r["method"]) == (transport, rate, burst, method):
-            sent = sum(float(r.get(f"transport.{d}.packets", math.nan)) for d in DIRECTIONS)
+            sent = sum(float(r.get(f"transport.{d}.{counter}", math.nan)) for d in DIRECTIONS)
             ticks = sum(float(r.get(f"transport.{d}.ticks", math.nan)) for d in DIRECTIONS)
             vals.append(sent / ticks if ticks else math.nan)
     return float(np.nanmean(vals)) if vals and not all(math.isnan(v) for v in vals) else math.nan
@@ -56,7 +58,8 @@ def _phantom_max(result: SweepResult, transport: str, rate: float, burst: float,
 
 
 #: What :func:`transport_table`'s columns mean.
-TRANSPORT_NOTE = ("packets: both directions per tick, 1.00 = every sample sent; phantom: the longest time a receiver "
+TRANSPORT_NOTE = ("packets: both directions per tick, 1.00 = every sample sent (data packets: without "
+                  "header-only keep-alives and acknowledgements); phantom: the longest time a receiver "
                   "showed a value the sender's deadband would have corrected, worst run; felt force: RMSE of the "
                   "operator's force against the loss-free run, N")
 
@@ -68,7 +71,8 @@ def transport_table(result: SweepResult, rate: float = _RATE) -> Grid | None:
     cfg = result.config
     plain = "plain" if "plain" in cfg.transports else None
     methods = [m for m in cfg.methods if m != BASELINE]
-    header = ["transport", "burst", "packets / tick", "/ plain", "phantom max (ms)", "felt force, hold (N)",
+    header = ["transport", "burst", "packets / tick", "/ plain", "data packets / plain", "phantom max (ms)",
+              "felt force, hold (N)",
               *(f"felt force, {m} (N)" for m in methods)]
     body = []
     for tr in cfg.transports:
@@ -77,7 +81,10 @@ def transport_table(result: SweepResult, rate: float = _RATE) -> Grid | None:
             base = _packets(result, plain, rate, b) if plain else math.nan
             felt = [mean_over_sources(result.loops, "felt_force_rmse_n", method=m, transport=tr, rate=rate, burst=b)[0]
                     for m in (BASELINE, *methods)]
+            data = _packets(result, tr, rate, b, counter="data_packets")
+            data_base = _packets(result, plain, rate, b, counter="data_packets") if plain else math.nan
             body.append([tr, f"{b:g}", f"{pk:.3f}", f"{pk / base if base else math.nan:.3f}",
+                         f"{data / data_base if data_base else math.nan:.3f}",
                          f"{_phantom_max(result, tr, rate, b):.0f}", *(f"{v:.3f}" for v in felt)])
     return header, body
 
@@ -94,9 +101,11 @@ def transport_goals(result: SweepResult, default: str, rate: float = _RATE) -> l
                           f"any method) <= {PHANTOM_GOAL_MS:g}", ph, ph <= PHANTOM_GOAL_MS))
     if "plain" in cfg.transports:
         for b in cfg.bursts:
-            ratio = _packets(result, default, rate, b) / _packets(result, "plain", rate, b)
-            goals.append(Goal(f"transport {default}, burst {b:g}: packets / plain deadband's <= {PACKET_GOAL:g}",
-                              ratio, ratio <= PACKET_GOAL))
+            for counter, what in (("packets", "packets (headers included)"), ("data_packets", "data packets")):
+                ratio = (_packets(result, default, rate, b, counter=counter)
+                         / _packets(result, "plain", rate, b, counter=counter))
+                goals.append(Goal(f"transport {default}, burst {b:g}: {what} / plain deadband's <= {PACKET_GOAL:g}",
+                                  ratio, ratio <= PACKET_GOAL))
         b = max(cfg.bursts)
         sel: dict[str, Any] = dict(method=BASELINE, rate=rate, burst=b)
         mine = mean_over_sources(result.loops, "felt_force_rmse_n", transport=default, **sel)[0]
