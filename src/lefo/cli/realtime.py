@@ -207,7 +207,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--bursts", type=float, nargs="+", help="mean loss bursts, packets (default 1 5 20)")
     p.add_argument("--seeds", type=int, default=10, help="seeds 0 .. N-1 per dataset (default 10; --quick: 1)")
     p.add_argument("--methods", default=None,
-                   help="comma-separated registered methods (default: every one that conceals in a running system)")
+                   help="comma-separated registered methods, or HUMAN/ROBOT pairs such as contact/reach (default: "
+                        "every one that conceals in a running system; a one-sided one paired with hold)")
     p.add_argument("--transports", default="plain,ack",
                    help="closed loop: deadband transports, comma-separated scheme[:key=ms,...] (plain, refresh, "
                         "model, ack; default plain,ack); issue 15's goals are checked for the closed loop's default "
