@@ -1,0 +1,331 @@
+"""The concealment sweep's tables: means over sources per side, the goals as pass/fail lines,
+Markdown, CSV and JSON.
+
+Averaging: a value is first averaged over the seeds of one source (dataset or trace), then
+over sources. A ratio to hold is undefined where hold's RMSE is 0 (e.g. force in free air,
+which hold conceals exactly): such a ratio is +inf when the method erred at all; it is left
+out of the mean over sources (the mean says over how many) but counts in the "never worse
+than hold" check, where it fails.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+import numpy as np
+
+from ..features import GROUPS, OTHER_SIDE, SIDES
+from ..network.deadband import DeadbandConfig
+from .sweep import BASELINE, SweepConfig, SweepResult, merge, method_parts
+from .yardsticks import MAX_K, JndConfig
+
+__all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "csv_text",
+           "to_json", "from_json", "merge_json", "md", "Grid", "goals", "headline_table", "ratio_table", "jnd_table", "loop_table", "dataset_table",
+           "GOALS", "GOAL_RATE", "CONTACT", "TAPPING"]
+
+_GROUPS = tuple(GROUPS)
+_SHORT = {"position": "p", "velocity": "v", "force": "f"}
+#: Issue 11's goals at 10 % Gilbert–Elliott loss, mean bursts 5 and 20: ratio to hold per group.
+GOALS: dict[str, float] = {"position": 0.4, "velocity": 0.6, "force": 0.35}
+GOAL_RATE, GOAL_BURSTS, BERNOULLI_GOAL, NEVER_WORSE = 0.10, (5.0, 20.0), 0.75, 1.05
+#: The simulated datasets with contact, and those that tap (issue 11's force goal at burst 20).
+TAPPING = ("tapping_max_stiffness_z", "tapping_max_stiffness_yz", "tap_and_hold_max_stiffness_z_fast",
+           "tap_and_hold_max_stiffness_z_slow")
+CONTACT = (*TAPPING, "drag_max_stiffness_y", "holding", "shearing")
+
+
+def _select(rows: Iterable[dict[str, Any]], **where: Any) -> list[dict[str, Any]]:
+    return [r for r in rows if all(r.get(k) == v for k, v in where.items())]
+
+
+def source_means(rows: list[dict[str, Any]], column: str, **where: Any) -> dict[str, float]:
+    """source → mean over its seeds of ``column`` on the rows matching ``where`` (NaN dropped)."""
+    out: dict[str, float] = {}
+    for src in dict.fromkeys(r["source"] for r in rows):
+        vals = [float(r[column]) for r in _select(rows, source=src, **where)
+                if r.get(column) is not None and not math.isnan(float(r[column]))]
+        if vals:
+            out[src] = float(np.mean(vals))
+    return out
+
+
+def mean_over_sources(rows: list[dict[str, Any]], column: str, **where: Any) -> tuple[float, int]:
+    """(mean over sources of their seed means, restricted to finite values; how many sources)."""
+    per = [v for v in source_means(rows, column, **where).values() if math.isfinite(v)]
+    return (float(np.mean(per)) if per else math.nan), len(per)
+
+
+@dataclass(frozen=True)
+class Goal:
+    """One checked goal: its text, the measured number and whether it passed."""
+
+    text: str
+    value: float
+    passed: bool
+
+    def line(self) -> str:
+        return f"{'PASS' if self.passed else 'FAIL'}  {self.text}: {self.value:.3f}"
+
+
+def best_method(result: SweepResult, side: str, transport: str) -> str | None:
+    """The non-hold method of ``side`` closest to issue 11's goals at 10 % loss, bursts 5 and 20
+    (smallest worst ratio / goal over the groups and both bursts); None if only hold ran."""
+    best, score = None, math.inf
+    for m in result.config.methods:
+        if method_parts(m)[side] == BASELINE:  # hold itself, or a pair that holds on this side
+            continue
+        worst = -math.inf
+        for burst in GOAL_BURSTS:
+            for g, goal in GOALS.items():
+                v, _ = mean_over_sources(result.rows, f"ratio_{g}", method=m, side=side, rate=GOAL_RATE,
+                                         burst=burst, transport=transport)
+                worst = max(worst, v / goal if math.isfinite(v) else math.inf)
+        if worst < score or best is None:
+            best, score = m, worst
+    return best
+
+
+def _side_goals(result: SweepResult, side: str, m: str, transport: str) -> list[Goal]:
+    rows, out = result.rows, []
+    sel = dict(method=m, side=side, transport=transport)
+    for burst in GOAL_BURSTS:
+        for g, goal in GOALS.items():
+            v, n = mean_over_sources(rows, f"ratio_{g}", rate=GOAL_RATE, burst=burst, **sel)
+            out.append(Goal(f"{side} side, {m}, {GOAL_RATE:.0%} loss, burst {burst:g}, {g} RMSE / hold "
+                            f"(mean of {n}) <= {goal:g}", v, v <= goal))
+    for g in _GROUPS:
+        v, n = mean_over_sources(rows, f"ratio_{g}", rate=GOAL_RATE, burst=1.0, **sel)
+        if n:
+            out.append(Goal(f"{side} side, {m}, {GOAL_RATE:.0%} Bernoulli loss, {g} RMSE / hold (mean of {n}) "
+                            f"<= {BERNOULLI_GOAL:g}", v, v <= BERNOULLI_GOAL))
+    worst, where = -math.inf, ""
+    for rate in result.config.rates:
+        for burst in result.config.bursts:
+            for g in _GROUPS:
+                for src, v in source_means(rows, f"ratio_{g}", rate=rate, burst=burst, **sel).items():
+                    if v > worst:
+                        worst, where = v, f"{src}, {rate:.0%} loss, burst {burst:g}, {g}"
+    if where:
+        out.append(Goal(f"{side} side, {m}, never above {NEVER_WORSE:g} × hold on any source × setting × group "
+                        f"(worst: {where})", worst, worst <= NEVER_WORSE))
+    for burst in GOAL_BURSTS:
+        acc, n = mean_over_sources(rows, "accuracy", rate=GOAL_RATE, burst=burst, **sel)
+        hold, _ = mean_over_sources(rows, "accuracy_hold", rate=GOAL_RATE, burst=burst, **sel)
+        if n:
+            out.append(Goal(f"{side} side, {m}, burst {burst:g}, LeFo accuracy of the concealed rows above hold's "
+                            f"({hold:.3f})", acc, acc > hold))
+    return out
+
+
+def _human_goals(result: SweepResult, m: str, transport: str) -> list[Goal]:
+    rows, out = result.rows, []
+    sel = dict(method=m, side="human", transport=transport, rate=GOAL_RATE)
+    for ds in TAPPING:
+        v = source_means(rows, "ratio_force", burst=20.0, **sel).get(ds)
+        if v is not None:
+            out.append(Goal(f"human side, {m}, {ds}, burst 20, force RMSE / hold <= 0.2", v, v <= 0.2))
+    for burst in GOAL_BURSTS:
+        for ds in CONTACT:
+            v = source_means(rows, "jnd_force", burst=burst, **sel).get(ds)
+            h = source_means(rows, "jnd_hold_force", burst=burst, **sel).get(ds)
+            if v is not None and h is not None:
+                out.append(Goal(f"human side, {m}, {ds}, burst {burst:g}, force JND fraction above hold's ({h:.3f})",
+                                v, v > h))
+    return out
+
+
+def goals(result: SweepResult, transport: str | None = None) -> list[tuple[str, str | None, list[Goal]]]:
+    """Issue 11's goals for the best method per side: (side, method or None if only hold ran, goals)."""
+    transport = transport or result.config.transports[0]
+    out = []
+    for side in SIDES:
+        m = best_method(result, side, transport)
+        found = [] if m is None else _side_goals(result, side, m, transport) + (
+            _human_goals(result, m, transport) if side == "human" else [])
+        out.append((side, m, found))
+    return out
+
+
+def goal_lines(result: SweepResult, transport: str | None = None) -> list[str]:
+    """:func:`goals` as PASS / FAIL lines with the numbers."""
+    transport = transport or result.config.transports[0]
+    lines = []
+    for side, m, found in goals(result, transport):
+        if m is None:
+            lines.append(f"{side} side: only {BASELINE} ran; no goal to check")
+            continue
+        lines.append(f"{side} side (receives the {OTHER_SIDE[side]}'s rows): best method {m} (transport {transport})")
+        lines += ["  " + g.line() for g in found]
+    return lines
+
+
+def _fmt(v: float) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return "∞" if math.isinf(v) else f"{v:.2f}"
+
+
+Grid = tuple[list[str], list[list[str]]]  # (header, body rows) of a table
+
+
+def md(grid: Grid) -> list[str]:
+    """A grid as Markdown table lines."""
+    header, body = grid
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header), *("| " + " | ".join(r) + " |" for r in body)]
+
+
+def _settings(result: SweepResult) -> list[tuple[float, float]]:
+    return [(r, b) for r in result.config.rates for b in result.config.bursts]
+
+
+def _group_cells(rows: list[dict[str, Any]], prefix: str, result: SweepResult, **sel: Any) -> list[str]:
+    return [" / ".join(_fmt(mean_over_sources(rows, f"{prefix}_{g}", rate=r, burst=b, **sel)[0]) for g in _GROUPS)
+            for r, b in _settings(result)]
+
+
+def ratio_table(result: SweepResult, side: str, transport: str) -> Grid:
+    """Rows: methods; columns: loss / burst; cells: RMSE concealed / hold's, p / v / f, mean over sources."""
+    header = ["method", *(f"{r:.0%} / {b:g}" for r, b in _settings(result))]
+    return header, [[m, *_group_cells(result.rows, "ratio", result, method=m, side=side, transport=transport)]
+                    for m in result.config.methods]
+
+
+def jnd_table(result: SweepResult, side: str, transport: str) -> Grid:
+    """As :func:`ratio_table`, the fraction of concealed rows within the JND."""
+    header = ["method", *(f"{r:.0%} / {b:g}" for r, b in _settings(result))]
+    return header, [[m, *_group_cells(result.rows, "jnd", result, method=m, side=side, transport=transport)]
+                    for m in result.config.methods]
+
+
+def headline_table(result: SweepResult, transport: str, rate: float = GOAL_RATE) -> Grid:
+    """Rows: side × method; at ``rate``, per mean burst: ratio to hold p / v / f; then the force JND
+    fraction and (closed loop) the felt force over hold's at the longest burst."""
+    bursts = result.config.bursts
+    long = max(bursts)
+    header = ["side", "method", *(f"burst {b:g}: p / v / f" for b in bursts), f"force JND, burst {long:g} (hold)",
+              f"felt force / hold, burst {long:g}"]
+    body = []
+    for side in SIDES:
+        for m in result.config.methods:
+            sel = dict(method=m, side=side, transport=transport, rate=rate)
+            cells = [" / ".join(_fmt(mean_over_sources(result.rows, f"ratio_{g}", burst=b, **sel)[0]) for g in _GROUPS)
+                     for b in bursts]
+            jnd = mean_over_sources(result.rows, "jnd_force", burst=long, **sel)[0]
+            hold = mean_over_sources(result.rows, "jnd_hold_force", burst=long, **sel)[0]
+            felt = mean_over_sources(result.loops, "felt_force_ratio", method=m, transport=transport, rate=rate,
+                                     burst=long)[0]
+            body.append([side, m, *cells, f"{_fmt(jnd)} ({_fmt(hold)})", _fmt(felt)])
+    return header, body
+
+
+_LOOP_COLUMNS = ("felt_force_rmse_n", "felt_force_ratio", "tracking_rmse_m", "reference_tracking_rmse_m",
+                 "generated_human_j", "generated_robot_j", "reference_generated_human_j", "reference_generated_robot_j")
+
+
+def loop_table(result: SweepResult, transport: str) -> Grid:
+    """Closed loop, per (loss, burst, method): felt force, tracking, energy generated per port, active runs."""
+    header = ["method", "loss / burst", "felt force RMSE (N)", "/ hold", "tracking RMSE (mm)", "loss-free (mm)",
+              "generated, human port (mJ)", "robot port (mJ)", "loss-free human / robot (mJ)", "active runs"]
+    body = []
+    for r, b in _settings(result):
+        for m in result.config.methods:
+            sel = dict(method=m, rate=r, burst=b, transport=transport)
+            loops = _select(result.loops, **sel)
+            if not loops:
+                continue
+            v = {c: mean_over_sources(result.loops, c, **sel)[0] for c in _LOOP_COLUMNS}
+            body.append([m, f"{r:.0%} / {b:g}", f"{v['felt_force_rmse_n']:.3f}", _fmt(v["felt_force_ratio"]),
+                         f"{1e3 * v['tracking_rmse_m']:.2f}", f"{1e3 * v['reference_tracking_rmse_m']:.2f}",
+                         f"{1e3 * v['generated_human_j']:.1f}", f"{1e3 * v['generated_robot_j']:.1f}",
+                         f"{1e3 * v['reference_generated_human_j']:.1f} / {1e3 * v['reference_generated_robot_j']:.1f}",
+                         f"{sum(bool(x['active']) for x in loops)} of {len(loops)}"])
+    return header, body
+
+
+def dataset_table(result: SweepResult, side: str, transport: str, rate: float, burst: float) -> Grid:
+    """Rows: sources; columns: methods; cells: ratio to hold p / v / f at one setting (mean over seeds)."""
+    body = []
+    for src in dict.fromkeys(r["source"] for r in result.rows):
+        cells = []
+        for m in result.config.methods:
+            vals = [source_means(result.rows, f"ratio_{g}", method=m, side=side, rate=rate, burst=burst,
+                                 transport=transport).get(src, math.nan) for g in _GROUPS]
+            cells.append(" / ".join(_fmt(v) for v in vals))
+        body.append([src, *cells])
+    return ["source", *result.config.methods], body
+
+
+def csv_text(rows: list[dict[str, Any]]) -> str:
+    """The rows as CSV (columns: the union of the rows' keys, in first-seen order)."""
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def _clean(v: Any) -> Any:
+    if isinstance(v, float):
+        return None if math.isnan(v) else ("inf" if v == math.inf else "-inf" if v == -math.inf else v)
+    return v
+
+
+def to_json(result: SweepResult) -> dict[str, Any]:
+    """JSON-able: config, rows, loops, pooled horizon curves (RMSE per group, rows), wall time."""
+    horizon = []
+    for key in result.horizon_sq:
+        side, method, rate, burst, tr = key
+        rmse, count = result.horizon_rmse(side, method, rate, burst, tr)
+        last = int(np.flatnonzero(count)[-1]) + 1 if count.any() else 0
+        horizon.append({"side": side, "method": method, "rate": rate, "burst": burst, "transport": tr,
+                        "count": count[:last].tolist(),
+                        **{g: [_clean(float(x)) for x in rmse[:last, i]] for i, g in enumerate(_GROUPS)}})
+    return {"mode": result.config.mode, "config": result.config.to_json(), "wall_s": result.wall_s, "jobs": result.jobs,
+            "rows": [{k: _clean(v) for k, v in r.items()} for r in result.rows],
+            "loops": [{k: _clean(v) for k, v in r.items()} for r in result.loops], "horizon": horizon}
+
+
+def _unclean(v: Any) -> Any:
+    if v is None:
+        return math.nan
+    return {"inf": math.inf, "-inf": -math.inf}.get(v, v) if isinstance(v, str) else v
+
+
+def _jnd_from(d: dict[str, Any]) -> JndConfig:
+    return JndConfig(position_m=d["position_m"], velocity=DeadbandConfig(d["velocity"]["k"], d["velocity"]["floor_m_s"]),
+                     force=DeadbandConfig(d["force"]["k"], d["force"]["floor_n"]), active_margin_j=d["active_margin_j"])
+
+
+def from_json(d: dict[str, Any]) -> SweepResult:
+    """The inverse of :func:`to_json` (the horizon sums rebuilt from the pooled RMSE and counts)."""
+    c = dict(d["config"])
+    c["jnd"] = _jnd_from(c["jnd"])
+    for name in ("sources", "methods", "rates", "bursts", "seeds", "transports"):
+        c[name] = tuple(c[name])
+    config = SweepConfig(**c)
+    keep = {"source", "method", "side", "kernel", "transport", "constant_features"}
+    rows = [{k: (v if k in keep else _unclean(v)) for k, v in r.items()} for r in d["rows"]]
+    loops = [{k: (v if k in keep or k.endswith(".scheme") else _unclean(v)) for k, v in r.items()} for r in d["loops"]]
+    hsq, hcount = {}, {}
+    for h in d["horizon"]:
+        key = (h["side"], h["method"], float(h["rate"]), float(h["burst"]), h["transport"])
+        count = np.zeros(MAX_K, dtype=np.int64)
+        count[:len(h["count"])] = h["count"]
+        sq = np.zeros((MAX_K, len(_GROUPS)))
+        for i, g in enumerate(_GROUPS):
+            vals = np.array([_unclean(v) for v in h[g]], dtype=float)
+            sq[:len(vals), i] = np.where(count[:len(vals)] > 0, vals ** 2 * count[:len(vals)], 0.0)
+        hsq[key], hcount[key] = sq, count
+    return SweepResult(config=config, rows=rows, loops=loops, horizon_sq=hsq, horizon_count=hcount,
+                       wall_s=float(d.get("wall_s", math.nan)), jobs=int(d.get("jobs", 1)))
+
+
+def merge_json(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """:func:`lefo.conceal.sweep.merge` on JSON sweeps (e.g. one reproduce cell per dataset)."""
+    return to_json(merge([from_json(r) for r in results]))
