@@ -244,3 +244,10 @@ def test_reproduce_reads_one_dataset_per_condition(tmp_path):
     assert trace.present_mask("human").sum() == 3
     with pytest.raises(ConfigError, match="--map .*no such file"):
         data_sources(TUE, tmp_path / "missing.toml")
+
+
+def test_conceal_reads_a_recording_through_the_mapping(capsys):
+    assert main(["conceal", "--trace", str(TUE / "m2_question1a_spring.csv.gz"), "--map", str(TUE_MAP),
+                 "--methods", "hold", "--loss", "0.1", "--burst", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "| human | hold | concealed |" in out
