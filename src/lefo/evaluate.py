@@ -27,6 +27,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from . import _files, metrics, registry
+from ._callable import make_callable
 from .errors import ConfigError, DataError, LefoError
 from .features import FEATURES, SIDES
 from .predictors.base import Predictor
@@ -309,3 +310,6 @@ def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon
 
 def _spec_json(spec: Any) -> dict[str, Any]:
     return {"window": int(spec.window), "leader_sees_next": bool(spec.leader_sees_next)}
+
+
+make_callable(__name__)  # lefo.evaluate(...) is lefo.api.evaluate (see lefo._callable)
