@@ -103,7 +103,7 @@ def test_clean_install_runs_the_commands(venv, tmp_path):
                   "print(u.find_spec('ray') is None, u.find_spec('onnxruntime') is None)"], tmp_path, env).stdout
     assert where.splitlines() == [str(next(venv.glob("lib/python*/site-packages/lefo/__init__.py"))), "True True"]
     assert "simulate" in _run([str(bin_ / "lefo"), "--help"], tmp_path, env).stdout
-    _run([str(bin_ / "lefo"), "simulate", "holding", "--duration", "2", "--out", "sim"], tmp_path, env)
+    _run([str(bin_ / "lefo"), "simulate", "holding", "--duration", "4", "--out", "sim"], tmp_path, env)
     assert (tmp_path / "sim" / "holding.csv").is_file()
     out = _run([str(bin_ / "lefo"), "conceal", "--trace", "sim/holding.csv", "--methods", "hold,extrapolation",
                 "--json"], tmp_path, env).stdout
