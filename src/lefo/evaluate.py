@@ -10,6 +10,10 @@ deterministic, so their std is 0. The JSON says which window spec each method us
 Every test row is predicted: the windows reach back into the validation part for history,
 as a running system would (:func:`test_part_predictions`). At horizon H the predictors roll
 forward on their own outputs (``Predictor.predict_series``).
+
+What is scored follows :mod:`lefo.scored`: rows whose history lies in their own trial,
+features present in the recording and not constant there (the others are listed, NaN, in no
+mean). A dataset read through a mapping is also scored per trial and per condition.
 """
 
 from __future__ import annotations
@@ -28,10 +32,11 @@ from .errors import ConfigError, DataError, LefoError
 from .features import FEATURES, SIDES
 from .predictors.base import Predictor
 from .runs import RunSet, find_siblings, read_runs, trace_fingerprint
+from .scored import PartScores, score_part
 from .trace import Trace
 
 __all__ = ["EvaluationResult", "evaluate_runs", "evaluate_predictions", "test_part_predictions",
-           "score_test_part"]
+           "score_test_part", "score_test_detail"]
 
 log = logging.getLogger(__name__)
 
@@ -52,10 +57,15 @@ class EvaluationResult:
     sources: dict[str, Any] = field(default_factory=dict)
     failed: dict[str, dict[str, str]] = field(default_factory=dict)  # side -> {baseline: why it failed}
     specs: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)  # side -> method -> its window spec
+    absent: dict[str, list[str]] = field(default_factory=dict)  # side -> target features the recording lacks
+    constant: dict[str, list[str]] = field(default_factory=dict)  # side -> target features constant when scored
+    groups: dict[str, Any] = field(default_factory=dict)  # side -> method -> "trial"|"condition" -> name -> scores
 
     def best(self, side: str, metric: str, feature: int) -> list[str]:
-        """The methods with the best mean on one row (all of them on a tie), in table order."""
+        """The methods with the best mean on one row (all of them on a tie), in table order; none if not scored."""
         vals = [self.scores[side][m][metric]["mean"][feature] for m in self.methods]
+        if not all(v is not None and np.isfinite(v) for v in vals):
+            return []
         top = max(vals) if metrics.TABLE[metric].higher_is_better else min(vals)
         return [m for m, v in zip(self.methods, vals) if v == top]
 
@@ -64,7 +74,8 @@ class EvaluationResult:
                 "features": list(FEATURES), "methods": list(self.methods), "metrics": list(metrics.REPORTED),
                 "higher_is_better": {m: metrics.TABLE[m].higher_is_better for m in metrics.REPORTED},
                 "std_ddof": metrics.STD_DDOF, "scores": self.scores, "sources": self.sources,
-                "failed": self.failed, "specs": self.specs,
+                "failed": self.failed, "specs": self.specs, "absent": self.absent, "constant": self.constant,
+                "groups": self.groups,
                 "best": {s: {m: [self.best(s, m, f) for f in range(len(FEATURES))] for m in metrics.REPORTED}
                          for s in self.scores}}
 
@@ -79,19 +90,52 @@ class EvaluationResult:
             for name, msg in why.items():
                 lines += [f"- {name} could not be fitted for the {side} side and is left out: {msg}", ""]
         for side in self.scores:
+            left = [f"{f} (absent)" for f in self.absent.get(side, [])] + \
+                [f"{f} (constant over the scored rows)" for f in self.constant.get(side, [])]
+            if left:
+                lines += [f"- {side} side: not scored and in no mean: {', '.join(left)}", ""]
+        for side in self.scores:
             for metric in metrics.REPORTED:
                 lines += self._markdown_table(side, metrics.TABLE[metric])
-        return "\n".join(lines)
+        return "\n".join(lines + self._group_markdown())
+
+    def _group_markdown(self) -> list[str]:
+        """RMSE per condition and per trial (a dataset read through a mapping)."""
+        lines: list[str] = []
+        for side, by_method in self.groups.items():
+            for kind in ("condition", "trial"):
+                names = sorted({n for g in by_method.values() for n in g.get(kind, {})})
+                if not names:
+                    continue
+                lines += [f"## {side} side: RMSE per {kind} (m, m/s, N; mean over runs; **bold** = best)", "",
+                          f"| {kind} | feature | " + " | ".join(self.methods) + " |",
+                          "|---|---|" + "---|" * len(self.methods)]
+                for n in names:
+                    for f, feat in enumerate(FEATURES):
+                        vals = [_finite(by_method.get(m, {}).get(kind, {}).get(n, {}).get("rmse", {}).get("mean"), f)
+                                for m in self.methods]
+                        ok = [v for v in vals if v is not None]
+                        if not ok:
+                            continue
+                        cells = ["–" if v is None else f"**{v:.3g}**" if v == min(ok) else f"{v:.3g}" for v in vals]
+                        lines.append(f"| {n} | {feat} | " + " | ".join(cells) + " |")
+                lines.append("")
+        return lines
 
     def _markdown_table(self, side: str, metric: metrics.Metric) -> list[str]:
         lines = [f"## {side} side (predicts the {'robot' if side == 'human' else 'human'}): {metric.label}", "",
                  "| feature | " + " | ".join(self.methods) + " |", "|---|" + "---|" * len(self.methods)]
         for f, name in enumerate(FEATURES):
+            if name in self.absent.get(side, []):
+                continue
             best = self.best(side, metric.name, f)
             cells = []
             for m in self.methods:
                 sc = self.scores[side][m][metric.name]
                 mean, std = sc["mean"][f], sc["std"][f]
+                if mean is None or not np.isfinite(mean):
+                    cells.append("constant (not scored)")
+                    continue
                 cell = f"{100 * mean:.2f} ± {100 * std:.2f}" if metric.percent else f"{mean:.3g} ± {std:.2g}"
                 cells.append(f"**{cell}**" if m in best else cell)
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
@@ -116,12 +160,26 @@ def test_part_predictions(predictor: Predictor, trace: Trace, horizon: int = 1) 
     return pred, trace.side(predictor.spec.target_side)[b:]
 
 
-def score_test_part(predictor: Predictor, trace: Trace, horizon: int = 1) -> dict[str, np.ndarray]:
-    """Every reported metric (per feature) of one predictor on ``trace``'s test part."""
-    pred, true = test_part_predictions(predictor, trace, horizon)
+def _finite(values: Any, f: int) -> float | None:
+    if values is None or values[f] is None or not np.isfinite(values[f]):
+        return None
+    return float(values[f])
+
+
+def score_test_detail(predictor: Predictor, trace: Trace, horizon: int = 1) -> PartScores:
+    """One predictor on ``trace``'s test part by :func:`lefo.scored.score_part`: the reported
+    metrics per feature (NaN where not scored), the features left out, per trial / condition."""
+    pred, _ = test_part_predictions(predictor, trace, horizon)
     if not np.isfinite(pred).all():
         raise DataError(f"{predictor.name} ({predictor.side} side) produced non-finite test predictions; cannot score it")
-    return metrics.score(pred, true)
+    _, b = trace.split_indices()
+    return score_part(pred, trace, predictor.spec.target_side, b, predictor.spec.window + int(horizon) - 1)
+
+
+def score_test_part(predictor: Predictor, trace: Trace, horizon: int = 1) -> dict[str, np.ndarray]:
+    """Every reported metric (per feature; NaN where not scored, :mod:`lefo.scored`) of one
+    predictor on ``trace``'s test part."""
+    return score_test_detail(predictor, trace, horizon).metrics
 
 
 def evaluate_predictions(per_run: Iterable[np.ndarray], true: np.ndarray) -> dict[str, dict[str, Any]]:
@@ -139,6 +197,26 @@ def evaluate_predictions(per_run: Iterable[np.ndarray], true: np.ndarray) -> dic
 
 def _summarise_runs(per_run: list[dict[str, np.ndarray]]) -> dict[str, dict[str, Any]]:
     return {m: metrics.summarise([r[m] for r in per_run]) for m in metrics.REPORTED}
+
+
+def _summarise_details(parts: list[PartScores]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(scores over runs, per trial / condition scores over runs) of one method's runs."""
+    groups = {kind: {n: _summarise_runs([p.groups[kind][n] for p in parts]) for n in by_name}
+              for kind, by_name in parts[0].groups.items()}
+    return _summarise_runs([p.metrics for p in parts]), groups
+
+
+def _with_absent(trace: Trace, mapping: str | os.PathLike | None) -> Trace:
+    """The trace, with the features a mapping file declares absent marked absent too."""
+    if mapping is None:
+        return trace
+    from .io.mapping import read_mapping
+
+    m = read_mapping(mapping)
+    present = {side: [f for f, p in zip(FEATURES, trace.present_mask(side)) if p and f not in m.sides[side].absent]
+               for side in SIDES}
+    return Trace(time=trace.time, human=trace.human, robot=trace.robot, name=trace.name,
+                 sample_rate_hz=trace.sample_rate_hz, seed=trace.seed, params={**trace.params, "present": present})
 
 
 def _collect(dirs: str | os.PathLike | Iterable[str | os.PathLike], siblings: bool) -> list[RunSet]:
@@ -178,16 +256,18 @@ def _pick(trained: dict[str, list], sets: list[RunSet], methods: Iterable[str] |
 
 
 def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon: int = 1,
-                  siblings: bool = True, methods: Iterable[str] | str | None = None) -> EvaluationResult:
+                  siblings: bool = True, methods: Iterable[str] | str | None = None,
+                  mapping: str | os.PathLike | None = None) -> EvaluationResult:
     """Score the runs folder(s) ``dirs`` (one trace) and the baselines on the test part.
 
     ``methods``: registry names to score (default: every trained method found and every
-    baseline). Every baseline is built with the trained runs' window spec.
+    baseline). Every baseline is built with the trained runs' window spec. ``mapping``: a
+    mapping file whose absent features are left out too (besides those the trace records).
     """
     if not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ConfigError(f"horizon must be an integer >= 1; got {horizon!r}")
     sets = _collect(dirs, siblings)
-    trace = sets[0].trace
+    trace = _with_absent(sets[0].trace, mapping)
     train, val, test = trace.split()
     trained: dict[str, list[tuple[int, Any, Any]]] = {}
     for s in sets:
@@ -197,17 +277,22 @@ def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon
     scores: dict[str, dict[str, dict[str, dict[str, Any]]]] = {}
     specs: dict[str, dict[str, dict[str, Any]]] = {}
     failed: dict[str, dict[str, str]] = {}
+    groups: dict[str, dict[str, Any]] = {}
+    absent: dict[str, list[str]] = {}
+    constant: dict[str, list[str]] = {}
     for side in SIDES:
-        scores[side], specs[side] = {}, {}
+        scores[side], specs[side], groups[side] = {}, {}, {}
         for method, runs in trained.items():
             players = [h if side == "human" else r for _, h, r in runs]
-            scores[side][method] = _summarise_runs([score_test_part(p, trace, horizon) for p in players])
+            parts = [score_test_detail(p, trace, horizon) for p in players]
+            scores[side][method], groups[side][method] = _summarise_details(parts)
+            absent[side], constant[side] = parts[0].absent, parts[0].constant
             specs[side][method] = _spec_json(players[0].spec)
         spec = next(iter(trained.values()))[0][1 if side == "human" else 2].spec  # the run's window spec
         for name in baselines:
             try:
                 fitted = registry.fit(name, side, train, val, spec)
-                scores[side][name] = _summarise_runs([score_test_part(fitted, trace, horizon)])
+                scores[side][name], groups[side][name] = _summarise_details([score_test_detail(fitted, trace, horizon)])
             except (LefoError, ValueError) as exc:  # numpy's LinAlgError is a ValueError
                 # A baseline that cannot be fitted on this trace is reported as such, not dropped silently.
                 failed.setdefault(side, {})[name] = f"{type(exc).__name__}: {exc}"
@@ -218,7 +303,9 @@ def evaluate_runs(dirs: str | os.PathLike | Iterable[str | os.PathLike], horizon
     sources = {s.method: {"folder": str(s.folder), "seeds": [r[0] for r in s.runs], "source": s.manifest["source"]}
                for s in sets if s.method in trained}
     order = tuple(m for m in order if all(m in scores[side] for side in SIDES))
-    return EvaluationResult(trace.name, int(horizon), len(test), order, scores, sources, failed, specs)
+    groups = {side: g for side, g in groups.items() if any(v for v in g.values())}
+    return EvaluationResult(trace.name, int(horizon), len(test), order, scores, sources, failed, specs, absent,
+                            constant, groups)
 
 
 def _spec_json(spec: Any) -> dict[str, Any]:

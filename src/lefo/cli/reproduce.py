@@ -10,6 +10,8 @@ import time
 
 from .. import registry
 from .._optional import require_extra
+from ._mapping import add_map_option
+from ._args import int_in
 
 __all__ = ["register"]
 
@@ -26,12 +28,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--data", metavar="DIR", help="read traces from DIR (the recorded archive's layout, or CSV / "
                                                   "Parquet / npy files) instead of simulating the seven datasets")
-    p.add_argument("--runs", type=int, default=None, help="trainings per method and dataset (default 10; 3 with --quick)")
+    add_map_option(p)
+    p.add_argument("--runs", type=int_in(1, 1000), default=None,
+                   help="trainings per method and dataset, 1-1000 (default 10; 3 with --quick)")
     p.add_argument("--quick", action="store_true", help="a few runs and short trainings, all datasets and figures "
                                                          "(under 10 minutes on 2 cores)")
     p.add_argument("--out", default="results", metavar="DIR", help="output folder (default: results)")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                   help="local worker processes (default: the number of cores)")
+    p.add_argument("--jobs", type=int_in(1, 1024), default=os.cpu_count() or 1,
+                   help="local worker processes, 1-1024 (default: the number of cores)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or one Ray task per cell")
     p.add_argument("--address", default=None, metavar="ADDR",
@@ -50,6 +54,8 @@ def _command_line(args: argparse.Namespace) -> str:
     parts = ["lefo reproduce"]
     if args.data:
         parts.append(f"--data {args.data}")
+    if args.map:
+        parts.append(f"--map {args.map}")
     if args.quick:
         parts.append("--quick")
     if args.runs is not None:
@@ -66,22 +72,42 @@ def _command_line(args: argparse.Namespace) -> str:
     return " ".join(parts)
 
 
+def _dry_run(cells: list, args: argparse.Namespace) -> int:
+    """Print the grid: per kind, cells cached / to compute; then every recompute that is not a first run, and why."""
+    from ..reproduce.cache import Cache
+    from ..reproduce.grid import collect
+    from ..reproduce.runner import cache_status
+
+    grid = collect(cells)
+    status = cache_status(grid, Cache(os.path.join(args.out, "cache")))
+    kinds: dict[str, list[int]] = {}
+    for key, c in grid.items():
+        kinds.setdefault(c.kind.name, [0, 0])[status[key] is None] += 1
+    for kind, (todo, cached) in sorted(kinds.items()):
+        print(f"{kind:12s} {todo + cached:5d} cells, {cached:5d} cached")
+    redo = [(grid[k], r) for k, r in status.items() if r is not None and r != "not computed yet"]
+    for cell, reason in redo:
+        print(f"would recompute {cell.kind.name}/{cell.key} ({cell.label}): {reason}")
+    done = sum(r is None for r in status.values())
+    est = sum(grid[k].kind.cost_s for k, r in status.items() if r is not None) / max(1, args.jobs)
+    print(f"{len(grid)} cells, {done} cached, {len(redo)} to recompute; about {est / 60:.0f} min with --jobs "
+          f"{args.jobs} (cell costs measured on a 2-core machine; a loaded machine takes longer)")
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
     from ..reproduce.assemble import assemble, machine_info
-    from ..reproduce.cache import Cache
-    from ..reproduce.grid import collect
     from ..reproduce.plan import build_plan, full_settings, quick_settings
     from ..reproduce.report import write_report
-    from ..reproduce.runner import run_grid
+    from ..reproduce.runner import check_out, run_grid
     from ..reproduce.sources import data_sources, simulated_sources
     from ..reproduce.published import DATASETS
 
     t0 = time.perf_counter()
+    check_out(args.out)
     if args.backend == "ray":  # say which extra to install before planning anything
         require_extra("ray", "the Ray backend (lefo reproduce --backend ray)")
-    if args.jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1; got {args.jobs}")
     changes = {"seed": args.seed}
     if args.methods:
         changes["methods"] = tuple(args.methods)
@@ -89,13 +115,15 @@ def _run(args: argparse.Namespace) -> int:
         changes["runs"] = args.runs
     notes: list[str] = []
     if args.data:
-        sources, notes = data_sources(args.data)
+        sources, notes = data_sources(args.data, args.map)
         names = tuple(args.datasets) if args.datasets else tuple(sources)
         missing = [n for n in names if n not in sources]
         if missing:
             raise ConfigError(f"--datasets {' '.join(missing)}: not found under {args.data}; found: {', '.join(sources)}")
         changes.update(datasets=names, data=str(args.data))
     else:
+        if args.map:
+            raise ConfigError("--map reads the recordings of --data DIR; give --data too")
         names = tuple(args.datasets) if args.datasets else DATASETS
         sources = simulated_sources(names, args.seed, None)
         changes["datasets"] = names
@@ -103,18 +131,7 @@ def _run(args: argparse.Namespace) -> int:
     plan = build_plan(settings, sources)
     cells = plan.cells()
     if args.dry_run:
-        grid = collect(cells)
-        cache = Cache(os.path.join(args.out, "cache"))
-        done = sum(cache.is_done(c) for c in grid.values())
-        kinds: dict[str, list[int]] = {}
-        for c in grid.values():
-            kinds.setdefault(c.kind.name, [0, 0])[cache.is_done(c)] += 1
-        for kind, (todo, cached) in sorted(kinds.items()):
-            print(f"{kind:12s} {todo + cached:5d} cells, {cached:5d} cached")
-        est = sum(c.kind.cost_s for c in grid.values() if not cache.is_done(c)) / max(1, args.jobs)
-        print(f"{len(grid)} cells, {done} cached; about {est / 60:.0f} min with --jobs {args.jobs} "
-              "(cell costs measured on a 2-core machine; a loaded machine takes longer)")
-        return 0
+        return _dry_run(cells, args)
     # the bars own stderr: the console shows warnings only; everything goes to OUT/reproduce.log
     if not args.verbose:
         for h in logging.getLogger().handlers:
