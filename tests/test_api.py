@@ -148,33 +148,65 @@ def test_a_fitted_estimator_must_not_have_seen_the_test_rows(trace):
         lefo.evaluate([mine, lefo.make_predictor("kalman", side="human", window=4)], trace)
 
 
-def test_conceal_equals_lefo_conceal(trace, tmp_path, capsys):
-    path = write_trace(trace, tmp_path / "smooth.parquet")
+@pytest.fixture(scope="module")
+def long_trace():
+    """Long enough that the replay scores rows of its test part after the 0.5 s warm-up."""
+    return smooth_trace(n=6000)
+
+
+def test_conceal_replay_equals_lefo_conceal(long_trace, tmp_path, capsys):
+    path = write_trace(long_trace, tmp_path / "smooth.parquet")
     assert main(["conceal", "--trace", str(path), "--methods", "hold,kalman", "--loss", "0.2", "--burst", "5",
                  "--seed", "3", "--json"]) == 0
     cli = json.loads(capsys.readouterr().out)
     got = lefo.conceal(lefo.read_trace(path), ["kalman"], loss=0.2, burst=5, seed=3)
-    # `lefo conceal` now replays a file behind the information boundary (lefo.conceal.session); the
-    # API's conceal still runs the open-loop replay (realtime.conceal.conceal_trace) until it moves
-    # to conceal_session: the two agree on the mode and the methods, not yet on the numbers
-    assert cli["mode"] == "replay" and {r["method"] for r in cli["summary"]} == {"hold", "kalman"}
+    assert json.loads(json.dumps(got.to_json(), allow_nan=False)) == cli
     assert got.methods == ("hold", "kalman") and got.mode == "replay"
+    assert all(r["concealed_rows"] > 20 for r in cli["summary"])  # rows were scored: not an empty comparison
 
 
-def test_conceal_result_frame_plot_and_repr(trace):
-    got = lefo.conceal(trace, ["extrapolation", lefo.make_predictor("var", side="robot")], loss=0.1, burst=5)
+def test_conceal_closed_loop_equals_lefo_conceal(capsys):
+    assert main(["conceal", "--dataset", "holding", "--sim-duration", "2", "--methods", "extrapolation",
+                 "--burst", "5", "--json"]) == 0
+    cli = json.loads(capsys.readouterr().out)
+    got = lefo.conceal("holding", "extrapolation", duration=2, burst=5)
+    assert json.loads(json.dumps(got.to_json(), allow_nan=False)) == cli
+    assert all(r["concealed_rows"] > 20 for r in cli["summary"])
+    assert got.mode == "closed-loop" and got.methods == ("hold", "extrapolation")
+    ax = got.plot(side="robot")
+    labels = {t.get_text() for t in ax.get_legend().get_texts()}
+    assert {"hold", "extrapolation"} <= labels and "concealed rows (hold)" in labels
+
+
+def test_conceal_result_frame_plot_and_repr(long_trace):
+    trace = long_trace
+    got = lefo.conceal(trace, ["extrapolation", lefo.make_predictor("var", side="robot", window=4)],
+                       loss=0.1, burst=5)
     assert got.methods == ("hold", "extrapolation", "var")
     frame = got.to_frame()
     assert isinstance(frame, pd.DataFrame) and set(frame["method"]) == {"hold", "extrapolation", "var"}
-    assert set(frame["subset"]) >= {"all", "arrived", "concealed"}
+    assert len(frame) == 2 * 3 and (frame.query("method == 'hold'")["force_over_hold"] == 1.0).all()
+    table = {(r["receiver"], r["method"]): r for r in got.session.table}
+    assert frame.iloc[1]["rmse_force"] == table[("human", "extrapolation")]["rmse"]["force"]
     ax = got.plot(side="robot", feature="position_x")
     labels = {t.get_text() for t in ax.get_legend().get_texts()}
-    assert labels == {"true", "hold", "extrapolation", "var", "concealed rows"}
+    assert labels == {"true", "hold", "extrapolation", "var", "concealed rows (hold)"}  # replay: one true signal
     assert "human position_x (m)" == ax.get_ylabel()
     text = repr(got)
-    assert text.startswith("Concealment('smooth[test]', replay") and "x)" in text and "hold" in text
+    assert text.startswith("Concealment('smooth', replay") and "x)" in text and "hold" in text
     with pytest.raises(ConfigError, match="mode must be one of"):
         lefo.conceal(trace, ["hold"], mode="teleport")
+    with pytest.raises(ConfigError, match="the closed loop runs the simulator"):
+        lefo.conceal(trace, ["hold"], mode="closed-loop")
+    with pytest.raises(ConfigError, match="give a lefo.Trace"):
+        lefo.conceal("holding", ["hold"], mode="replay")
+    other = smooth_trace(n=6000, seed=3)
+    pair = {side: lefo.make_predictor("kalman", side=side).fit(other) for side in ("human", "robot")}
+    with pytest.raises(ConfigError, match="fitted on other data"):
+        lefo.conceal(trace, [pair])
+    with pytest.raises(ConfigError, match="cover the human side only; give the robot side too"):
+        lefo.conceal(trace, [pair["human"]], allow_fitted=True)
+    assert lefo.conceal(trace, [pair], allow_fitted=True).methods == ("hold", "kalman")
 
 
 def test_streaming_form_matches_the_series(trace):
@@ -186,6 +218,8 @@ def test_streaming_form_matches_the_series(trace):
     used = sp.run(trace.robot, trace.human, arrived)
     np.testing.assert_allclose(used[500], est.predict_series(trace)[500], rtol=1e-12)
     np.testing.assert_array_equal(used[:500], trace.human[:500])
+    kernel = est.kernel()
+    assert kernel.side == "robot" and kernel.name == "extrapolation"
 
 
 def test_load_every_layout(runs):

@@ -39,6 +39,8 @@ def test_api_md_runs(tmp_path, monkeypatch):
         for line in code.splitlines():
             if line.startswith("$ lefo "):
                 assert main(shlex.split(line)[2:]) == 0, line
-    assert (tmp_path / "conceal.png").stat().st_size > 0 and (tmp_path / "scores.png").stat().st_size > 0
+    for figure in ("conceal.png", "scores.png", "closed-loop.png"):
+        assert (tmp_path / figure).stat().st_size > 0
     assert {"hold", "extrapolation", "kalman", "var"} <= set(namespace["best"].index)
     assert namespace["ahead"].shape == (6000, 9) and namespace["next_rows"].shape == (6000 - 10, 9)
+    assert namespace["loop"].mode == "closed-loop" and namespace["run"].mode == "replay"

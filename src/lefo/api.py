@@ -37,10 +37,12 @@ from . import runs as runs_mod
 from .errors import CheckpointError, ConfigError, LefoError
 from .evaluate import EvaluationResult, score_test_part
 from .features import OTHER_SIDE, SIDES
-from .realtime.conceal import ConcealConfig, conceal_trace
+from .conceal.kernel import ConcealKernel
+from .conceal.replay import DEFAULT_BOUNDARY, Boundary
+from .conceal.session import Builder, baseline_builder, conceal_session
+from .network.transport import TransportConfig
 from .realtime.methods import envelope, side_folders
 from .estimator import Estimator, make_predictor, methods
-from .realtime.streaming import StreamingPredictor
 from .results import Concealment, Evaluation
 from .trace import Trace
 
@@ -48,9 +50,9 @@ __all__ = ["Estimator", "make_predictor", "methods", "evaluate", "conceal", "loa
 
 log = logging.getLogger(__name__)
 
-#: How :func:`conceal` runs the link: "replay" passes the trace's recorded streams through the
-#: seeded channels (the receivers conceal; the trace itself does not react to the losses).
-MODES: tuple[str, ...] = ("replay",)
+#: How :func:`conceal` runs the link: "closed-loop" (a simulated dataset: the losses inside the
+#: simulator's loop, which reacts to the concealment) or "replay" (a trace behind the boundary).
+MODES: tuple[str, ...] = ("closed-loop", "replay")
 
 
 # --- collecting the methods of a comparison ------------------------------------------------------
@@ -173,33 +175,109 @@ def _over_runs(per_run: list[dict[str, np.ndarray]]) -> dict[str, dict[str, Any]
     return {m: metrics.summarise([r[m] for r in per_run]) for m in metrics.REPORTED}
 
 
-def conceal(trace: Trace, methods: Any = ("extrapolation", "kalman"), *, loss: float = 0.1, burst: float = 1.0,
-            mode: str = "replay", delay_ms: float = 0.0, jitter_ms: float = 0.0, playout_ms: float | None = None,
-            deadband: float | None = None, seed: int = 0, guard: float | None = 0.5, window: int | None = None,
-            allow_fitted: bool = False) -> Concealment:
-    """Conceal both receivers of a lossy link on ``trace``'s test part with every method (and hold).
+def _envelope(train: Trace, side: str, guard: float | None) -> tuple[Any, Any]:
+    return (None, None) if guard is None else envelope(train, side, guard)
 
-    Exactly what ``lefo conceal`` runs: ``loss`` is the long-run fraction of packets lost,
-    ``burst`` the mean loss-run length (1: Bernoulli, > 1: Gilbert–Elliott), one seeded channel
-    per direction shared by all methods; ``guard`` clips every method's concealment to the
-    training range widened by that fraction of its width (None: unguarded).
+
+def _unfitted_builder(template: Estimator, guard: float | None) -> Builder:
+    def build(side: str, train: Trace, val: Trace | None) -> ConcealKernel:  # fitted here, per side
+        est = Estimator(**{**template.get_params(), "side": side}).fit(train, val)
+        return est.kernel(*_envelope(train, side, guard))
+
+    return build
+
+
+def _fitted_builder(pair: dict[str, Estimator], guard: float | None) -> Builder:
+    def use(side: str, train: Trace, val: Trace | None) -> ConcealKernel:  # fitted: used as it is
+        return pair[side].kernel(*_envelope(train, side, guard))
+
+    return use
+
+
+def _builders(items: list[Any], guard: float | None) -> dict[str, Builder]:
+    """name → builder of one side's kernel from (train, val), hold first: the methods of :func:`conceal`.
+
+    A name of a baseline gets exactly the builder ``lefo conceal`` uses; a network's name or an
+    unfitted estimator is fitted on each run's training data; fitted estimators (one per side,
+    e.g. from :func:`load`) are used as they are.
     """
-    if mode not in MODES:
+    out: dict[str, Builder] = {}
+    pairs: dict[str, dict[str, Estimator]] = {}
+    for item in ["hold", *items]:  # hold beside every method
+        if isinstance(item, str):
+            known = registry.get(item)
+            out[item] = (_unfitted_builder(make_predictor(item), guard) if known.needs_checkpoint
+                         else baseline_builder(item, guard))
+        elif isinstance(item, Estimator) and not item.fitted:
+            out[item.name] = _unfitted_builder(item, guard)
+        elif isinstance(item, (Estimator, Mapping)):
+            for est in [item] if isinstance(item, Estimator) else item.values():
+                if not isinstance(est, Estimator) or not est.fitted:
+                    raise ConfigError(f"a side → method mapping must hold fitted lefo.Estimator values; got {est!r}")
+                if est.side in pairs.setdefault(est.name, {}):
+                    raise ConfigError(f"two fitted {est.name} estimators for the {est.side} side; give one per side")
+                pairs[est.name][est.side] = est
+                out[est.name] = _fitted_builder(pairs[est.name], guard)
+        else:
+            raise ConfigError(f"a method must be a name, a lefo.Estimator or a side → Estimator mapping; got {item!r}")
+    for name, pair in pairs.items():
+        missing = [s for s in SIDES if s not in pair]
+        if missing:
+            raise ConfigError(f"the fitted {name} estimators cover the {', '.join(sorted(pair))} side only; give "
+                              f"the {', '.join(missing)} side too (lefo.load(folder) gives both) or an unfitted one")
+    return out
+
+
+def _mode(source: Trace | str, mode: str | None) -> str:
+    natural = "closed-loop" if isinstance(source, str) else "replay"
+    if not isinstance(source, (str, Trace)):
+        raise ConfigError(f"conceal needs a dataset name (closed loop) or a lefo.Trace (replay); got "
+                          f"{type(source).__name__}")
+    if mode is not None and mode not in MODES:
         raise ConfigError(f"mode must be one of {MODES}; got {mode!r}")
-    config = ConcealConfig(loss_rate=loss, burst_mean=burst, delay_ms=delay_ms, jitter_ms=jitter_ms,
-                           playout_ms=playout_ms, deadband_k=deadband, seed=seed)
-    fitted, failed = _collect(methods, trace, window, allow_fitted)
-    train = trace.split()[0]
-    receivers: dict[str, dict[str, StreamingPredictor]] = {}
-    for side, per in fitted.items():
-        bounds = None if guard is None else envelope(train, side, guard)
-        receivers[side] = {}
-        for name, ests in per.items():
-            if len(ests) > 1:
-                log.info("%s (%s side): %d estimators given; concealing with the first", name, side, len(ests))
-            receivers[side][name] = ests[0].streaming(max_lag=config.max_lag, bounds=bounds)
-    result = conceal_trace(trace.split()[2], receivers, config, keep_signals=True)
-    return Concealment(result, mode=mode, guard=guard, failed=failed)
+    if mode is not None and mode != natural:
+        how = ("give the dataset's name (e.g. lefo.conceal('holding', ...)): the closed loop runs the simulator"
+               if mode == "closed-loop" else "give a lefo.Trace (lefo.simulate or lefo.read_trace makes one)")
+        raise ConfigError(f"mode {mode!r} cannot run on {source!r}: {how}")
+    return natural
+
+
+def conceal(source: Trace | str, methods: Any = ("extrapolation", "kalman"), *, loss: float = 0.1,
+            burst: float = 1.0, mode: str | None = None, seed: int = 0, duration: float | None = None,
+            transport: str | None = None, boundary: Boundary = DEFAULT_BOUNDARY,
+            guard: float | None = 0.5, allow_fitted: bool = False) -> Concealment:
+    """Conceal both receivers of a lossy link with every method and hold: what ``lefo conceal`` runs.
+
+    ``source``: a simulated dataset's name runs in **closed loop** (``mode="closed-loop"``, as
+    ``lefo conceal --dataset``: the losses inside the simulator's 1 kHz loop, learned methods
+    fitted on what a receiver holds in a loss-free run of seed + 1000); a :class:`Trace` is
+    **replayed** behind the information ``boundary`` (``mode="replay"``, as ``lefo conceal
+    --trace``: fitted on its training part, concealed on its test part). ``loss``: fraction of
+    packets lost; ``burst``: mean loss-run length (1: Bernoulli, > 1: Gilbert–Elliott);
+    ``transport``: closed loop's deadband transport (``"ack"``, ``"refresh:refresh_ms=10"`` …);
+    ``guard``: concealments clipped to the training range widened by that fraction of its width.
+    A fitted estimator is used as it is (replay: it must have been fitted on ``source``'s
+    training part unless ``allow_fitted``); names and unfitted estimators are fitted here.
+    """
+    mode = _mode(source, mode)
+    if mode == "replay":  # a fitted estimator must not have learnt from the test part it conceals
+        for item in _items(methods):
+            for est in [item] if isinstance(item, Estimator) else item.values() if isinstance(item, Mapping) else []:
+                if isinstance(est, Estimator) and est.fitted:
+                    _check_fitted(est, source, allow_fitted)
+    builders = _builders(_items(methods), guard)
+    if not (0.0 <= loss < 1.0):
+        raise ConfigError(f"loss must be a fraction in [0, 1); got {loss!r} (e.g. 0.1 for 10 %)")
+    kind = "none" if loss == 0 else ("bernoulli" if burst == 1 else "gilbert_elliott")
+    common = dict(seed=seed, loss=kind, loss_rate=loss, burst_mean=burst)
+    if mode == "closed-loop":
+        tx = TransportConfig.parse(transport) if transport else None
+        session = conceal_session(builders, dataset=source, duration=duration, transport=tx, **common)
+    else:
+        if transport is not None or duration is not None:
+            raise ConfigError("transport and duration belong to the closed loop; a replay runs the trace's test part")
+        session = conceal_session(builders, trace=source, boundary=boundary, **common)
+    return Concealment(session, guard=guard)
 
 
 # --- checkpoints -------------------------------------------------------------------------------

@@ -153,7 +153,8 @@ class Estimator:
         kw: dict[str, Any] = {"name": self.name, "max_lag": max_lag, "max_early": max_early, "bounds": bounds}
         if registry.get(self.name).needs_checkpoint:  # a network: its lean kernel
             return StreamingPredictor.from_lean(LeanModel.from_predictor(predictor), **kw)
-        return StreamingPredictor.from_predictor(predictor, **kw)
+        # the method's concealer kernel, guarded inside its roll-out too (as lefo's receivers run it)
+        return StreamingPredictor.from_kernel(predictor.kernel(*(bounds or (None, None))), predictor.spec, **kw)
 
     def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
         """The compiled concealer (:class:`~lefo.conceal.kernel.ConcealKernel`) the closed loop and

@@ -8,7 +8,7 @@ square over the group's three features: sqrt(mean of the three per-feature MSEs)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,7 +18,8 @@ from .errors import ConfigError
 from .evaluate import EvaluationResult
 from .features import FEATURES, GROUPS, OTHER_SIDE, SIDES, UNITS, feature_index
 from .metrics import REPORTED, TABLE
-from .realtime.conceal import ConcealResult, run_lengths
+from .conceal.run import LoopRun
+from .conceal.session import ConcealSession
 
 __all__ = ["Evaluation", "Concealment"]
 
@@ -131,86 +132,101 @@ class Evaluation:
 class Concealment:
     """Both receivers of a lossy link concealed by every method; see :func:`lefo.conceal`.
 
-    ``result`` is the :class:`~lefo.realtime.conceal.ConcealResult` ``lefo conceal`` prints,
-    with the signals kept: ``used[side][method]`` (n, 9) what the receiver used,
-    ``true[side]`` the remote signal, ``arrived[side]`` which rows arrived in time.
+    ``session`` is the :class:`~lefo.conceal.session.ConcealSession` ``lefo conceal`` prints:
+    ``runs[method]`` the :class:`~lefo.conceal.run.LoopRun` (per receiver: ``used``, ``true``,
+    ``concealed``, ``horizon``, ``scored`` rows), ``table`` the summary against hold.
     """
 
-    result: ConcealResult
-    mode: str = "replay"
+    session: ConcealSession
     guard: float | None = 0.5
-    failed: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    @property
+    def mode(self) -> str:
+        return self.session.mode
 
     @property
     def methods(self) -> tuple[str, ...]:
-        return tuple(dict.fromkeys(m for per in self.result.scores.values() for m in per))
+        return tuple(self.session.runs)
+
+    @property
+    def runs(self) -> dict[str, LoopRun]:
+        return self.session.runs
 
     def to_json(self) -> dict[str, Any]:
-        """The JSON of ``lefo conceal --json`` (plus the mode and what could not be fitted)."""
-        return {**self.result.to_json(), "guard": self.guard, "mode": self.mode, "failed": self.failed}
+        """The JSON of ``lefo conceal --json`` for the same settings."""
+        return {**self.session.to_json(), "guard": self.guard}
 
     def to_markdown(self) -> str:
-        return self.result.to_markdown()
+        return self.session.to_markdown()
 
     def to_frame(self) -> pd.DataFrame:
-        """One row per receiver, method and subset (all, arrived, concealed, burst classes)."""
-        return pd.DataFrame(self.result.summary_rows())
+        """One row per receiver and method: scored concealed rows, RMSE per group and its ratio to hold."""
+        rows = []
+        for r in self.session.table:
+            row = {"receiver": r["receiver"], "method": r["method"], "concealed_rows": r["concealed_rows"]}
+            row.update({f"rmse_{g}": r["rmse"][g] for g in GROUPS})
+            row.update({f"{g}_over_hold": np.nan if r["ratio_to_hold"][g] is None else r["ratio_to_hold"][g]
+                        for g in GROUPS})
+            rows.append(row)
+        return pd.DataFrame(rows)
 
     def _window(self, side: str, rows: slice | None) -> slice:
-        n = self.result.rows
+        rec = self.session.runs["hold"].receivers[side]
+        n = len(rec)
         if rows is not None:
             return slice(*rows.indices(n))
-        runs = run_lengths(~self.result.arrived[side])
-        centre = int(np.argmax(runs)) if runs.any() else n // 2  # the longest loss run
+        k = np.where(rec.scored, rec.horizon, 0)  # k-th concealed row of a loss run
+        centre = int(np.argmax(k)) if k.any() else n // 2  # the end of hold's longest loss run
         lo = max(0, min(centre - 150, n - 400))
         return slice(lo, min(n, lo + 400))
 
     def plot(self, side: str = "human", feature: str | int | None = None, ax: Any = None,
              rows: slice | None = None) -> Any:
-        """What the ``side`` receiver used against the truth, every method and hold; returns the axes.
+        """What the ``side`` receiver used, every method and hold, against the true signal; returns the axes.
 
-        ``feature``: name or index (default: the remote feature that moves most in the rows
-        shown); ``rows``: the rows drawn (default: 400 around the longest loss run). Concealed
-        rows are shaded.
+        ``feature``: name or index (default: the remote feature that moves most, relative to its
+        range, in the rows shown); ``rows``: the rows drawn (default: 400 around hold's longest
+        loss run), shaded where hold's receiver concealed. In closed loop each method's run is
+        its own (the loop reacts to the concealment): its true signal is drawn dotted beside it.
         """
-        if side not in self.result.used:
-            raise ConfigError(f"side must be one of {tuple(self.result.used)}; got {side!r}")
+        if side not in SIDES:
+            raise ConfigError(f"side must be one of {SIDES}; got {side!r}")
         win = self._window(side, rows)
-        true = self.result.true[side][win]
+        recs = {m: run.receivers[side] for m, run in self.session.runs.items()}
+        hold = recs["hold"]
         if feature is None:
-            scale = np.ptp(self.result.true[side], axis=0)
-            f = int(np.argmax(np.ptp(true, axis=0) / np.where(scale > 0, scale, 1.0)))
+            scale = np.ptp(hold.true, axis=0)
+            f = int(np.argmax(np.ptp(hold.true[win], axis=0) / np.where(scale > 0, scale, 1.0)))
         else:
             f = feature if isinstance(feature, int) else feature_index(feature)
         ax = _new_axes(ax)
         t = np.arange(win.start, win.stop)
-        lost = ~self.result.arrived[side][win]
-        ax.fill_between(t, 0, 1, where=lost, transform=ax.get_xaxis_transform(), color="0.9", step="mid",
-                        label="concealed rows")
-        ax.plot(t, true[:, f], color="k", lw=1.5, label="true")
-        for method in ["hold", *(m for m in self.result.used[side] if m != "hold")]:
-            ax.plot(t, self.result.used[side][method][win, f], lw=1, label=method,
-                    color="0.5" if method == "hold" else None, ls="--" if method == "hold" else "-")
+        ax.fill_between(t, 0, 1, where=hold.concealed[win], transform=ax.get_xaxis_transform(), color="0.9",
+                        step="mid", label="concealed rows (hold)")
+        shared = all(np.array_equal(r.true[win, f], hold.true[win, f]) for r in recs.values())
+        if shared:
+            ax.plot(t, hold.true[win, f], color="k", lw=1.5, label="true")
+        for method, rec in recs.items():
+            style = {"color": "0.5", "ls": "--"} if method == "hold" else {}
+            line = ax.plot(t, rec.used[win, f], lw=1, label=method, **style)[0]
+            if not shared:
+                ax.plot(t, rec.true[win, f], lw=0.8, ls=":", color=line.get_color(), label=f"true ({method}'s run)")
         name = FEATURES[f]
         ax.set_xlabel("row (ms)")
         ax.set_ylabel(f"{OTHER_SIDE[side]} {name} ({UNITS[name.split('_')[0]]})")
-        c = self.result.config
-        ax.set_title(f"{side} receiver, {self.result.trace_name}: loss {c.loss_rate:.0%}, mean burst {c.burst_mean:g}")
+        c = self.session.runs["hold"].config
+        ax.set_title(f"{side} receiver, {self.session.source} ({self.mode}): loss {c['loss_rate']:.0%}, "
+                     f"mean burst {c['burst_mean']:g}")
         ax.legend(fontsize="small", ncol=2)
         return ax
 
     def __repr__(self) -> str:
-        r, c = self.result, self.result.config
-        lines = [f"Concealment({r.trace_name!r}, {self.mode}, {r.rows} rows, loss {c.loss_rate:.0%} "
-                 f"({c.model}, mean burst {c.burst_mean:g}), guard {self.guard})"]
+        c = self.session.runs["hold"].config
+        lines = [f"Concealment({self.session.source!r}, {self.mode}, loss {c['loss_rate']:.0%} ({c['loss']}, "
+                 f"mean burst {c['burst_mean']:g}), seed {c['seed']}, guard {self.guard})"]
         for side in SIDES:
-            if side not in r.scores:
-                continue
-            ch = r.channel[side]
-            rows = {m: s["concealed"]["rmse_group"] for m, s in r.scores[side].items() if "rmse_group" in s["concealed"]}
-            title = (f"{side} receiver ({ch['concealed']} of {ch['rows']} rows concealed): RMSE on the concealed "
-                     f"rows ({_GROUP_UNITS}; × hold)")
-            lines += _table(title, rows) if rows else [f"  {side} receiver: fewer than 2 rows concealed"]
-        for side, why in self.failed.items():
-            lines += [f"  left out ({side} side): {m}: {msg}" for m, msg in why.items()]
+            rows = {r["method"]: r["rmse"] for r in self.session.table if r["receiver"] == side}
+            count = next(r["concealed_rows"] for r in self.session.table if r["receiver"] == side and r["method"] == "hold")
+            lines += _table(f"{side} receiver ({count} rows concealed with hold): RMSE on the concealed rows "
+                            f"({_GROUP_UNITS}; × hold)", rows)
         return "\n".join(lines)
