@@ -62,38 +62,32 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _conceal_builders(args: argparse.Namespace) -> dict[str, Any]:
+def _conceal_methods(args: argparse.Namespace) -> list[Any]:
+    """The methods of ``lefo conceal`` for :func:`lefo.api.conceal`: registry names, and the
+    checkpoint's networks as the fitted estimators :func:`lefo.api.load` gives."""
     from .. import registry
-    from ..conceal.k_lean import lean_kernel
-    from ..conceal.session import baseline_builder
+    from ..api import load
     from ..errors import ConfigError
-    from ..realtime.methods import envelope, lean_models
 
-    lean = lean_models(args.checkpoint) if args.checkpoint else None
+    pair = load(args.checkpoint) if args.checkpoint else None
+    network = pair["human"].name if pair else None
     if args.methods is None:  # every baseline, and the checkpoint's network
-        methods = ([lean["human"].method] if lean else []) + list(registry.baseline_names())
-        if lean is None:
+        names = ([network] if network else []) + list(registry.baseline_names())
+        if pair is None:
             print("lefo conceal: no --checkpoint, so the trained networks are left out", file=sys.stderr)
     else:
-        methods = list(registry.parse_methods(args.methods))
-    if "hold" not in methods:
-        methods.insert(0, "hold")  # every figure shows hold beside it
-    builders: dict[str, Any] = {}
-    for m in methods:
+        names = list(registry.parse_methods(args.methods))
+    items: list[Any] = []
+    for m in names:
         if m not in registry.checkpoint_names():
-            builders[m] = baseline_builder(m, args.guard)
-            continue
-        if lean is None:
+            items.append(m)
+        elif pair is None:
             raise ConfigError(f"method {m!r} needs a checkpoint (--checkpoint DIR)")
-        if m != lean["human"].method:
-            raise ConfigError(f"--checkpoint {args.checkpoint} holds {lean['human'].method!r} networks, not {m!r}")
-
-        def build(side, train, val, lean=lean):
-            bounds = envelope(train, side, args.guard) if args.guard is not None else (None, None)
-            return lean_kernel(lean[side], *bounds, name=lean[side].method)
-
-        builders[m] = build
-    return builders
+        elif m != network:
+            raise ConfigError(f"--checkpoint {args.checkpoint} holds {network!r} networks, not {m!r}")
+        else:
+            items.append(pair)
+    return items
 
 
 def _boundary(items: list[str]) -> Any:
@@ -111,22 +105,17 @@ def _boundary(items: list[str]) -> Any:
 
 
 def _conceal(args: argparse.Namespace) -> int:
-    from ..conceal.session import conceal_session
-    from ..network.transport import TransportConfig
-    from ..runs import load_source
+    from ..api import conceal
 
-    builders = _conceal_builders(args)
-    loss = "none" if args.loss == 0 else ("bernoulli" if args.burst == 1 else "gilbert_elliott")
-    common = dict(seed=args.seed, loss=loss, loss_rate=args.loss, burst_mean=args.burst)
-    if args.dataset:  # simulated: closed loop
-        transport = TransportConfig.parse(args.transport) if args.transport else None
-        session = conceal_session(builders, dataset=args.dataset, duration=args.sim_duration, transport=transport,
-                                  **common)
-    else:  # recorded: the boundary replay
-        trace = _trace(args, args.checkpoint)
-        session = conceal_session(builders, trace=trace, boundary=_boundary(args.hide), **common)
+    methods = _conceal_methods(args)
+    source = args.dataset or _trace(args, args.checkpoint)  # simulated: closed loop; recorded: the boundary replay
+    result = conceal(source, methods, loss=args.loss, burst=args.burst, seed=args.seed,
+                     duration=args.sim_duration if args.dataset else None,
+                     transport=args.transport if args.dataset else None, boundary=_boundary(args.hide),
+                     guard=args.guard, allow_fitted=True)  # a checkpoint may be replayed on any trace
+    session = result.session
     if args.json:
-        print(json.dumps({**session.to_json(), "guard": args.guard}, indent=2, allow_nan=False))
+        print(json.dumps(result.to_json(), indent=2, allow_nan=False))
     else:
         print(session.to_markdown())
         for method, run in session.runs.items():
