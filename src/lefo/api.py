@@ -25,192 +25,34 @@ to score one fitted on other data on a trace it has not seen.
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
 import logging
 import os
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
 from . import metrics, registry
 from . import runs as runs_mod
-from .conceal.kernel import ConcealKernel
 from .errors import CheckpointError, ConfigError, LefoError
 from .evaluate import EvaluationResult, score_test_part
 from .features import OTHER_SIDE, SIDES
-from .predictors import Predictor
-from .realtime.conceal import ConcealConfig, conceal_trace
-from .realtime.lean import LeanModel
+from .conceal.kernel import ConcealKernel
+from .conceal.replay import DEFAULT_BOUNDARY, Boundary
+from .conceal.session import Builder, baseline_builder, conceal_session
+from .network.transport import TransportConfig
 from .realtime.methods import envelope, side_folders
-from .realtime.streaming import StreamingPredictor
+from .estimator import Estimator, make_predictor, methods
 from .results import Concealment, Evaluation
 from .trace import Trace
-from .windows import WindowSpec
 
-__all__ = ["Estimator", "make_predictor", "methods", "evaluate", "conceal", "load", "MODES"]
+__all__ = ["Estimator", "make_predictor", "methods", "evaluate", "conceal", "load", "MODES"]  # the API in one place
 
 log = logging.getLogger(__name__)
 
-#: How :func:`conceal` runs the link: "replay" passes the trace's recorded streams through the
-#: seeded channels (the receivers conceal; the trace itself does not react to the losses).
-MODES: tuple[str, ...] = ("replay",)
-
-def methods() -> tuple[str, ...]:
-    """The names :func:`make_predictor`, :func:`evaluate` and :func:`conceal` accept (the registry's)."""
-    return registry.names()
-
-
-def _train_config() -> type:
-    # PyTorch (imported by lefo.model) takes seconds to load; only the networks need it, so the
-    # baselines, the lean streaming path and `import lefo.api` do not pay for it
-    from .model.train import TrainConfig
-
-    return TrainConfig
-
-
-def _method_params(name: str) -> tuple[str, ...]:
-    """The keyword arguments method ``name`` takes besides the window (for the error message)."""
-    if registry.get(name).needs_checkpoint:  # a network: its training configuration and seed
-        fields = dataclasses.fields(_train_config())
-        return ("seed", *(f.name for f in fields if f.name not in ("window", "leader_sees_next")))
-    sig = inspect.signature(registry.get(name).build)
-    return tuple(p for p in sig.parameters if p not in ("self", "spec"))
-
-
-def _build(name: str, spec: WindowSpec, params: Mapping[str, Any]) -> Predictor:
-    """An unfitted predictor of method ``name``, through the registry."""
-    if registry.get(name).needs_checkpoint:
-        cfg = {k: v for k, v in params.items() if k != "seed"}
-        config = _train_config()(window=spec.window, leader_sees_next=spec.leader_sees_next, **cfg)
-        return registry.build(name, spec.side, spec, config=config.to_json(), seed=int(params.get("seed", 0)))
-    return registry.build(name, spec.side, spec, **params)
-
-
-class Estimator:
-    """One method on one side, scikit-learn style (see :func:`make_predictor`).
-
-    Learned state (after :meth:`fit` or :func:`load`): ``predictor_`` (the fitted
-    :class:`~lefo.predictors.base.Predictor`) and ``split_of_`` (the SHA-256 of the trace whose
-    training part it learned from; None when fitted on a trace given with its own ``val``).
-    """
-
-    def __init__(self, name: str, side: str = "human", *, window: int = 10, leader_sees_next: bool = True,
-                 **params: Any) -> None:
-        self.name = name
-        self.side = side
-        self.window = window
-        self.leader_sees_next = leader_sees_next
-        self.params = dict(params)
-
-    # --- parameters ----------------------------------------------------------------------
-    def get_params(self) -> dict[str, Any]:
-        """The constructor's arguments: ``name``, ``side``, ``window``, ``leader_sees_next`` and the method's."""
-        return {"name": self.name, "side": self.side, "window": self.window,
-                "leader_sees_next": self.leader_sees_next, **self.params}
-
-    def clone(self) -> "Estimator":
-        """A new unfitted estimator with the same parameters."""
-        return Estimator(**self.get_params())
-
-    @property
-    def spec(self) -> WindowSpec:
-        """The :class:`~lefo.windows.WindowSpec` (what this side may see)."""
-        return WindowSpec(self.side, self.window, self.leader_sees_next)
-
-    @property
-    def fitted(self) -> bool:
-        return hasattr(self, "predictor_")
-
-    # --- fitting and predicting ------------------------------------------------------------
-    def fit(self, trace: Trace, val: Trace | None = None) -> "Estimator":
-        """Learn from ``trace``'s training part (validation: its next 10 %); returns self.
-
-        With ``val`` given, all of ``trace`` is the training data and ``val`` the validation part.
-        """
-        if not isinstance(trace, Trace):
-            raise ConfigError(f"fit needs a lefo.Trace (lefo.simulate or lefo.read_trace makes one); "
-                              f"got {type(trace).__name__}")
-        predictor = _build(self.name, self.spec, self.params)
-        if val is None:
-            train, val, _ = trace.split()
-            split_of: str | None = runs_mod.trace_fingerprint(trace)
-        else:
-            train, split_of = trace, None
-        predictor.fit(train, val)
-        self.predictor_, self.split_of_ = predictor, split_of
-        log.info("fitted %s (%s side) on %s", self.name, self.side, train.name)
-        return self
-
-    def _require_fitted(self) -> Predictor:
-        if not self.fitted:
-            raise ConfigError(f"the {self.name} estimator ({self.side} side) is not fitted: call .fit(trace) first")
-        return self.predictor_
-
-    def predict(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
-        """(m, 9) next samples of the other side from (m, window, 9) windows of each side.
-
-        The windows are the ones :class:`~lefo.windows.WindowSpec` builds (``spec.build``).
-        """
-        predictor = self._require_fitted()
-        hw, rw = np.asarray(human_win, dtype=np.float64), np.asarray(robot_win, dtype=np.float64)
-        want = (self.window, 9)
-        for label, a in (("human_win", hw), ("robot_win", rw)):
-            if a.ndim != 3 or a.shape[1:] != want:
-                raise ConfigError(f"{label} must have shape (m, {want[0]}, {want[1]}) for a window of "
-                                  f"{self.window}; got {a.shape} (build windows with estimator.spec.build)")
-        if hw.shape[0] != rw.shape[0]:
-            raise ConfigError(f"human_win and robot_win hold {hw.shape[0]} and {rw.shape[0]} windows; they must match")
-        return predictor._checked(predictor.predict_batch(hw, rw), hw.shape[0])
-
-    def predict_series(self, trace: Trace, horizon: int = 1) -> np.ndarray:
-        """(n, 9) predictions of the other side's row t made ``horizon`` rows ahead (NaN without history)."""
-        return self._require_fitted().predict_series(trace, horizon)
-
-    def streaming(self, *, max_lag: int = 32, max_early: int = 32,
-                  bounds: tuple[np.ndarray, np.ndarray] | None = None) -> StreamingPredictor:
-        """The receiver form (:class:`~lefo.realtime.streaming.StreamingPredictor`) for a 1 kHz loop.
-
-        Networks run on the lean numba kernel (no PyTorch per tick); ``bounds`` is the
-        envelope concealments are clipped to (:func:`lefo.realtime.methods.envelope`).
-        """
-        predictor = self._require_fitted()
-        kw: dict[str, Any] = {"name": self.name, "max_lag": max_lag, "max_early": max_early, "bounds": bounds}
-        if registry.get(self.name).needs_checkpoint:  # a network: its lean kernel
-            return StreamingPredictor.from_lean(LeanModel.from_predictor(predictor), **kw)
-        return StreamingPredictor.from_predictor(predictor, **kw)
-
-    def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
-        """The compiled concealer (:class:`~lefo.conceal.kernel.ConcealKernel`) the closed loop and
-        the replay run; ``lo`` / ``hi`` (9,) the envelope it clips to (None: unguarded)."""
-        return self._require_fitted().kernel(lo, hi)
-
-    def __repr__(self) -> str:
-        extra = "".join(f", {k}={v!r}" for k, v in self.params.items())
-        state = " (fitted)" if self.fitted else ""
-        return f"Estimator({self.name!r}, side={self.side!r}, window={self.window}{extra}){state}"
-
-
-def make_predictor(name: str, side: str = "human", **params: Any) -> Estimator:
-    """An unfitted :class:`Estimator` of method ``name`` (see :func:`methods`) for ``side``.
-
-    ``side="human"`` predicts the robot's next sample, ``"robot"`` the human's. ``params``: the
-    window (``window=10``, ``leader_sees_next=True``) and the method's own arguments (e.g.
-    ``order`` for ``var``, ``max_iterations`` or ``seed`` for ``lefo``); checked here.
-    """
-    registry.get(name)  # an unknown name: a ConfigError listing the registered ones
-    window = params.pop("window", 10)
-    leader = params.pop("leader_sees_next", True)
-    WindowSpec(side, window, leader)  # validates side and window now
-    known = _method_params(name)
-    unknown = sorted(set(params) - set(known))
-    if unknown:
-        raise ConfigError(f"{name} takes no parameter {', '.join(unknown)}; its parameters: "
-                          f"window, leader_sees_next, {', '.join(known) or '(none)'}")
-    est = Estimator(name, side, window=window, leader_sees_next=leader, **params)
-    _build(name, est.spec, est.params)  # a bad value fails here, not at fit time
-    return est
+#: How :func:`conceal` runs the link: "closed-loop" (a simulated dataset: the losses inside the
+#: simulator's loop, which reacts to the concealment) or "replay" (a trace behind the boundary).
+MODES: tuple[str, ...] = ("closed-loop", "replay")
 
 
 # --- collecting the methods of a comparison ------------------------------------------------------
@@ -333,33 +175,109 @@ def _over_runs(per_run: list[dict[str, np.ndarray]]) -> dict[str, dict[str, Any]
     return {m: metrics.summarise([r[m] for r in per_run]) for m in metrics.REPORTED}
 
 
-def conceal(trace: Trace, methods: Any = ("extrapolation", "kalman"), *, loss: float = 0.1, burst: float = 1.0,
-            mode: str = "replay", delay_ms: float = 0.0, jitter_ms: float = 0.0, playout_ms: float | None = None,
-            deadband: float | None = None, seed: int = 0, guard: float | None = 0.5, window: int | None = None,
-            allow_fitted: bool = False) -> Concealment:
-    """Conceal both receivers of a lossy link on ``trace``'s test part with every method (and hold).
+def _envelope(train: Trace, side: str, guard: float | None) -> tuple[Any, Any]:
+    return (None, None) if guard is None else envelope(train, side, guard)
 
-    Exactly what ``lefo conceal`` runs: ``loss`` is the long-run fraction of packets lost,
-    ``burst`` the mean loss-run length (1: Bernoulli, > 1: Gilbert–Elliott), one seeded channel
-    per direction shared by all methods; ``guard`` clips every method's concealment to the
-    training range widened by that fraction of its width (None: unguarded).
+
+def _unfitted_builder(template: Estimator, guard: float | None) -> Builder:
+    def build(side: str, train: Trace, val: Trace | None) -> ConcealKernel:  # fitted here, per side
+        est = Estimator(**{**template.get_params(), "side": side}).fit(train, val)
+        return est.kernel(*_envelope(train, side, guard))
+
+    return build
+
+
+def _fitted_builder(pair: dict[str, Estimator], guard: float | None) -> Builder:
+    def use(side: str, train: Trace, val: Trace | None) -> ConcealKernel:  # fitted: used as it is
+        return pair[side].kernel(*_envelope(train, side, guard))
+
+    return use
+
+
+def _builders(items: list[Any], guard: float | None) -> dict[str, Builder]:
+    """name → builder of one side's kernel from (train, val), hold first: the methods of :func:`conceal`.
+
+    A name of a baseline gets exactly the builder ``lefo conceal`` uses; a network's name or an
+    unfitted estimator is fitted on each run's training data; fitted estimators (one per side,
+    e.g. from :func:`load`) are used as they are.
     """
-    if mode not in MODES:
+    out: dict[str, Builder] = {}
+    pairs: dict[str, dict[str, Estimator]] = {}
+    for item in ["hold", *items]:  # hold beside every method
+        if isinstance(item, str):
+            known = registry.get(item)
+            out[item] = (_unfitted_builder(make_predictor(item), guard) if known.needs_checkpoint
+                         else baseline_builder(item, guard))
+        elif isinstance(item, Estimator) and not item.fitted:
+            out[item.name] = _unfitted_builder(item, guard)
+        elif isinstance(item, (Estimator, Mapping)):
+            for est in [item] if isinstance(item, Estimator) else item.values():
+                if not isinstance(est, Estimator) or not est.fitted:
+                    raise ConfigError(f"a side → method mapping must hold fitted lefo.Estimator values; got {est!r}")
+                if est.side in pairs.setdefault(est.name, {}):
+                    raise ConfigError(f"two fitted {est.name} estimators for the {est.side} side; give one per side")
+                pairs[est.name][est.side] = est
+                out[est.name] = _fitted_builder(pairs[est.name], guard)
+        else:
+            raise ConfigError(f"a method must be a name, a lefo.Estimator or a side → Estimator mapping; got {item!r}")
+    for name, pair in pairs.items():
+        missing = [s for s in SIDES if s not in pair]
+        if missing:
+            raise ConfigError(f"the fitted {name} estimators cover the {', '.join(sorted(pair))} side only; give "
+                              f"the {', '.join(missing)} side too (lefo.load(folder) gives both) or an unfitted one")
+    return out
+
+
+def _mode(source: Trace | str, mode: str | None) -> str:
+    natural = "closed-loop" if isinstance(source, str) else "replay"
+    if not isinstance(source, (str, Trace)):
+        raise ConfigError(f"conceal needs a dataset name (closed loop) or a lefo.Trace (replay); got "
+                          f"{type(source).__name__}")
+    if mode is not None and mode not in MODES:
         raise ConfigError(f"mode must be one of {MODES}; got {mode!r}")
-    config = ConcealConfig(loss_rate=loss, burst_mean=burst, delay_ms=delay_ms, jitter_ms=jitter_ms,
-                           playout_ms=playout_ms, deadband_k=deadband, seed=seed)
-    fitted, failed = _collect(methods, trace, window, allow_fitted)
-    train = trace.split()[0]
-    receivers: dict[str, dict[str, StreamingPredictor]] = {}
-    for side, per in fitted.items():
-        bounds = None if guard is None else envelope(train, side, guard)
-        receivers[side] = {}
-        for name, ests in per.items():
-            if len(ests) > 1:
-                log.info("%s (%s side): %d estimators given; concealing with the first", name, side, len(ests))
-            receivers[side][name] = ests[0].streaming(max_lag=config.max_lag, bounds=bounds)
-    result = conceal_trace(trace.split()[2], receivers, config, keep_signals=True)
-    return Concealment(result, mode=mode, guard=guard, failed=failed)
+    if mode is not None and mode != natural:
+        how = ("give the dataset's name (e.g. lefo.conceal('holding', ...)): the closed loop runs the simulator"
+               if mode == "closed-loop" else "give a lefo.Trace (lefo.simulate or lefo.read_trace makes one)")
+        raise ConfigError(f"mode {mode!r} cannot run on {source!r}: {how}")
+    return natural
+
+
+def conceal(source: Trace | str, methods: Any = ("extrapolation", "kalman"), *, loss: float = 0.1,
+            burst: float = 1.0, mode: str | None = None, seed: int = 0, duration: float | None = None,
+            transport: str | None = None, boundary: Boundary = DEFAULT_BOUNDARY,
+            guard: float | None = 0.5, allow_fitted: bool = False) -> Concealment:
+    """Conceal both receivers of a lossy link with every method and hold: what ``lefo conceal`` runs.
+
+    ``source``: a simulated dataset's name runs in **closed loop** (``mode="closed-loop"``, as
+    ``lefo conceal --dataset``: the losses inside the simulator's 1 kHz loop, learned methods
+    fitted on what a receiver holds in a loss-free run of seed + 1000); a :class:`Trace` is
+    **replayed** behind the information ``boundary`` (``mode="replay"``, as ``lefo conceal
+    --trace``: fitted on its training part, concealed on its test part). ``loss``: fraction of
+    packets lost; ``burst``: mean loss-run length (1: Bernoulli, > 1: Gilbert–Elliott);
+    ``transport``: closed loop's deadband transport (``"ack"``, ``"refresh:refresh_ms=10"`` …);
+    ``guard``: concealments clipped to the training range widened by that fraction of its width.
+    A fitted estimator is used as it is (replay: it must have been fitted on ``source``'s
+    training part unless ``allow_fitted``); names and unfitted estimators are fitted here.
+    """
+    mode = _mode(source, mode)
+    if mode == "replay":  # a fitted estimator must not have learnt from the test part it conceals
+        for item in _items(methods):
+            for est in [item] if isinstance(item, Estimator) else item.values() if isinstance(item, Mapping) else []:
+                if isinstance(est, Estimator) and est.fitted:
+                    _check_fitted(est, source, allow_fitted)
+    builders = _builders(_items(methods), guard)
+    if not (0.0 <= loss < 1.0):
+        raise ConfigError(f"loss must be a fraction in [0, 1); got {loss!r} (e.g. 0.1 for 10 %)")
+    kind = "none" if loss == 0 else ("bernoulli" if burst == 1 else "gilbert_elliott")
+    common = dict(seed=seed, loss=kind, loss_rate=loss, burst_mean=burst)
+    if mode == "closed-loop":
+        tx = TransportConfig.parse(transport) if transport else None
+        session = conceal_session(builders, dataset=source, duration=duration, transport=tx, **common)
+    else:
+        if transport is not None or duration is not None:
+            raise ConfigError("transport and duration belong to the closed loop; a replay runs the trace's test part")
+        session = conceal_session(builders, trace=source, boundary=boundary, **common)
+    return Concealment(session, guard=guard)
 
 
 # --- checkpoints -------------------------------------------------------------------------------
