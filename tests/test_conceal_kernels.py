@@ -16,7 +16,7 @@ from lefo.predictors.baselines import HoldLast, KalmanCV, LinearExtrapolation
 from lefo.predictors.var import VARPredictor
 from lefo.windows import WindowSpec
 
-from _traces import smooth_trace
+from conftest import smooth_trace
 
 torch.set_num_threads(1)
 

@@ -14,7 +14,7 @@ from lefo.predictors.var import VARPredictor
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
-from _traces import smooth_trace
+from conftest import smooth_trace
 
 METHODS = {
     "hold": lambda s: HoldLast(WindowSpec(s)),
