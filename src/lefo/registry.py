@@ -27,12 +27,15 @@ from .errors import ConfigError
 from .features import SIDES
 from .predictors.base import Predictor
 from .predictors.baselines import HoldLast, KalmanCV, LinearExtrapolation
+from .predictors.contact import ContactModel
+from .predictors.direct import DirectRidge
+from .predictors.reach import ReachModel
 from .predictors.var import VARPredictor
 from .trace import Trace
 from .windows import WindowSpec
 
 __all__ = ["Method", "register", "names", "get", "title", "build", "fit", "run_spec", "parse_methods",
-           "baseline_names", "checkpoint_names"]
+           "baseline_names", "checkpoint_names", "concealer_names"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,13 @@ class Method:
         fitted_on: what ``fit`` learns from: ``"nothing"`` (a fixed rule), ``"train"`` (the
             training part) or ``"train+val"`` (validation part picks the step).
         title: the column title in reports (default: the name).
+        sides: the sides it runs on (the operator-side contact model needs the operator's own
+            motion; the operator-motion model predicts the operator).
+        concealer: built for concealing bursts (direct multi-step, environment and motion
+            models): in every concealment command, not in the one-step comparison of
+            ``lefo evaluate`` / ``lefo reproduce``'s accuracy tables.
+        window: the window it is built with where no run gives one (a concealer called by name
+            in a sweep); None: the default :class:`WindowSpec`.
     """
 
     name: str
@@ -56,6 +66,9 @@ class Method:
     needs_checkpoint: bool = False
     fitted_on: str = "train"
     title: str = ""
+    sides: tuple[str, ...] = SIDES
+    concealer: bool = False
+    window: int | None = None
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
@@ -64,6 +77,8 @@ class Method:
             raise ConfigError(f"Method.fitted_on must be 'nothing', 'train' or 'train+val'; got {self.fitted_on!r}")
         if not self.title:
             object.__setattr__(self, "title", self.name)
+        if not self.sides or any(side not in SIDES for side in self.sides):
+            raise ConfigError(f"Method.sides must be a non-empty subset of {SIDES}; got {self.sides!r}")
 
 
 _METHODS: dict[str, Method] = {}
@@ -78,8 +93,8 @@ def register(method: Method) -> Method:
 
 
 def names() -> tuple[str, ...]:
-    """Every registered name, in table order (trained networks first, then the baselines)."""
-    return checkpoint_names() + baseline_names()
+    """Every registered name, in table order (trained networks, the baselines, the concealers)."""
+    return checkpoint_names() + baseline_names() + concealer_names()
 
 
 def checkpoint_names() -> tuple[str, ...]:
@@ -88,8 +103,13 @@ def checkpoint_names() -> tuple[str, ...]:
 
 
 def baseline_names() -> tuple[str, ...]:
-    """The methods fitted on the spot (no checkpoint), in registration order."""
-    return tuple(n for n, m in _METHODS.items() if not m.needs_checkpoint)
+    """The one-step methods fitted on the spot (no checkpoint, no concealer), in registration order."""
+    return tuple(n for n, m in _METHODS.items() if not m.needs_checkpoint and not m.concealer)
+
+
+def concealer_names(side: str | None = None) -> tuple[str, ...]:
+    """The burst concealers (fitted on the spot), in registration order; of ``side`` only if given."""
+    return tuple(n for n, m in _METHODS.items() if m.concealer and (side is None or side in m.sides))
 
 
 def title(name: str) -> str:
@@ -137,7 +157,13 @@ def run_spec(side: str, spec: WindowSpec | None = None) -> WindowSpec:
 
 def build(name: str, side: str, spec: WindowSpec | None = None, **params: Any) -> Predictor:
     """An unfitted predictor of ``name`` for ``side`` with the run's window spec."""
-    return get(name).build(run_spec(side, spec), **params)
+    method = get(name)
+    if side not in method.sides:
+        raise ConfigError(f"method {name!r} runs on the {' and '.join(method.sides)} side only; got side {side!r} "
+                          "(pair it with another method on the other side, e.g. contact/ridge-direct)")
+    if spec is None and method.window is not None:
+        spec = WindowSpec(side, method.window)
+    return method.build(run_spec(side, spec), **params)
 
 
 def fit(name: str, side: str, train: Trace, val: Trace | None = None, spec: WindowSpec | None = None,
@@ -169,3 +195,17 @@ register(Method("kalman", "constant-velocity Kalman filter per feature, noise ra
                 KalmanCV, title="Kalman (CV)"))
 register(Method("var", "vector autoregression of both sides' 18 signals (statsmodels), order by AIC",
                 VARPredictor, title="VAR"))
+
+
+# The burst concealers (issue 11): direct multi-step ridge on both sides, the operator-side
+# environment model, the robot-side model of the operator's motion. Each fits with ``fit(train,
+# val)`` on a trace and with ``fit_parts`` on what a receiver held in a loss-free closed loop.
+register(Method("ridge-direct", "ridge per horizon 1…H on increments at the last received sample, gated to hold "
+                "(validation shrinkage + training envelope)", DirectRidge, fitted_on="train+val", concealer=True, window=20,
+                title="ridge-direct"))
+register(Method("contact", "operator-side online contact model (RLS surface, stiffness, damping, friction) "
+                "blended with ridge-direct, gated to hold", ContactModel, fitted_on="train+val", window=20,
+                sides=("human",), concealer=True, title="contact model"))
+register(Method("reach", "robot-side minimum-jerk model of the operator's reach, blended with ridge-direct, "
+                "gated to hold", ReachModel, fitted_on="train+val", window=20, sides=("robot",), concealer=True,
+                title="reach model"))

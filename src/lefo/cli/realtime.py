@@ -135,7 +135,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     mode = "replay" if args.trace else "closed-loop"
     sources = tuple(args.trace or args.datasets or ()) or None
-    transports = tuple(args.transports.replace(",", " ").split())
+    transports = tuple(args.transports.split())
     make = quick_config if args.quick else full_config
     kw = {} if args.quick else {"seeds": args.seeds}
     base = dataclasses.replace(make(mode, sources, transports=transports, guard=args.guard, **kw), mapping=args.map)
@@ -168,7 +168,7 @@ def _sweep(args: argparse.Namespace) -> int:
         parts += ["--duration", str(args.duration)]
     note = (f"Made by `{' '.join(shlex.quote(p) for p in parts)}` in {result.wall_s:.0f} s "
             f"({args.jobs} worker processes).")
-    default = DEFAULT_TRANSPORT.scheme if DEFAULT_TRANSPORT.scheme in transports else transports[-1]
+    default = DEFAULT_TRANSPORT.spec if DEFAULT_TRANSPORT.spec in transports else transports[-1]
     paths = write_sweep(result, args.out, note=note, default_transport=default)
     if args.json:
         print(json.dumps({"mode": mode, "wall_s": result.wall_s, "files": {k: str(v) for k, v in paths.items()}}))
@@ -260,10 +260,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--methods", default=None,
                    help="comma-separated registered methods, or HUMAN/ROBOT pairs such as contact/reach (default: "
                         "every one that conceals in a running system; a one-sided one paired with hold)")
-    p.add_argument("--transports", default="plain,ack",
-                   help="closed loop: deadband transports, comma-separated scheme[:key=ms,...] (plain, refresh, "
-                        "model, ack; default plain,ack); issue 15's goals are checked for the closed loop's default "
-                        "(ack) or else the last. A replay sends every sample")
+    p.add_argument("--transports", default="plain ack:keepalive_ms=1",
+                   help="closed loop: deadband transports, space-separated scheme[:key=ms,...] (plain, refresh, "
+                        "model, ack; default: plain and the closed loop's default, ack with a keep-alive on every "
+                        "silent tick); issue 15's goals are checked for the default or else the last. A replay "
+                        "sends every sample")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default: the dataset's)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--quiet", action="store_true")

@@ -34,12 +34,15 @@ __all__ = ["closed_loop_run", "reference_run", "lossy_link", "WARMUP_S", "DEFAUL
 log = logging.getLogger(__name__)
 
 #: The transport of closed-loop concealment unless told otherwise: acknowledgements (delay 2 ms,
-#: re-send after 5 ms unacknowledged) and a keep-alive after 10 ms of silence, so that a receiver
-#: knows when to conceal. Chosen by measurement (``benchmarks/transport.py --seeds 2 --datasets``
-#: all nine, 10 % loss, mean bursts 1 / 5 / 20, hold): the longest phantom 19 / 10 / 8 ms (plain:
-#: 1078 / 1099 / 1847 ms) with 5.2 / 5.5 / 7.0 % more data packets than the plain deadband; the
-#: header-only acks and keep-alives bring all packets to 1.51 / 1.51 / 1.53 × plain's data packets.
-DEFAULT_TRANSPORT = TransportConfig(scheme="ack", keepalive_ms=10)
+#: re-send after 5 ms unacknowledged) and a header-only keep-alive on every silent tick, so that a
+#: receiver knows at the next tick that a packet is missing and conceals from then on. With a
+#: keep-alive only after 10 ms of silence the phantom stays short (``benchmarks/transport.py --seeds 2
+#: --datasets`` all nine, 10 % loss, mean bursts 1 / 5 / 20, hold: longest phantom 19 / 10 / 8 ms
+#: against plain's 1078 / 1099 / 1847 ms, 5.2 / 5.5 / 7.0 % more data packets), but a receiver learns
+#: of most losses only when they are over, so no concealer can act on them (measured with the
+#: burst concealers: every ratio to hold about 1.0). The price of the 1 ms keep-alive is header-only
+#: packets on the silent ticks (the sweep's transport table counts them beside the data packets).
+DEFAULT_TRANSPORT = TransportConfig(scheme="ack", keepalive_ms=1)
 
 #: Rows before this time are not scored (the operator's first move, the rings filling).
 WARMUP_S = 0.5

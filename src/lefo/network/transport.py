@@ -125,6 +125,14 @@ class TransportConfig:
         tp[_COPIES], tp[_TIMEOUT], tp[_ACKDELAY] = self.copies, self.ack_timeout_ms, self.ack_delay_ms
         return tp
 
+    @property
+    def spec(self) -> str:
+        """The text :meth:`parse` reads back into this config: the scheme and every non-default field."""
+        base = TransportConfig()
+        extra = [f"{f.name}={getattr(self, f.name)}" for f in dataclasses.fields(self)
+                 if f.name != "scheme" and getattr(self, f.name) != getattr(base, f.name)]
+        return self.scheme + (":" + ",".join(extra) if extra else "")
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 

@@ -27,7 +27,8 @@ from threadpoolctl import threadpool_limits
 
 from .. import registry
 from ..conceal.kernel import ConcealKernel, hold_kernel
-from ..conceal.loop import closed_loop_run, reference_run
+from ..conceal.fitting import fit_on_loop
+from ..conceal.loop import DEFAULT_TRANSPORT, closed_loop_run, reference_run
 from ..conceal.run import LoopRun
 from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, SweepConfig, method_parts
 from ..errors import ConfigError, LefoError
@@ -73,12 +74,24 @@ def _training(mode: str, source: str, mapping: str | None = None) -> tuple[Trace
 
 @functools.lru_cache(maxsize=64)
 def _kernel(mode: str, source: str, method: str, side: str, guard: float | None,
-            mapping: str | None = None) -> ConcealKernel:
+            mapping: str | None = None, transport: str | None = None) -> ConcealKernel:
+    """One side's fitted kernel. Closed loop: fitted on what that receiver held in a loss-free run
+    of the dataset at FIT_SEED with the cell's transport (its view is delayed and deadband-held);
+    replay: on the recording's training and validation parts."""
+    if mode == "closed-loop":
+        ref = _fit_loop(source, transport or DEFAULT_TRANSPORT.spec)
+        return fit_on_loop(method, side, ref, guard)
     train, val, _ = _training(mode, source, mapping)
     lo, hi = envelope(train, side, guard) if guard is not None else (None, None)
     if method == BASELINE:
         return hold_kernel(side, lo, hi)
     return registry.fit(method, side, train, val).kernel(lo, hi)
+
+
+@functools.lru_cache(maxsize=4)
+def _fit_loop(source: str, transport: str) -> LoopRun:
+    """The loss-free closed-loop run at FIT_SEED (the dataset's own length) methods are fitted on."""
+    return closed_loop_run(source, None, seed=FIT_SEED, loss="none", transport=TransportConfig.parse(transport))
 
 
 @functools.lru_cache(maxsize=8)
@@ -87,7 +100,8 @@ def _reference(source: str, seed: int, duration_s: float | None, transport: str)
 
 
 def _kernels(cell: SweepCell, method: str) -> dict[str, ConcealKernel]:
-    return {side: _kernel(cell.mode, cell.source, name, side, cell.guard, cell.mapping)
+    transport = cell.transport if cell.mode == "closed-loop" else None
+    return {side: _kernel(cell.mode, cell.source, name, side, cell.guard, cell.mapping, transport)
             for side, name in method_parts(method).items()}
 
 
@@ -188,7 +202,7 @@ def _transports(mode: str, transports: tuple[str, ...]) -> tuple[str, ...]:
 
 
 def quick_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = None,
-                 methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain", "ack"),
+                 methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain", DEFAULT_TRANSPORT.spec),
                  guard: float | None = 0.5) -> SweepConfig:
     """``make run``'s sweep: 10 % loss, mean bursts 5 and 20, one seed, 4 s per simulated run, on
     :data:`QUICK_DATASETS` (closed loop) unless ``sources`` are given."""
@@ -199,7 +213,7 @@ def quick_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = No
 
 
 def full_config(mode: str = "closed-loop", sources: tuple[str, ...] | None = None,
-                methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain", "ack"),
+                methods: tuple[str, ...] = (BASELINE,), transports: tuple[str, ...] = ("plain", DEFAULT_TRANSPORT.spec),
                 seeds: int = 10, guard: float | None = 0.5) -> SweepConfig:
     """Issue 10's grid: loss 1, 5, 10, 20 % × mean burst 1, 5, 20 × every dataset × ``seeds`` seeds."""
     return SweepConfig(mode=mode, sources=sources or tuple(n for n, _ in list_datasets()), methods=methods,

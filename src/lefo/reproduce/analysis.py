@@ -89,7 +89,7 @@ def conceal_cell(params: dict[str, Any], inputs: dict[str, Any], ctx) -> dict[st
     methods, notes = usable_methods(mode, name, given, guard, strict=False)
     config = SweepConfig(mode=mode, sources=(name,), methods=methods, rates=tuple(params["losses"]),
                          bursts=tuple(params["bursts"]), seeds=tuple(params["seeds"]),
-                         transports=(DEFAULT_TRANSPORT.scheme,) if mode == "closed-loop" else (REPLAY_TRANSPORT,),
+                         transports=(DEFAULT_TRANSPORT.spec,) if mode == "closed-loop" else (REPLAY_TRANSPORT,),
                          duration_s=duration, guard=guard)
     result = run_conceal_sweep(config, runner_for(mode), jobs=1, progress=lambda i, n, cell: ctx.progress(i, n, "setting"))
     out = to_json(result)

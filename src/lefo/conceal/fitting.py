@@ -1,0 +1,64 @@
+"""Fitting a concealer on what its receiver held: the one rule the closed-loop sweep and
+``lefo conceal`` share.
+
+In the closed loop a receiver's remote history is the remote stream as it arrived — delayed by
+the link and held between deadband updates — while its concealment is scored against the remote
+side's actual rows. A concealer fitted on the clean trace meets inputs it never saw in training
+(staircases instead of smooth rows) and its gates shrink it to hold. So every method is fitted
+on a loss-free closed-loop run (:class:`~lefo.conceal.run.LoopRun`, a seed no scored run uses):
+
+- a method with ``fit_parts`` (the burst concealers) learns from the receiver's own rows, its
+  view of the remote rows and the remote truth (:func:`lefo.predictors.receiver.loop_parts`);
+- the one-step baselines learn from a trace of the receiver's own rows and the rows it held.
+
+Every kernel is clipped to the training range of the remote truth widened by ``guard`` × its
+width (None: unguarded), the same envelope :func:`lefo.realtime.methods.envelope` uses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import registry
+from ..errors import ConfigError
+from ..predictors.receiver import loop_parts
+from ..trace import Trace
+from .kernel import ConcealKernel, hold_kernel
+from .run import LoopRun
+
+__all__ = ["fit_on_loop", "guard_envelope", "HOLD_NAME"]
+
+#: The baseline every concealment is compared with.
+HOLD_NAME = "hold"
+
+
+def guard_envelope(signal: np.ndarray, guard: float | None) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(lo, hi) (9,) each: the range of ``signal`` (n, 9) widened by ``guard`` × its width."""
+    if guard is None:
+        return None, None
+    if guard < 0:
+        raise ConfigError(f"the envelope margin (--guard) must be >= 0; got {guard!r}")
+    lo, hi = signal.min(axis=0), signal.max(axis=0)
+    width = hi - lo
+    return lo - guard * width, hi + guard * width
+
+
+def fit_on_loop(name: str, side: str, ref: LoopRun, guard: float | None = 0.5) -> ConcealKernel:
+    """The kernel of method ``name`` for receiver ``side``, fitted on the loss-free run ``ref``."""
+    if ref.mode != "closed-loop":
+        raise ConfigError(f"fit_on_loop needs a closed-loop run; got a {ref.mode} run")
+    train, val = loop_parts(ref, side)
+    lo, hi = guard_envelope(train.true, guard)
+    if name == HOLD_NAME:
+        return hold_kernel(side, lo, hi)
+    pred = registry.build(name, side)
+    if hasattr(pred, "fit_parts"):
+        pred.fit_parts(train, val)
+    else:
+        a, b = len(train), len(train) + len(val)
+        t = ref.trace
+        used = ref.receivers[side].used
+        held = Trace(t.time, t.human, used, name=f"{t.name}[human receives]") if side == "human" else \
+            Trace(t.time, used, t.robot, name=f"{t.name}[robot receives]")
+        pred.fit(held.slice(0, a), held.slice(a, b))
+    return pred.kernel(lo, hi)
