@@ -14,8 +14,12 @@ from conftest import smooth_trace
 
 
 def test_every_paper_method_is_registered_once_in_table_order() -> None:
-    assert registry.names() == ("lefo", "mse", "hold", "extrapolation", "kalman", "var")
+    assert registry.names() == ("lefo", "mse", "hold", "extrapolation", "kalman", "var",
+                                "ridge-direct", "contact", "reach")
     assert registry.checkpoint_names() == ("lefo", "mse")
+    assert registry.baseline_names() == ("hold", "extrapolation", "kalman", "var")
+    assert registry.concealer_names("human") == ("ridge-direct", "contact")
+    assert registry.concealer_names("robot") == ("ridge-direct", "reach")
     assert all(registry.get(n).needs_checkpoint for n in registry.checkpoint_names())
     with pytest.raises(ConfigError, match="registered twice"):
         registry.register(registry.Method("hold", "again", registry.get("hold").build))
@@ -31,7 +35,17 @@ def test_unknown_names_are_refused_with_the_list() -> None:
     assert registry.parse_methods(None, default=("hold",)) == ("hold",)
 
 
-@pytest.mark.parametrize("name", registry.names())
+def test_one_sided_methods_refuse_the_other_side_and_concealers_default_to_window_20() -> None:
+    with pytest.raises(ConfigError, match="runs on the human side only"):
+        registry.build("contact", "robot")
+    with pytest.raises(ConfigError, match="runs on the robot side only"):
+        registry.build("reach", "human")
+    assert registry.build("ridge-direct", "robot").spec.window == 20
+    assert registry.build("ridge-direct", "robot", WindowSpec("robot", 12)).spec.window == 12  # the run's spec wins
+    assert registry.build("hold", "robot").spec.window == WindowSpec("robot").window
+
+
+@pytest.mark.parametrize("name", [n for n in registry.names() if len(registry.get(n).sides) == 2])
 def test_each_method_takes_the_run_window_for_either_side(name: str) -> None:
     run = WindowSpec("human", window=20, leader_sees_next=False)
     pred = registry.build(name, "robot", run)

@@ -158,6 +158,8 @@ def run_spec(side: str, spec: WindowSpec | None = None) -> WindowSpec:
 def build(name: str, side: str, spec: WindowSpec | None = None, **params: Any) -> Predictor:
     """An unfitted predictor of ``name`` for ``side`` with the run's window spec."""
     method = get(name)
+    if side not in SIDES:
+        raise ConfigError(f"side must be one of {SIDES}; got {side!r}")
     if side not in method.sides:
         raise ConfigError(f"method {name!r} runs on the {' and '.join(method.sides)} side only; got side {side!r} "
                           "(pair it with another method on the other side, e.g. contact/ridge-direct)")
