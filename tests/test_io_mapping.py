@@ -250,4 +250,4 @@ def test_conceal_reads_a_recording_through_the_mapping(capsys):
     assert main(["conceal", "--trace", str(TUE / "m2_question1a_spring.csv.gz"), "--map", str(TUE_MAP),
                  "--methods", "hold", "--loss", "0.1", "--burst", "5"]) == 0
     out = capsys.readouterr().out
-    assert "| human | hold | concealed |" in out
+    assert "| human | hold |" in out and "| robot | hold |" in out and "m2_question1a_spring" in out
