@@ -154,7 +154,7 @@ def test_report_loads_with_every_figure_and_a_clean_console(browser, tmp_path):
         "Promise.all([...document.images].map(i => i.decode().then(() => [i.naturalWidth, i.naturalHeight],"
         " () => [0, 0])))")
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
-    assert len(images) == len(figures) == 5, (images, figures)
+    assert len(images) == len(figures) == 6, (images, figures)
     assert all(w > 100 and h > 100 for w, h in images), images
     assert browser.evaluate("document.title") == "lefo reproduce: report"
     headings = browser.evaluate("[...document.querySelectorAll('h2')].map(h => h.textContent)")

@@ -239,7 +239,7 @@ def _pick(trained: dict[str, list], sets: list[RunSet], methods: Iterable[str] |
     """The trained methods and baselines to score: ``methods`` (registry names) or all of them."""
     if methods is None:
         return trained, registry.baseline_names()
-    methods = registry.parse_methods(methods)
+    methods = registry.parse_methods(methods, default=registry.one_step_names())
     kept = {}
     for s in sets:
         if s.manifest["method"] in methods:

@@ -35,7 +35,7 @@ from .trace import Trace
 from .windows import WindowSpec
 
 __all__ = ["Method", "register", "names", "get", "title", "build", "fit", "run_spec", "parse_methods",
-           "baseline_names", "checkpoint_names", "concealer_names"]
+           "baseline_names", "checkpoint_names", "concealer_names", "one_step_names", "two_sided_names"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,17 @@ def register(method: Method) -> Method:
 def names() -> tuple[str, ...]:
     """Every registered name, in table order (trained networks, the baselines, the concealers)."""
     return checkpoint_names() + baseline_names() + concealer_names()
+
+
+def one_step_names() -> tuple[str, ...]:
+    """The methods of the one-step comparison (``lefo evaluate``, reproduce's accuracy tables):
+    the trained networks and the baselines; the burst concealers are compared in concealment."""
+    return checkpoint_names() + baseline_names()
+
+
+def two_sided_names() -> tuple[str, ...]:
+    """Every method that runs on both sides (what a both-sides comparison may be asked for)."""
+    return tuple(n for n in names() if set(_METHODS[n].sides) == set(SIDES))
 
 
 def checkpoint_names() -> tuple[str, ...]:

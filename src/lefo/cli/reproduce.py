@@ -41,8 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, metavar="ADDR",
                    help="Ray cluster address (default / 'local': start a local Ray; 'auto': the running cluster)")
     p.add_argument("--datasets", nargs="+", metavar="NAME", help="only these datasets (default: the paper's seven)")
-    p.add_argument("--methods", nargs="+", default=None, metavar="NAME", choices=registry.names(),
-                   help="methods to compare, from the registry: " + ", ".join(registry.names())
+    p.add_argument("--methods", nargs="+", default=None, metavar="NAME", choices=registry.two_sided_names(),
+                   help="methods to compare, from the registry: " + ", ".join(registry.two_sided_names()) + " (default: " + ", ".join(registry.one_step_names()) + "; the one-sided concealers contact and reach are compared by lefo conceal / conceal-sweep)"
                         + " (default: all; lefo is required)")
     p.add_argument("--seed", type=int, default=0, help="base seed of simulation and training (default 0)")
     p.add_argument("--dry-run", action="store_true", help="print the grid (cells cached / to compute) and stop")

@@ -55,8 +55,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--horizon", type=int_in(1, 10_000), default=1, help="samples ahead, rolling on own outputs (default 1)")
     e.add_argument("--json", default=None, metavar="FILE", help="also write the numbers as JSON")
     e.add_argument("--no-siblings", action="store_true", help="do not add runs folders beside DIR on the same trace")
-    e.add_argument("--methods", nargs="+", default=None, metavar="NAME", choices=registry.names(),
-                   help="methods to score, from the registry: " + ", ".join(registry.names())
+    e.add_argument("--methods", nargs="+", default=None, metavar="NAME", choices=registry.two_sided_names(),
+                   help="methods to score, from the registry: " + ", ".join(registry.two_sided_names()) + " (default: " + ", ".join(registry.one_step_names()) + "; the one-sided concealers contact and reach are compared by lefo conceal / conceal-sweep)"
                         + " (default: every trained method found and every baseline)")
     e.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     add_map_option(e)

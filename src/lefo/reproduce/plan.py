@@ -94,7 +94,7 @@ class Settings:
     seed: int = 0
     duration_s: float | None = None
     train: dict[str, Any] = field(default_factory=dict)
-    methods: tuple[str, ...] = field(default_factory=registry.names)
+    methods: tuple[str, ...] = field(default_factory=registry.one_step_names)
     bound: dict[str, Any] = field(default_factory=lambda: {"segment": 250, "steps": None, "steps_fig3": None,
                                                             "updates": 10})
     sweep: tuple[dict[str, Any], ...] = field(default_factory=_default_sweep)
@@ -109,7 +109,7 @@ class Settings:
             raise ConfigError(f"--runs must be an integer in [1, {MAX_RUNS}] (the paper: 10); got {self.runs!r}")
         if not self.datasets:
             raise ConfigError("no datasets to run (check --data or --datasets)")
-        object.__setattr__(self, "methods", registry.parse_methods(self.methods))
+        object.__setattr__(self, "methods", registry.parse_methods(self.methods, default=registry.one_step_names()))
         if "lefo" not in self.methods:
             raise ConfigError("--methods must include lefo: the inference, bound and concealment cells use its "
                               f"networks; got {' '.join(self.methods)}")
