@@ -126,7 +126,11 @@ class VARPredictor(Predictor):
 
         mean = y.mean(axis=0)
         scale = y.std(axis=0)
-        constant = scale == 0
+        # statsmodels needs every lagged column to move: a signal that changes only within the
+        # first or last p_max rows (a held stream's lone update) is constant in some lag of the
+        # design matrix, so it is treated as constant (predicted at its mean) like a flat one.
+        core = y[p_max - 1: len(y) - p_max]
+        constant = (scale == 0) | (np.ptp(core, axis=0) == 0 if len(core) else True)
         scale[constant] = 1.0
         z = (y - mean) / scale  # (n, 18) standardised; constant columns are 0
         live = np.flatnonzero(~constant)
