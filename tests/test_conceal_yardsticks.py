@@ -157,6 +157,8 @@ def test_ratio_to_hold_edge_cases():
     assert ratio_to_hold(0.0, 0.0) == 1.0
     assert math.isinf(ratio_to_hold(1.0, 0.0))
     assert math.isnan(ratio_to_hold(math.nan, 1.0))
+    assert math.isnan(ratio_to_hold(1e-6, 1e-20))  # hold exact up to round-off: no ratio
+    assert ratio_to_hold(1e-19, 1e-20) == 1.0      # both exact up to round-off
 
 
 def test_bad_config_and_values_are_named():

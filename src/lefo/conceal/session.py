@@ -28,6 +28,7 @@ from .kernel import ConcealKernel
 from .loop import DEFAULT_TRANSPORT, closed_loop_run, reference_run
 from .replay import DEFAULT_BOUNDARY, Boundary, replay_run
 from .run import LoopRun
+from .yardsticks import ratio_to_hold
 
 __all__ = ["ConcealSession", "conceal_session", "summary", "received_training", "TRAINING_SEED_OFFSET"]
 
@@ -76,6 +77,10 @@ def _finite(v: Any) -> Any:
     return v
 
 
+def _finite_or_none(v: float) -> float | None:
+    return float(v) if np.isfinite(v) else None
+
+
 def _ratio(v: float | None) -> str:
     return "–" if v is None else f"{v:.3f}"
 
@@ -102,7 +107,7 @@ def summary(runs: dict[str, LoopRun]) -> list[dict[str, Any]]:
         _, base = _rmse(runs["hold"], side)
         for method, run in runs.items():
             count, rmse = _rmse(run, side)
-            ratio = {g: (rmse[g] / base[g] if base[g] > 0 and np.isfinite(rmse[g]) else None) for g in GROUPS}
+            ratio = {g: _finite_or_none(ratio_to_hold(rmse[g], base[g])) for g in GROUPS}
             rows.append({"receiver": side, "method": method, "concealed_rows": count, "rmse": rmse,
                          "ratio_to_hold": ratio})
     return rows

@@ -46,7 +46,7 @@ from ..sim.link import LinkParams
 from .run import LoopRun, ReceiverRun
 
 __all__ = ["JndConfig", "ReceiverYardsticks", "PortEnergy", "LoopYardsticks", "ClosedLoopYardsticks",
-           "MAX_K", "yardsticks", "receiver_yardsticks", "ratio_to_hold", "port_energy"]
+           "MAX_K", "yardsticks", "receiver_yardsticks", "ratio_to_hold", "port_energy", "EXACT_RMSE"]
 
 #: Horizons of the error-against-horizon curve: k = 1 … MAX_K (ms at 1 kHz).
 MAX_K = 200
@@ -179,12 +179,21 @@ class LoopYardsticks:
                 "closed_loop": None if self.closed_loop is None else self.closed_loop.to_json()}
 
 
+#: Below this RMSE (in the group's unit: m, m/s, N) hold is exact up to round-off: a ratio to it
+#: would be noise over noise (1e16 was seen where hold's error was 1e-20 m), so it is undefined.
+EXACT_RMSE = 1e-9
+
+
 def ratio_to_hold(value: float, hold: float) -> float:
-    """value / hold, with 0 / 0 = 1 (both exact) and x / 0 = inf; NaN if either is NaN."""
+    """value / hold, with 0 / 0 = 1 (both exact) and x / 0 = inf; NaN if either is NaN, and NaN
+    (undefined, left out of every mean) when hold is exact up to round-off (< EXACT_RMSE) but
+    the value is not."""
     if math.isnan(value) or math.isnan(hold):
         return math.nan
     if hold == 0.0:
         return 1.0 if value == 0.0 else math.inf
+    if abs(hold) < EXACT_RMSE:
+        return 1.0 if abs(value) < EXACT_RMSE else math.nan
     return float(value) / float(hold)
 
 
