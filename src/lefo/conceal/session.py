@@ -24,7 +24,8 @@ from ..features import GROUPS, OTHER_SIDE, SIDES
 from ..network.transport import TransportConfig
 from .. import registry
 from ..trace import Trace
-from .kernel import ConcealKernel
+from .fitting import HOLD_NAME, fit_on_loop, guard_envelope
+from .kernel import ConcealKernel, hold_kernel
 from .loop import DEFAULT_TRANSPORT, closed_loop_run, reference_run
 from .replay import DEFAULT_BOUNDARY, Boundary, replay_run
 from .run import LoopRun
@@ -126,22 +127,36 @@ Builder = Callable[[str, Trace, Trace | None], ConcealKernel]
 
 
 def baseline_builder(name: str, guard: float | None = 0.5) -> Builder:
-    """A builder of the baseline ``name``'s kernel for one side from (train, val), guarded by the
-    training range of the remote signal widened by ``guard`` × its width (None: unguarded)."""
-    if name not in registry.baseline_names():
+    """A builder of the registered method ``name``'s kernel for one side from (train, val), guarded
+    by the training range of the remote signal widened by ``guard`` × its width (None: unguarded).
+    A one-sided method (``contact``, ``reach``) holds on the other side. In closed loop
+    :func:`conceal_session` fits it instead on what the receiver held in a loss-free loop
+    (:func:`lefo.conceal.fitting.fit_on_loop`, the sweep's rule)."""
+    if name not in registry.baseline_names() + registry.concealer_names():
         raise ConfigError(f"{name!r} is not a method fitted on the spot; choose from "
-                          f"{', '.join(registry.baseline_names())} (trained networks come from --checkpoint)")
+                          f"{', '.join(registry.baseline_names() + registry.concealer_names())} "
+                          "(trained networks come from --checkpoint)")
 
     def build(side: str, train: Trace, val: Trace | None) -> ConcealKernel:
-        pred = registry.fit(name, side, train, val)
-        lo = hi = None
-        if guard is not None:
-            sig = train.side(OTHER_SIDE[side])
-            width = sig.max(axis=0) - sig.min(axis=0)
-            lo, hi = sig.min(axis=0) - guard * width, sig.max(axis=0) + guard * width
-        return pred.kernel(lo, hi)
+        sig = train.side(OTHER_SIDE[side])
+        lo, hi = guard_envelope(sig, guard)
+        if side not in registry.get(name).sides:
+            return hold_kernel(side, lo, hi)
+        return registry.fit(name, side, train, val).kernel(lo, hi)
 
+    build.registry_name = name  # type: ignore[attr-defined]
+    build.guard = guard  # type: ignore[attr-defined]
     return build
+
+
+def _loop_kernel(build: Builder, side: str, fit_run: LoopRun, train: dict[str, Trace]) -> ConcealKernel:
+    """A registry method fitted on the receiver's view of ``fit_run``; any other builder on ``train``."""
+    name = getattr(build, "registry_name", None)
+    if name is None:
+        return build(side, *train[side].split()[:2])
+    if side not in registry.get(name).sides:
+        return fit_on_loop(HOLD_NAME, side, fit_run, build.guard)  # type: ignore[attr-defined]
+    return fit_on_loop(name, side, fit_run, build.guard)  # type: ignore[attr-defined]
 
 
 def conceal_session(builders: dict[str, Builder], *, dataset: str | None = None, trace: Trace | None = None,
@@ -156,9 +171,11 @@ def conceal_session(builders: dict[str, Builder], *, dataset: str | None = None,
     if dataset is not None:
         transport = transport or DEFAULT_TRANSPORT
         train = received_training(dataset, seed + TRAINING_SEED_OFFSET, duration, transport)
+        fit_run = closed_loop_run(dataset, None, seed=seed + TRAINING_SEED_OFFSET, duration=duration, loss="none",
+                                  transport=transport)
         ref = reference_run(dataset, seed=seed, duration=duration, transport=transport)
         for method, build in builders.items():
-            kernels = {side: build(side, *train[side].split()[:2]) for side in SIDES}
+            kernels = {side: _loop_kernel(build, side, fit_run, train) for side in SIDES}
             runs[method] = closed_loop_run(dataset, kernels, seed=seed, duration=duration, loss=loss,
                                            loss_rate=loss_rate, burst_mean=burst_mean, transport=transport,
                                            reference=ref)
