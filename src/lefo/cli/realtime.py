@@ -207,6 +207,14 @@ def _teleop(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """The real-time commands: bench, conceal, conceal-sweep, teleop."""
+    _register_bench(sub)
+    _register_conceal(sub)
+    _register_sweep(sub)
+    _register_teleop(sub)
+
+
+def _register_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="per-prediction latency: lean streaming path vs PyTorch eager",
                        description="Per-prediction latency, batch 1, one thread, of both networks through the "
                                    "streaming path, the bare lean kernel, NumPy, onnxruntime and PyTorch eager.")
@@ -216,6 +224,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_bench)
 
+
+def _register_conceal(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("conceal", help="loss concealment of both receivers, every method, against hold",
                        description="A simulated --dataset runs in closed loop (the losses inside the 1 kHz loop, "
                                    "the concealment displayed and followed, a loss-free reference beside); a "
@@ -233,7 +243,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "default: every method, the network if a checkpoint is given; hold is always included)")
     p.add_argument("--transport", default=None,
                    help="closed loop: the deadband transport, scheme[:key=ms,...] with scheme plain, refresh, "
-                        "model or ack (default ack:keepalive_ms=10)")
+                        "model or ack (default: the closed loop's, ack:keepalive_ms=1)")
     p.add_argument("--hide", action="append", default=[], metavar="SIDE=GROUPS",
                    help="replay: own feature groups a receiver may not see during a loss run, e.g. "
                         "human=force (the default) or robot=none (repeatable)")
@@ -241,6 +251,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_guard(p)
     p.set_defaults(func=_conceal)
 
+
+def _register_sweep(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("conceal-sweep", help="concealment over loss rates x mean bursts x datasets x seeds: tables + figures",
                        description="Every method conceals both receivers over a grid of loss rates, mean bursts, "
                                    "datasets and seeds: in the simulator's closed loop (datasets) or in the replay "
@@ -272,6 +284,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_guard(p)
     p.set_defaults(func=_sweep)
 
+
+def _register_teleop(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("teleop", help="a live 1 kHz session: operator and remote processes over UDP",
                        description="Operator (human side) and remote (robot side) endpoints as two processes "
                                    "exchanging UDP datagrams at 1 kHz, with a seeded impairment stage; both conceal.")

@@ -240,8 +240,6 @@ def run_bench(checkpoint: str | None = None, repeats: int = 20000, seed: int = 0
     require_extra("bench", BENCH_PURPOSE)  # fail before minutes of timing, not in the middle
     import torch
 
-    from .streaming import StreamingPredictor
-
     torch.set_num_threads(1)
     nets, source = _networks(checkpoint, seed)
     gflops = _gemm_gflops()
@@ -249,90 +247,112 @@ def run_bench(checkpoint: str | None = None, repeats: int = 20000, seed: int = 0
     floors: dict[str, dict[str, float]] = {}
     rng = np.random.default_rng(seed)
     for side, (net, lean, predictor) in nets.items():
-        w = lean.window
-        hist = np.cumsum(rng.normal(scale=1e-3, size=(4 * w, 2, N_FEATURES)), axis=0)
-        hw, rw = hist[-w:, 0][None], hist[-w:, 1][None]  # (1, w, 9) windows for the bare-network input
-        from ..model.predictor import preprocess
+        side_rows, floors[side] = _bench_side(side, net, lean, predictor, repeats, rng, gflops)
+        rows += side_rows
+    return BenchResult(rows=rows, source=source, floors=floors, gemm_gflops=gflops, repeats=repeats,
+                       packets=packet_costs(repeats, seed))
 
-        z, _ = preprocess(hw, rw, predictor.spec, predictor.normaliser)
-        z1 = np.ascontiguousarray(z[0])
-        xt = torch.from_numpy(z.copy())
-        linears = [m for m in net if isinstance(m, torch.nn.Linear)]
-        weights = [m.weight.detach().numpy()[:N_FEATURES] if i == len(linears) - 1 else m.weight.detach().numpy()
-                   for i, m in enumerate(linears)]
-        biases = [m.bias.detach().numpy()[:N_FEATURES] if i == len(linears) - 1 else m.bias.detach().numpy()
-                  for i, m in enumerate(linears)]
 
-        def torch_call() -> Any:
-            with torch.no_grad():
-                return net(xt)
+def _streaming_paths(lean: Any, side: str, hist: np.ndarray, w: int, repeats: int) -> tuple[Any, Any]:
+    """(one unprepared streaming row with a missing packet, the prepared commits timed in a loop)."""
+    from .streaming import StreamingPredictor
 
-        ref = torch_call().numpy()[0, :N_FEATURES].astype(np.float64)
-        xbuf, work, idx = lean.scratch()
-        y = np.zeros(N_FEATURES, dtype=np.float32)
-        wk = work[:2 * int(lean.dims.max())]
-        mlp_forward(lean.params, lean.dims, lean.offsets, z1, wk, idx, y)
-        sp = StreamingPredictor.from_lean(lean)
-        own_rows = hist[:, 0] if side == "human" else hist[:, 1]
-        rem_rows = hist[:, 1] if side == "human" else hist[:, 0]
-        for i in range(2 * w):
-            sp.step(own_rows[i], rem_rows[i])
-        state = {"i": 2 * w}
+    sp = StreamingPredictor.from_lean(lean)
+    own_rows = hist[:, 0] if side == "human" else hist[:, 1]
+    rem_rows = hist[:, 1] if side == "human" else hist[:, 0]
+    for i in range(2 * w):
+        sp.step(own_rows[i], rem_rows[i])
+    state = {"i": 2 * w}
 
-        def tick() -> Any:
+    def tick() -> Any:
+        i = state["i"] % own_rows.shape[0]
+        state["i"] += 1
+        sp.push_own(own_rows[i])
+        sp.push_remote(None)
+        return sp.commit()
+
+    def prepared_commit() -> np.ndarray:
+        out = np.empty(repeats, dtype=np.int64)
+        clock = time.perf_counter_ns
+        for k in range(repeats):
             i = state["i"] % own_rows.shape[0]
             state["i"] += 1
             sp.push_own(own_rows[i])
+            sp.prepare()
+            t0 = clock()
             sp.push_remote(None)
-            return sp.commit()
+            sp.commit()
+            out[k] = clock() - t0
+        return out
 
-        def prepared_commit() -> np.ndarray:
-            out = np.empty(repeats, dtype=np.int64)
-            clock = time.perf_counter_ns
-            for k in range(repeats):
-                i = state["i"] % own_rows.shape[0]
-                state["i"] += 1
-                sp.push_own(own_rows[i])
-                sp.prepare()
-                t0 = clock()
-                sp.push_remote(None)
-                sp.commit()
-                out[k] = clock() - t0
-            return out
+    return tick, prepared_commit
 
-        cfg = np.array([w, 4 * w, int(side == "human"), int(predictor.spec.sees_own_next), int(lean.residual)], dtype=np.int64)
-        own_ring, rem_ring = own_rows.copy(), rem_rows.copy()
-        pred = np.zeros(N_FEATURES)
-        row = 3 * w
 
-        def lean_predict() -> Any:
-            predict_ring(own_ring, rem_ring, row, cfg, lean.norm, lean.params, lean.dims, lean.offsets, xbuf, work, idx, pred)
+def _bench_side(side: str, net: Any, lean: Any, predictor: Any, repeats: int, rng: np.random.Generator,
+                gflops: float) -> tuple[list[BenchRow], dict[str, float]]:
+    """Every path of one side's network, timed; the rows and the floors of the lean kernel."""
+    import torch
 
-        load_np, run_np = _numpy_path(weights, biases)
-        np_out = load_np(z1).astype(np.float64)
-        ort_call, ort_out = _onnx_path(weights, biases, z1)
-        ort_call()
-        timings = {
-            "stream tick": (time_calls(tick, repeats), np.nan),
-            "prepared commit": (prepared_commit(), np.nan),
-            "lean predict": (time_calls(lean_predict, repeats), np.nan),
-            "lean forward": (time_calls(lambda: mlp_forward(lean.params, lean.dims, lean.offsets, z1, wk, idx, y), repeats),
-                             float(np.abs(y.astype(np.float64) - ref).max())),
-            "numpy": (time_calls(run_np, repeats), float(np.abs(np_out - ref).max())),
-            "onnxruntime": (time_calls(ort_call, repeats), float(np.abs(ort_out[0].astype(np.float64) - ref).max())),
-            "torch eager": (time_calls(torch_call, max(100, repeats // 5), warmup=50), 0.0),
-            "call floor": (time_calls(lambda: _empty(lean.params, lean.dims, lean.offsets, z1, wk, idx, y), repeats), np.nan),
-        }
-        torch_median = float(np.median(timings["torch eager"][0]))
-        for path, (ns, diff) in timings.items():
-            med = float(np.median(ns))
-            rows.append(BenchRow(side, path, med / 1e3, float(np.percentile(ns, 99)) / 1e3, torch_median / med, diff))
-        fwd = float(np.median(timings["lean forward"][0]))
-        call = float(np.median(timings["call floor"][0]))
-        flop_floor = 2.0 * lean.macs / gflops
-        floors[side] = {"dense_macs": float(lean.macs), "call_floor_us": call / 1e3, "flop_floor_us": flop_floor / 1e3,
-                        "kernel_gflops": 2.0 * lean.macs / max(fwd - call, 1.0),
-                        "forward_over_floor": fwd / (flop_floor + call)}
-        log.debug("bench %s done", side)
-    return BenchResult(rows=rows, source=source, floors=floors, gemm_gflops=gflops, repeats=repeats,
-                       packets=packet_costs(repeats, seed))
+    from ..model.predictor import preprocess
+
+    rows: list[BenchRow] = []
+    w = lean.window
+    hist = np.cumsum(rng.normal(scale=1e-3, size=(4 * w, 2, N_FEATURES)), axis=0)
+    hw, rw = hist[-w:, 0][None], hist[-w:, 1][None]  # (1, w, 9) windows for the bare-network input
+    z, _ = preprocess(hw, rw, predictor.spec, predictor.normaliser)
+    z1 = np.ascontiguousarray(z[0])
+    xt = torch.from_numpy(z.copy())
+    linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+    weights = [m.weight.detach().numpy()[:N_FEATURES] if i == len(linears) - 1 else m.weight.detach().numpy()
+               for i, m in enumerate(linears)]
+    biases = [m.bias.detach().numpy()[:N_FEATURES] if i == len(linears) - 1 else m.bias.detach().numpy()
+              for i, m in enumerate(linears)]
+
+    def torch_call() -> Any:
+        with torch.no_grad():
+            return net(xt)
+
+    ref = torch_call().numpy()[0, :N_FEATURES].astype(np.float64)
+    xbuf, work, idx = lean.scratch()
+    y = np.zeros(N_FEATURES, dtype=np.float32)
+    wk = work[:2 * int(lean.dims.max())]
+    mlp_forward(lean.params, lean.dims, lean.offsets, z1, wk, idx, y)
+    tick, prepared_commit = _streaming_paths(lean, side, hist, w, repeats)
+    own_rows = hist[:, 0] if side == "human" else hist[:, 1]
+    rem_rows = hist[:, 1] if side == "human" else hist[:, 0]
+    cfg = np.array([w, 4 * w, int(side == "human"), int(predictor.spec.sees_own_next), int(lean.residual)], dtype=np.int64)
+    own_ring, rem_ring = own_rows.copy(), rem_rows.copy()
+    pred = np.zeros(N_FEATURES)
+    row = 3 * w
+
+    def lean_predict() -> Any:
+        predict_ring(own_ring, rem_ring, row, cfg, lean.norm, lean.params, lean.dims, lean.offsets, xbuf, work, idx, pred)
+
+    load_np, run_np = _numpy_path(weights, biases)
+    np_out = load_np(z1).astype(np.float64)
+    ort_call, ort_out = _onnx_path(weights, biases, z1)
+    ort_call()
+    timings = {
+        "stream tick": (time_calls(tick, repeats), np.nan),
+        "prepared commit": (prepared_commit(), np.nan),
+        "lean predict": (time_calls(lean_predict, repeats), np.nan),
+        "lean forward": (time_calls(lambda: mlp_forward(lean.params, lean.dims, lean.offsets, z1, wk, idx, y), repeats),
+                         float(np.abs(y.astype(np.float64) - ref).max())),
+        "numpy": (time_calls(run_np, repeats), float(np.abs(np_out - ref).max())),
+        "onnxruntime": (time_calls(ort_call, repeats), float(np.abs(ort_out[0].astype(np.float64) - ref).max())),
+        "torch eager": (time_calls(torch_call, max(100, repeats // 5), warmup=50), 0.0),
+        "call floor": (time_calls(lambda: _empty(lean.params, lean.dims, lean.offsets, z1, wk, idx, y), repeats), np.nan),
+    }
+    torch_median = float(np.median(timings["torch eager"][0]))
+    for path, (ns, diff) in timings.items():
+        med = float(np.median(ns))
+        rows.append(BenchRow(side, path, med / 1e3, float(np.percentile(ns, 99)) / 1e3, torch_median / med, diff))
+    fwd = float(np.median(timings["lean forward"][0]))
+    call = float(np.median(timings["call floor"][0]))
+    flop_floor = 2.0 * lean.macs / gflops
+    floors = {"dense_macs": float(lean.macs), "call_floor_us": call / 1e3, "flop_floor_us": flop_floor / 1e3,
+                    "kernel_gflops": 2.0 * lean.macs / max(fwd - call, 1.0),
+                    "forward_over_floor": fwd / (flop_floor + call)}
+    log.debug("bench %s done", side)
+    return rows, floors
+

@@ -72,6 +72,110 @@ def _receive_row(t, state, held, kind, ip, fp, wp, st, sw, si, own, rem, real, o
 
 
 @njit(cache=True, nogil=True)
+def _arrivals(t, starts, packets, kinds, upd, ack, rx, tx, rows, hold, heard):  # pragma: no cover
+    """Apply the packets of one direction that arrive at t: a newer update's row becomes ``hold``."""
+    for m in range(starts[t], starts[t + 1]):
+        j = packets[m]
+        heard[t] |= kinds[j] != 0
+        if rx_packet(t, j, kinds, upd, ack, rx, tx):
+            for f in range(9):
+                hold[f] = rows[j, f]
+
+
+@njit(cache=True, nogil=True)
+def _receiver_tick(t, tp, slack, rx, hold, kind, ip, fp, wp, st, sw, si, own, rem, real, out,
+                   state_out, held_out, used):  # pragma: no cover - compiled
+    """One receiver at t: its state (current, stale, superseded), the update it holds, its remote
+    row for t (held or concealed) into ``used``; returns the newest real row."""
+    state_out[t] = rx_state(t, tp, slack, rx)
+    held_out[t] = rx[0]
+    real = _receive_row(t, state_out[t], hold, kind, ip, fp, wp, st, sw, si, own, rem, real, out)
+    for f in range(9):
+        used[t, f] = rem[t % RING, f]
+    return real
+
+
+@njit(cache=True, nogil=True)
+def _header(t, kind, tp, tx, rx_other, kinds, upd, ack):  # pragma: no cover - compiled
+    """The header of slot t: its packet kind, the sender's newest update, the acknowledgement."""
+    kinds[t] = tx_header(t, kind, tp, tx, rx_other)
+    upd[t] = tx[0]
+    ack[t] = rx_other[0]
+
+
+@njit(cache=True, nogil=True)
+def _backward_trigger(t, robot, force, last_f, backward):  # pragma: no cover - compiled
+    """The backward deadband: the force by the Weber rule (the first tick always)."""
+    force[0], force[1], force[2] = robot[t, 6], robot[t, 7], robot[t, 8]
+    if t == 0:
+        for i in range(3):
+            last_f[i] = force[i]
+        return True
+    return deadband_step(force, last_f, backward[0], backward[1])
+
+
+@njit(cache=True, nogil=True)
+def _device_row(t, back, x_int, v_int, e, de, half, res, window_s, human, hand_out):  # pragma: no cover
+    """The hand at intent + deviation, stopped at the workspace walls; the device's quantised
+    position and 15 ms backward-difference velocity (human row t, columns 0–5)."""
+    for i in range(3):
+        x = x_int[t, i] + e[i]
+        if x > half or x < -half:  # the Falcon's mechanical stop
+            x = half if x > half else -half
+            e[i] = x - x_int[t, i]
+            if (v_int[t, i] + de[i]) * x > 0.0:  # moving further out: stopped
+                de[i] = -v_int[t, i]
+        hand_out[t, i] = x
+        human[t, i] = quantise(x, res, half)
+    for i in range(3):
+        human[t, 3 + i] = (human[t, i] - human[back, i]) / window_s  # Chai3D 15 ms velocity
+
+
+@njit(cache=True, nogil=True)
+def _arm_step(t, human, grip, operator, e, de, dt):  # pragma: no cover - compiled
+    """Arm impedance about the intent, M ë + B ė + K e = F_displayed, over [t, t + 1)."""
+    mass, b0, k0, k_gain, b_gain = operator[0], operator[1], operator[2], operator[3], operator[4]
+    stiff = k0 * (1.0 + k_gain * grip[t])
+    damp = b0 * (1.0 + b_gain * grip[t])
+    for i in range(3):
+        acc = (human[t, 6 + i] - damp * de[i] - stiff * e[i]) / mass
+        de[i] += acc * dt
+        e[i] += de[i] * dt
+
+
+@njit(cache=True, nogil=True)
+def _forward_trigger(t, human, vel, last_v, last_p, forward):  # pragma: no cover - compiled
+    """The forward deadband: Weber on the velocity, or the position cap (the first tick always)."""
+    for i in range(3):
+        vel[i] = human[t, 3 + i]
+    if t == 0:
+        return True
+    dp2 = 0.0
+    for i in range(3):
+        dp2 += (human[t, i] - last_p[i]) ** 2
+    return weber_should_send(vel, last_v, forward[0], forward[1]) or dp2 > forward[2] * forward[2]
+
+
+@njit(cache=True, nogil=True)
+def _remote_row(t, back, nc, proxy, goal_out, contact, fmax, window_s, robot):  # pragma: no cover
+    """F = k (proxy − goal) − b v_goal in contact, clamped; robot row t = proxy, its velocity, F."""
+    k, visc = contact[0], contact[5]
+    fx = k * (proxy[0] - goal_out[t, 0])
+    fy = k * (proxy[1] - goal_out[t, 1])
+    fz = k * (proxy[2] - goal_out[t, 2])
+    if nc > 0 and visc > 0.0:  # viscosity inside the object: F = −b v
+        fx -= visc * (goal_out[t, 0] - goal_out[back, 0]) / window_s
+        fy -= visc * (goal_out[t, 1] - goal_out[back, 1]) / window_s
+        fz -= visc * (goal_out[t, 2] - goal_out[back, 2]) / window_s
+    fx, fy, fz = clamp_norm(fx, fy, fz, fmax)
+    for i in range(3):
+        robot[t, i] = proxy[i]
+    for i in range(3):
+        robot[t, 3 + i] = (robot[t, i] - robot[back, i]) / window_s
+    robot[t, 6], robot[t, 7], robot[t, 8] = fx, fy, fz
+
+
+@njit(cache=True, nogil=True)
 def closed_loop(x_int, v_int, grip, operator, device, window, planes, boxes, contact,
                 forward, f_starts, f_packets, backward, b_starts, b_packets, dt,
                 tp, slack_f, slack_b,
@@ -96,11 +200,8 @@ def closed_loop(x_int, v_int, grip, operator, device, window, planes, boxes, con
     packet arrived bool; used_h / used_r (n, 9): the remote row each receiver used at t.
     """
     n = x_int.shape[0]
-    mass, b0, k0, k_gain, b_gain = operator[0], operator[1], operator[2], operator[3], operator[4]
     half, res, fmax = device[0], device[1], device[2]
-    k, mus, mud, hyst, eps, visc = contact[0], contact[1], contact[2], contact[3], contact[4], contact[5]
-    kv, floor_v, cap = forward[0], forward[1], forward[2]
-    kf, floor_f = backward[0], backward[1]
+    mus, mud, hyst, eps = contact[1], contact[2], contact[3], contact[4]
     window_s = window * dt
     e = np.zeros(3)  # hand deviation from intent (m)
     de = np.zeros(3)  # its rate (m/s)
@@ -135,114 +236,50 @@ def closed_loop(x_int, v_int, grip, operator, device, window, planes, boxes, con
     slipping = True
     for t in range(n):
         # ---- 1. human side: backward packets arrived by t
-        for m in range(b_starts[t], b_starts[t + 1]):
-            j = b_packets[m]
-            heard_b[t] |= kind_b[j] != 0
-            if rx_packet(t, j, kind_b, upd_b, ack_b, rb, sf):
-                for f in range(9):
-                    hold_h[f] = robot[j, f]
+        _arrivals(t, b_starts, b_packets, kind_b, upd_b, ack_b, rb, sf, robot, hold_h, heard_b)
         back = t - window if t >= window else 0
-        for i in range(3):
-            x = x_int[t, i] + e[i]
-            if x > half or x < -half:  # the Falcon's mechanical stop
-                x = half if x > half else -half
-                e[i] = x - x_int[t, i]
-                if (v_int[t, i] + de[i]) * x > 0.0:  # moving further out: stopped
-                    de[i] = -v_int[t, i]
-            hand_out[t, i] = x
-            human[t, i] = quantise(x, res, half)
-        for i in range(3):
-            human[t, 3 + i] = (human[t, i] - human[back, i]) / window_s  # Chai3D 15 ms velocity
+        _device_row(t, back, x_int, v_int, e, de, half, res, window_s, human, hand_out)
         if t == 0:
             for i in range(3):
                 hold_h[i] = human[0, i]
-        state_b[t] = rx_state(t, tp, slack_b, rb)
-        held_b[t] = rb[0]
-        real_h = _receive_row(t, state_b[t], hold_h, hk, h_ip, h_fp, h_wp, h_st, h_sw, h_si,
-                              own_h, rem_h, real_h, out_h)
-        for f in range(9):
-            used_h[t, f] = rem_h[t % RING, f]
+        real_h = _receiver_tick(t, tp, slack_b, rb, hold_h, hk, h_ip, h_fp, h_wp, h_st, h_sw, h_si,
+                                own_h, rem_h, real_h, out_h, state_b, held_b, used_h)
         # the driver's clamp; the remote already saturated what it sent, so this only acts
         # beyond round-off (a looser limit keeps the held force bit-identical to the sent one)
         fx, fy, fz = clamp_norm(used_h[t, 6], used_h[t, 7], used_h[t, 8], fmax * (1.0 + 1e-9))
         human[t, 6], human[t, 7], human[t, 8] = fx, fy, fz
         for f in range(9):
             own_h[t % RING, f] = human[t, f]
-        # arm impedance about the intent: M ë + B ė + K e = F_displayed
-        stiff = k0 * (1.0 + k_gain * grip[t])
-        damp = b0 * (1.0 + b_gain * grip[t])
-        for i in range(3):
-            acc = (human[t, 6 + i] - damp * de[i] - stiff * e[i]) / mass
-            de[i] += acc * dt
-            e[i] += de[i] * dt
+        _arm_step(t, human, grip, operator, e, de, dt)
         # ---- 2. forward sender: Weber on velocity, or the position cap; the transport's extras
-        for i in range(3):
-            vel[i] = human[t, 3 + i]
-        if t == 0:
-            trigger = True
-        else:
-            dp2 = 0.0
-            for i in range(3):
-                dp2 += (human[t, i] - last_p[i]) ** 2
-            trigger = weber_should_send(vel, last_v, kv, floor_v) or dp2 > cap * cap
+        trigger = _forward_trigger(t, human, vel, last_v, last_p, forward)
         kind = tx_decide(t, trigger, tp, sf)
         if kind != 0:
             for i in range(3):
                 last_v[i] = vel[i]
                 last_p[i] = human[t, i]
-        kind_f[t] = tx_header(t, kind, tp, sf, rb)
-        upd_f[t] = sf[0]
-        ack_f[t] = rb[0]
+        _header(t, kind, tp, sf, rb, kind_f, upd_f, ack_f)
         # ---- 3. robot side: forward packets arrived by t; the goal is the received position
         if t == 0:
             for f in range(9):
                 hold_r[f] = human[0, f]
             for i in range(3):
                 proxy[i] = human[0, i]
-        for m in range(f_starts[t], f_starts[t + 1]):
-            j = f_packets[m]
-            heard_f[t] |= kind_f[j] != 0
-            if rx_packet(t, j, kind_f, upd_f, ack_f, rf, sb):
-                for f in range(9):
-                    hold_r[f] = human[j, f]
-        state_f[t] = rx_state(t, tp, slack_f, rf)
-        held_f[t] = rf[0]
-        real_r = _receive_row(t, state_f[t], hold_r, rk, r_ip, r_fp, r_wp, r_st, r_sw, r_si,
-                              own_r, rem_r, real_r, out_r)
-        for f in range(9):
-            used_r[t, f] = rem_r[t % RING, f]
+        _arrivals(t, f_starts, f_packets, kind_f, upd_f, ack_f, rf, sb, human, hold_r, heard_f)
+        real_r = _receiver_tick(t, tp, slack_f, rf, hold_r, rk, r_ip, r_fp, r_wp, r_st, r_sw, r_si,
+                                own_r, rem_r, real_r, out_r, state_f, held_f, used_r)
         for i in range(3):
             goal_out[t, i] = used_r[t, i]
         nc, slipping = proxy_step(proxy, goal_out[t], planes, boxes, mus, mud, hyst, eps, slipping)
-        fx = k * (proxy[0] - goal_out[t, 0])
-        fy = k * (proxy[1] - goal_out[t, 1])
-        fz = k * (proxy[2] - goal_out[t, 2])
-        if nc > 0 and visc > 0.0:  # viscosity inside the object: F = −b v
-            fx -= visc * (goal_out[t, 0] - goal_out[back, 0]) / window_s
-            fy -= visc * (goal_out[t, 1] - goal_out[back, 1]) / window_s
-            fz -= visc * (goal_out[t, 2] - goal_out[back, 2]) / window_s
-        fx, fy, fz = clamp_norm(fx, fy, fz, fmax)
-        for i in range(3):
-            robot[t, i] = proxy[i]
-        for i in range(3):
-            robot[t, 3 + i] = (robot[t, i] - robot[back, i]) / window_s
-        robot[t, 6], robot[t, 7], robot[t, 8] = fx, fy, fz
+        _remote_row(t, back, nc, proxy, goal_out, contact, fmax, window_s, robot)
         for f in range(9):
             own_r[t % RING, f] = robot[t, f]
         constraints[t] = nc
         slipping_out[t] = slipping
         # ---- 4. backward sender: the force by the Weber rule; the transport's extras
-        force[0], force[1], force[2] = fx, fy, fz
-        if t == 0:
-            for i in range(3):
-                last_f[i] = force[i]
-            trigger = True
-        else:
-            trigger = deadband_step(force, last_f, kf, floor_f)
+        trigger = _backward_trigger(t, robot, force, last_f, backward)
         kind = tx_decide(t, trigger, tp, sb)
         if kind != 0:
             for i in range(3):
                 last_f[i] = force[i]
-        kind_b[t] = tx_header(t, kind, tp, sb, rf)
-        upd_b[t] = sb[0]
-        ack_b[t] = rf[0]
+        _header(t, kind, tp, sb, rf, kind_b, upd_b, ack_b)

@@ -142,17 +142,7 @@ def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
     human, robot, goal, hand, constraints, slipping = out[:6]
     sent_f = np.isin(out[6], (DATA, RESEND))
     sent_b = np.isin(out[7], (DATA, RESEND))
-    contact_mask = constraints > 0
-    on_plane = constraints == 1
-    stats = {
-        "samples": n,
-        "contact_fraction": float(contact_mask.mean()),
-        "slip_fraction_of_contact": float(slipping[on_plane].mean()) if on_plane.any() else 0.0,
-        "max_force_n": {"human": float(np.linalg.norm(human[:, 6:9], axis=1).max()),
-                        "robot": float(np.linalg.norm(robot[:, 6:9], axis=1).max())},
-        "packet_rate_reduction": {"forward": packet_rate_reduction(sent_f),
-                                  "backward": packet_rate_reduction(sent_b)},
-    }
+    stats = _stats(human, robot, constraints, slipping, sent_f, sent_b)
     link_info = dataclasses.replace(link, forward=schedules.forward, backward=schedules.backward).to_dict()
     params: dict[str, Any] = {
         "source": "lefo.sim",
@@ -181,6 +171,22 @@ def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
                      transport=transport, kind_forward=out[6], kind_backward=out[7], held_forward=out[8],
                      held_backward=out[9], state_forward=out[10], state_backward=out[11],
                      heard_forward=out[12], heard_backward=out[13], used_human=out[14], used_robot=out[15])
+
+
+def _stats(human: np.ndarray, robot: np.ndarray, constraints: np.ndarray, slipping: np.ndarray,
+           sent_f: np.ndarray, sent_b: np.ndarray) -> dict[str, Any]:
+    """What a simulated trace records of its run: contact and slip fractions, peak forces, the
+    deadbands' packet-rate reductions."""
+    on_plane = constraints == 1
+    return {
+        "samples": int(human.shape[0]),
+        "contact_fraction": float((constraints > 0).mean()),
+        "slip_fraction_of_contact": float(slipping[on_plane].mean()) if on_plane.any() else 0.0,
+        "max_force_n": {"human": float(np.linalg.norm(human[:, 6:9], axis=1).max()),
+                        "robot": float(np.linalg.norm(robot[:, 6:9], axis=1).max())},
+        "packet_rate_reduction": {"forward": packet_rate_reduction(sent_f),
+                                  "backward": packet_rate_reduction(sent_b)},
+    }
 
 
 def _outputs(n: int) -> tuple[np.ndarray, ...]:
