@@ -35,7 +35,7 @@ from .trace import Trace
 from .windows import WindowSpec
 
 __all__ = ["Method", "register", "names", "get", "title", "build", "fit", "run_spec", "parse_methods",
-           "baseline_names", "checkpoint_names", "concealer_names", "one_step_names", "two_sided_names"]
+           "baseline_names", "checkpoint_names", "default_names", "concealer_names", "one_step_names", "two_sided_names"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,9 @@ class Method:
             ``lefo evaluate`` / ``lefo reproduce``'s accuracy tables.
         window: the window it is built with where no run gives one (a concealer called by name
             in a sweep); None: the default :class:`WindowSpec`.
+        by_default: in the sweeps' default method list (:func:`default_names`); False for a
+            concealer that trains networks on the spot (seconds per side and dataset): it runs
+            where ``--methods`` names it.
     """
 
     name: str
@@ -69,6 +72,7 @@ class Method:
     sides: tuple[str, ...] = SIDES
     concealer: bool = False
     window: int | None = None
+    by_default: bool = True
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
@@ -95,6 +99,11 @@ def register(method: Method) -> Method:
 def names() -> tuple[str, ...]:
     """Every registered name, in table order (trained networks, the baselines, the concealers)."""
     return checkpoint_names() + baseline_names() + concealer_names()
+
+
+def default_names() -> tuple[str, ...]:
+    """:func:`names` less the methods with ``by_default`` False (what a sweep runs unasked)."""
+    return tuple(n for n in names() if _METHODS[n].by_default)
 
 
 def one_step_names() -> tuple[str, ...]:
@@ -222,3 +231,24 @@ register(Method("contact", "operator-side online contact model (RLS surface, sti
 register(Method("reach", "robot-side minimum-jerk model of the operator's reach, blended with ridge-direct, "
                 "gated to hold", ReachModel, fitted_on="train+val", window=20, sides=("robot",), concealer=True,
                 title="reach model"))
+
+
+# LeFo's networks with direct multi-horizon heads and a ridge-direct skip (issue 11): the game's
+# utilities and the MSE ablation. They train on the spot (PyTorch, seconds per side), so they
+# are out of the sweeps' default list; the paper's one-step networks above stay as they are.
+def _direct_net_builder(method: str) -> Callable[..., Predictor]:
+    def build_direct_net(spec: WindowSpec, **params: Any) -> Predictor:
+        from .predictors.direct_net import DirectNet  # deferred: PyTorch, as for the one-step networks
+
+        return DirectNet(spec, method=method, **params)
+
+    return build_direct_net
+
+
+register(Method("lefo-direct", "LeFo's networks (12 × 100 / 8 × 100 ReLU) with direct heads for horizons 1…H "
+                "beside a ridge-direct skip, trained with the game's utilities (MI leader, KL follower), gated to "
+                "hold", _direct_net_builder("lefo"), fitted_on="train+val", concealer=True, window=20,
+                by_default=False, title="LeFo-direct"))
+register(Method("mse-direct", "the same direct-head networks trained with MSE (the ablation of lefo-direct)",
+                _direct_net_builder("mse"), fitted_on="train+val", concealer=True, window=20, by_default=False,
+                title="MSE-direct"))

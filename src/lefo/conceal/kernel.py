@@ -36,7 +36,7 @@ import numpy as np
 
 from ..features import N_FEATURES
 
-__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
+__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
            "hold_kernel", "ENVELOPE"]
 
 #: Rows each ring buffer keeps (a power of two).
@@ -54,9 +54,11 @@ LEAN = 2  # k_lean.py: LeFo's network on the lean kernel, rolled forward
 DIRECT = 20  # direct multi-step ridge (lefo.predictors.direct)
 CONTACT = 21  # operator-side online contact model (lefo.predictors.contact)
 REACH = 22  # robot-side minimum-jerk operator-motion model (lefo.predictors.reach)
+DIRECT_NET = 30  # LeFo's networks with direct multi-horizon heads (lefo.predictors.direct_net)
 
 KIND_NAMES: dict[int, str] = {HOLD: "hold", LINEAR: "linear", LEAN: "lean", DIRECT: "ridge-direct",
-                              CONTACT: "contact", REACH: "reach"}
+                              CONTACT: "contact", REACH: "reach",
+                              DIRECT_NET: "direct-net"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,7 +99,7 @@ def hold_kernel(side: str, lo: np.ndarray | None = None, hi: np.ndarray | None =
 # ---- the dispatch ----------------------------------------------------------------------------
 # each kind's compiled code: the kind modules import the definitions above, so they are imported
 # here as modules (numba resolves ``module.function`` when it compiles the dispatch, at first call)
-from . import k_contact, k_direct, k_lean, k_linear, k_reach  # noqa: E402
+from . import k_contact, k_direct, k_dnet, k_lean, k_linear, k_reach  # noqa: E402
 
 
 @nb.njit(cache=True, nogil=True)
@@ -117,6 +119,8 @@ def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
         k_contact.contact_reset(fp, st)
     elif kind == REACH:
         k_reach.reach_reset(st)
+    elif kind == DIRECT_NET:
+        k_dnet.dnet_reset(st)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -124,6 +128,8 @@ def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover
     """A real remote row ``j`` arrived (own rows ≤ ``o`` stored)."""
     if kind == CONTACT:
         k_contact.contact_observe(ip, fp, st, own, rem, j, o)
+    elif kind == DIRECT_NET:
+        k_dnet.dnet_observe(st)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -145,6 +151,10 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
         return
     if kind == REACH:
         k_reach.reach_predict(ip, fp, st, own, rem, j, o, r, out)
+        _clip(fp, out)
+        return
+    if kind == DIRECT_NET:
+        k_dnet.dnet_predict(ip, fp, wp, st, sw, own, rem, j, o, r, out)
         _clip(fp, out)
         return
     jj = j % RING

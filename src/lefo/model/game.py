@@ -22,6 +22,9 @@ The two utilities are separable (each player's loss depends only on its own netw
 the alternation is a schedule rather than a coupling; the leader's advantage comes from the
 information it sees (its own next sample, windows.py), as in the paper's U_H(S_H(n+1), S_R(n)).
 
+Networks with direct heads for horizons 1 … H (:mod:`lefo.model.heads`) play the same game on
+(m, H·9) targets: KL is averaged over the horizons, I over the probe horizons 1, 5, 20, H.
+
 ``method="mse"`` trains the same networks with MSE (the ablation); each player keeps its
 state of lowest validation MSE, and its KL is that of a Gaussian with the mean prediction and
 the constant variance σ₀² + training MSE per dimension (the best a point predictor can claim).
@@ -46,7 +49,7 @@ from .losses import gaussian_kl, split_gaussian
 from .normalise import Normaliser
 from .trainer import SideTrainer, learning_rate, setup_side
 
-__all__ = ["run_game", "play", "ksg_information", "follower_kl", "METHODS"]
+__all__ = ["run_game", "play", "ksg_information", "heads_information", "probe_horizons", "follower_kl", "METHODS"]
 
 #: The training methods: the game (``lefo``) and the MSE ablation (``mse``).
 METHODS: tuple[str, str] = ("lefo", "mse")
@@ -70,24 +73,42 @@ def ksg_information(s: np.ndarray, s_hat: np.ndarray, k: int = 11) -> dict[str, 
     return out
 
 
+def probe_horizons(heads: int) -> tuple[int, ...]:
+    """The horizons whose KSG I is measured for a network with ``heads`` direct heads:
+    1, 5, 20 and H where they exist (KSG at every one of 64 horizons would cost more than the
+    training; (1,) for the one-step networks)."""
+    return tuple(sorted({h for h in (1, 5, 20, heads) if 1 <= h <= heads}))
+
+
+def heads_information(s: np.ndarray, s_hat: np.ndarray, k: int = 11) -> float:
+    """Mean over :func:`probe_horizons` of the KSG I (nats, summed over groups) of (m, H·9)
+    targets and predictions, h-major; for H = 1 it is ``ksg_information(...)["total"]``."""
+    heads = s.shape[1] // N_FEATURES
+    cols = [slice((h - 1) * N_FEATURES, h * N_FEATURES) for h in probe_horizons(heads)]
+    return float(np.mean([ksg_information(s[:, c], s_hat[:, c], k)["total"] for c in cols]))
+
+
 def follower_kl(trainer: SideTrainer, out: torch.Tensor, target: torch.Tensor, method: str,
                 measurement_std: float) -> float:
-    """Mean over samples of Σ_d KL(N(s, σ₀²) ‖ N(μ, σ²)) in nats (see the module docstring)."""
+    """Mean over samples (and horizons, for direct heads) of Σ_d KL(N(s, σ₀²) ‖ N(μ, σ²)) in
+    nats (see the module docstring)."""
+    n = target.shape[1]  # 9, or H · 9 for direct heads
     if method == "lefo":
         mu, log_var = split_gaussian(out)
     else:
-        mu = out[:, :N_FEATURES]
+        mu = out[:, :n]
         t_out, t_y = trainer.eval_set("train")
-        mse = torch.mean((t_out[:, :N_FEATURES] - t_y) ** 2, dim=0)
+        mse = torch.mean((t_out[:, :n] - t_y) ** 2, dim=0)
         log_var = torch.log(measurement_std ** 2 + mse).expand_as(mu)
-    return float(gaussian_kl(target, mu, log_var, measurement_std).sum(dim=1).mean())
+    per_sample = gaussian_kl(target, mu, log_var, measurement_std).sum(dim=1) / (n // N_FEATURES)
+    return float(per_sample.mean())
 
 
 def _measure(trainers: dict[str, SideTrainer], part: str, config: TrainConfig, method: str) -> dict[str, float]:
     rec: dict[str, float] = {}
     if "human" in trainers:
         out, y = trainers["human"].eval_set(part)
-        rec["I"] = ksg_information(y.numpy(), out[:, :N_FEATURES].numpy(), config.mi_k)["total"]
+        rec["I"] = heads_information(y.numpy(), out[:, :y.shape[1]].numpy(), config.mi_k)
     if "robot" in trainers:
         out, y = trainers["robot"].eval_set(part)
         rec["KL"] = follower_kl(trainers["robot"], out, y, method, config.measurement_std)

@@ -48,9 +48,11 @@ def output_dim(side: str, method: str) -> int:
 
 
 def split_gaussian(output: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """(b, 18) follower output → mean (b, 9) and clamped log-variance (b, 9)."""
-    mu = output[:, :N_FEATURES]
-    log_var = output[:, N_FEATURES:].clamp(*LOG_VAR_RANGE)
+    """(b, 2n) follower output → mean (b, n) and clamped log-variance (b, n); n = 9 for the
+    one-step networks, H · 9 for the direct heads (:mod:`lefo.model.heads`)."""
+    n = output.shape[1] // 2
+    mu = output[:, :n]
+    log_var = output[:, n:].clamp(*LOG_VAR_RANGE)
     return mu, log_var
 
 

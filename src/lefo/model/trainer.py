@@ -156,7 +156,7 @@ class SideTrainer:
         return out, y[idx]
 
     def val_mse(self) -> float:
-        out = self.outputs(self.x_val)[:, :len(FEATURES)]
+        out = self.outputs(self.x_val)[:, :self.y_val.shape[1]]  # the means (9, or H · 9 for direct heads)
         return float(torch.mean((out - self.y_val) ** 2))
 
     def keep_best(self) -> None:

@@ -172,12 +172,12 @@ def usable_methods(mode: str, source: str, methods: tuple[str, ...] | None, guar
                    strict: bool = True, mapping: str | None = None) -> tuple[tuple[str, ...], list[str]]:
     """(the methods as they run, notes on those left out or paired with hold).
 
-    ``methods`` None: every registered method (and each human-only method paired with each
+    ``methods`` None: every registered method in the default list (and each human-only method paired with each
     robot-only one). An entry is a name or a ``HUMAN/ROBOT`` pair
     (:func:`lefo.conceal.sweep.method_parts`). With ``strict``, a named method that cannot run is
     an error; otherwise (and for the default list) it is left out with a note."""
     asked = methods is not None and strict
-    entries = registry.names() if methods is None else tuple(methods)
+    entries = registry.default_names() if methods is None else tuple(methods)
     for entry in entries:
         for name in method_parts(entry).values():
             registry.get(name)  # unknown names: a ConfigError listing the registered ones
