@@ -25,11 +25,12 @@ from lefo.model.nets import DEFAULT_DEPTH, build_network
 from lefo.network.loss import ge_parameters, gilbert_elliott_loss
 from lefo.predictors.contact import ContactModel
 from lefo.predictors.direct import DirectRidge
+from lefo.predictors.direct_net import DirectNet
 from lefo.predictors.reach import ReachModel
 from lefo.windows import WindowSpec
 
-METHODS = {"human": {"ridge-direct": DirectRidge, "contact": ContactModel},
-           "robot": {"ridge-direct": DirectRidge, "reach": ReachModel}}
+METHODS = {"human": {"ridge-direct": DirectRidge, "contact": ContactModel, "lefo-direct": DirectNet},
+           "robot": {"ridge-direct": DirectRidge, "reach": ReachModel, "lefo-direct": DirectNet}}
 
 
 def tick_times(kern, own_true, rem_true, lost, passes: int) -> tuple[np.ndarray, np.ndarray]:

@@ -15,11 +15,12 @@ from conftest import smooth_trace
 
 def test_every_paper_method_is_registered_once_in_table_order() -> None:
     assert registry.names() == ("lefo", "mse", "hold", "extrapolation", "kalman", "var",
-                                "ridge-direct", "contact", "reach")
+                                "ridge-direct", "contact", "reach", "lefo-direct", "mse-direct")
+    assert registry.default_names() == registry.names()[:-2]  # the direct networks train on the spot
     assert registry.checkpoint_names() == ("lefo", "mse")
     assert registry.baseline_names() == ("hold", "extrapolation", "kalman", "var")
-    assert registry.concealer_names("human") == ("ridge-direct", "contact")
-    assert registry.concealer_names("robot") == ("ridge-direct", "reach")
+    assert registry.concealer_names("human") == ("ridge-direct", "contact", "lefo-direct", "mse-direct")
+    assert registry.concealer_names("robot") == ("ridge-direct", "reach", "lefo-direct", "mse-direct")
     assert all(registry.get(n).needs_checkpoint for n in registry.checkpoint_names())
     with pytest.raises(ConfigError, match="registered twice"):
         registry.register(registry.Method("hold", "again", registry.get("hold").build))

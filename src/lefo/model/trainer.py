@@ -72,7 +72,7 @@ class SideTrainer:
         side: ``"human"`` or ``"robot"``.
         net: the network to train (modified in place).
         loss: ``loss(output, target) -> scalar`` (see :func:`lefo.model.losses.side_loss`).
-        x, y: training tensors (m, input_dim), (m, 9).
+        x, y: training tensors (m, input_dim), (m, 9) (or (m, H·9) for direct heads, :mod:`lefo.model.heads`).
         x_val, y_val: validation tensors, or ``None`` (then the training part stands in).
         config: the :class:`~lefo.model.train.TrainConfig`.
         seed: seeds the minibatch shuffling.
@@ -82,7 +82,7 @@ class SideTrainer:
             as the loss does.
     """
 
-    def __init__(self, side: str, net: nn.Sequential, loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    def __init__(self, side: str, net: nn.Module, loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
                  x: torch.Tensor, y: torch.Tensor, x_val: torch.Tensor | None, y_val: torch.Tensor | None,
                  config: TrainConfig, seed: int, absent: np.ndarray | None = None) -> None:
         self.side = side

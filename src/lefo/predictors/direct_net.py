@@ -54,8 +54,9 @@ logger = logging.getLogger(__name__)
 
 #: The training of the direct heads: the paper's optimiser, sizes and schedule; fewer game
 #: iterations and steps per epoch than the one-step networks (each step trains H heads at once),
-#: KSG on 1000 validation windows per probe horizon. Sized so that one side fits in seconds.
-DIRECT_CONFIG = TrainConfig(max_iterations=4, max_steps_per_epoch=150, eval_samples=1000)
+#: KSG on 1000 validation windows per probe horizon: 300 SGD steps of batch 32, so that one side
+#: trains in seconds (the 10-seed ablation of benchmarks/ablation_direct_net.py fits this machine).
+DIRECT_CONFIG = TrainConfig(max_iterations=3, max_steps_per_epoch=100, eval_samples=1000)
 
 
 class DirectNet(Predictor):
@@ -131,9 +132,22 @@ class DirectNet(Predictor):
         x = np.concatenate([z, skip_n], axis=1).astype(np.float32)
         return torch.from_numpy(x), torch.from_numpy(y_n.astype(np.float32)), skip_n
 
-    def fit_parts(self, train: ReceiverPart, val: ReceiverPart) -> "DirectNet":
-        """Fit on what a receiver had (:class:`~lefo.predictors.receiver.ReceiverPart`)."""
-        self.ridge.fit_parts(train, val)
+    def fit_parts(self, train: ReceiverPart, val: ReceiverPart, skip: DirectRidge | None = None) -> "DirectNet":
+        """Fit on what a receiver had (:class:`~lefo.predictors.receiver.ReceiverPart`).
+
+        ``skip``: a ridge-direct already fitted on these same parts with this spec, horizons,
+        stride, margin and own_delay (several seeds or both methods share one; it is
+        deterministic), else it is fitted here.
+        """
+        if skip is None:
+            self.ridge.fit_parts(train, val)
+        else:
+            same = (skip.spec, skip.horizons, skip.stride, skip.margin, skip.own_delay) == \
+                (self.spec, self.horizons, self.ridge.stride, self.ridge.margin, self.ridge.own_delay)
+            if not same or not hasattr(skip, "weights_"):
+                raise ConfigError(f"{self.name}: skip must be a fitted DirectRidge with this network's spec, "
+                                  f"horizons ({self.horizons}), stride, margin and own_delay")
+            self.ridge = skip
         tr, va = self._rows(train, self.ridge.stride), self._rows(val, 1)
         self.in_mean_ = tr["x0"].mean(axis=0)
         self.in_std_ = safe_std(tr["x0"], self.in_mean_)
