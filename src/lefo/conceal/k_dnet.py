@@ -17,7 +17,11 @@ stored (``k_observe``) drops the cache.
 ``ip`` = [direct ip (IP_HEAD + n_off) | D₀, depth, width, n = H · 9]
 ``fp`` = [direct fp | mean (D₀) | 1 / std (D₀) | scale (n)]
 ``wp`` = per layer W (n_out × n_in, row-major) then b (n_out); the output layer's mean rows only
-``st`` = [cached j, cached b, cache (n), x scratch (D + 9)];  ``sw`` = [z (D₀), h₀ (width), h₁ (width)]
+``st`` = [cached j, cached b, cache (n), x scratch (D + 9)];  ``sw`` = [z (D₀), h₀, h₁ (width each), y (n)]
+
+Each layer's dot products run in float32 with ``fastmath`` (reassociated, so SIMD): a strict
+left-to-right float sum is bound by the add latency (~4 cycles per term, ~80 µs for the
+leader's 2 · 10⁵ multiply-adds).
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ def pack_dnet(ip_direct: np.ndarray, fp_direct: np.ndarray, mean: np.ndarray, st
     wp = np.concatenate([np.concatenate([w.ravel(), b.ravel()]) for w, b in zip(weights, biases)]).astype(np.float32)
     st0 = np.full(CACHE + n + d + 9, 0.0)
     st0[0] = st0[1] = -1.0
-    return ip, fp, wp, st0, d0 + 2 * width
+    return ip, fp, wp, st0, d0 + 2 * width + n
 
 
 @nb.njit(cache=True, nogil=True)
@@ -91,14 +95,11 @@ def _mlp(ip, fp, wp, st, sw, x):  # pragma: no cover - compiled
     for _ in range(depth - 1):
         p = _layer(wp, p, cur, width, nxt, width, True)
         cur, nxt = nxt, cur
+    y = sw[d0 + 2 * width:d0 + 2 * width + n]
+    _layer(wp, p, cur, width, y, n, False)
     sc = fb + 2 * d0
-    pb = p + n * width
-    for i in range(n):  # the output layer straight into the cache (float64 from here)
-        acc = wp[pb + i]
-        row = p + i * width
-        for k in range(width):
-            acc += wp[row + k] * cur[k]
-        st[CACHE + i] = fp[sc + i] * acc
+    for i in range(n):  # into the cache, × scale (float64 from here)
+        st[CACHE + i] = fp[sc + i] * y[i]
 
 
 @nb.njit(cache=True, nogil=True)
