@@ -67,6 +67,10 @@ def test_kernel_equals_the_pytorch_forward(fitted, parts):
             x = features_at(own, rem, [j], [o], [r], 20, fitted.offsets)
             skip = rem[j] + fitted.alpha_[k] * (x @ fitted.ridge.weights_[k] + fitted.ridge.bias_[k])[0]
             net_moved += np.abs(out - skip).max() > 1e-6 * np.abs(ref - rem[j]).max()
+        for o in (j - 2, j - 1, j - 2):  # own rows behind j (a replay boundary): b = o, the cache follows b
+            k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own_r, rem_r, j, o, j + 3, out)
+            ref = fitted.predict_at(own, rem, j, o, j + 3)[0]
+            np.testing.assert_array_less(np.abs(out - ref), 1e-4 * (np.abs(ref - rem[j]) + 1e-9 * (1 + np.abs(rem[j]))) + 1e-12)
     assert net_moved > 20  # the network part contributes, not only the skip
 
 
