@@ -10,7 +10,7 @@ import torch
 
 import lefo
 from lefo import registry
-from lefo.conceal.kernel import DIRECT_NET, RING, k_observe, k_predict, k_reset
+from lefo.conceal.kernel import DIRECT_NET, RING, k_observe, k_predict
 from lefo.errors import ConfigError
 from lefo.model.game import heads_information, ksg_information, probe_horizons
 from lefo.model.heads import DirectHeads, gaussian_mi_heads, heads_loss

@@ -45,7 +45,7 @@ def pack_dnet(ip_direct: np.ndarray, fp_direct: np.ndarray, mean: np.ndarray, st
     layers (out, in) / (out,), the last one cut to the n mean outputs."""
     horizons, d = int(ip_direct[1]), int(ip_direct[2])
     n, d0, width = horizons * 9, int(mean.shape[0]), int(weights[0].shape[0])
-    assert weights[0].shape[1] == d0 and weights[-1].shape[0] == n and d0 <= d, (weights[0].shape, weights[-1].shape, d0)
+    assert weights[0].shape[1] == d0 and weights[-1].shape[0] == n and d0 <= d, (weights[0].shape, d0)
     assert fp_direct.shape[0] == ENVELOPE + 2 * n + horizons * d * 9 + 2 * d
     ip = np.concatenate([ip_direct, np.array([d0, len(weights) - 1, width, n])]).astype(np.int64)
     fp = np.concatenate([fp_direct, mean, 1.0 / std, scale]).astype(np.float64)

@@ -103,7 +103,8 @@ def heads_loss(side: str, method: str, heads: int, measurement_std: float = 0.1,
     by their targets).
     """
     if method not in ("lefo", "mse") or side not in ("human", "robot"):
-        raise ConfigError(f"heads_loss needs method 'lefo' or 'mse' and side 'human' or 'robot'; got {method!r}, {side!r}")
+        raise ConfigError(f"heads_loss needs method 'lefo' or 'mse' and side 'human' or 'robot'; "
+                          f"got {method!r}, {side!r}")
     n = int(heads) * N_FEATURES
     keep = torch.ones(n, dtype=torch.bool) if present is None else torch.as_tensor(np.asarray(present, bool))
     if keep.shape != (n,) or not keep.any():

@@ -210,7 +210,8 @@ class DirectNet(Predictor):
         """One step (horizon 1) from the one-step windows: both placed on a row axis with
         j = o = t − 1 and r = t (the human side's own row t is not used: own_delay = 1)."""
         w = self.spec.window
-        if human_win.shape[1:] != (self.spec.human_rows, N_FEATURES) or robot_win.shape[1:] != (self.spec.robot_rows, N_FEATURES):
+        want = ((self.spec.human_rows, N_FEATURES), (self.spec.robot_rows, N_FEATURES))
+        if (human_win.shape[1:], robot_win.shape[1:]) != want:
             raise DataError(f"{self.name}: windows must have {self.spec.human_rows} / {self.spec.robot_rows} rows "
                             f"of {N_FEATURES}; got {human_win.shape}, {robot_win.shape}")
         m, span = human_win.shape[0], w + 2  # rows k ↔ t − w − 1 + k
@@ -236,7 +237,7 @@ class DirectNet(Predictor):
         weights = [layer.weight.detach().numpy() for layer in linears]
         biases = [layer.bias.detach().numpy() for layer in linears]
         weights[-1], biases[-1] = weights[-1][:n], biases[-1][:n]  # the mean heads (not the log-variance)
-        ip, fp, wp, st0, sw = pack_dnet(ip_d, fp_d, self.in_mean_, self.in_std_, (self.alpha_ * self.out_scale_).ravel(),
-                                        weights, biases)
+        scale = (self.alpha_ * self.out_scale_).ravel()  # the MLP's part, gated as the skip
+        ip, fp, wp, st0, sw = pack_dnet(ip_d, fp_d, self.in_mean_, self.in_std_, scale, weights, biases)
         return ConcealKernel(name=self.name, side=self.side, kind=DIRECT_NET, window=self.spec.window,
                              ip=ip, fp=fp, wp=wp, st0=st0, sw_size=sw)
