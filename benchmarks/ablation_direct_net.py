@@ -76,7 +76,8 @@ def fmt(v) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--datasets", default="tapping_max_stiffness_z,drag_max_stiffness_y,horizontal_movement_fast")
+    ap.add_argument("--datasets", default="tapping_max_stiffness_z,drag_max_stiffness_y,horizontal_movement_fast",
+                    help="comma-separated datasets (default: three, ~4 min of CPU; all nine: ~13 min)")
     ap.add_argument("--seeds", type=int, default=10, help="training seeds per method")
     ap.add_argument("--loop-seeds", type=int, default=3, help="closed-loop runs per burst and trained pair")
     ap.add_argument("--horizons", type=int, default=20)
