@@ -11,8 +11,9 @@ import pytest
 
 from lefo.errors import ConfigError
 from lefo.network.channel import ChannelConfig
-from lefo.network.transport import (ACK, DATA, KEEPALIVE, RESEND, SUPERSEDED, TransportConfig,
-                                    phantom_ticks)
+from lefo.network.channel import Channel
+from lefo.network.transport import (ACK, CURRENT, DATA, KEEPALIVE, RESEND, SLACK_TAIL, STALE, SUPERSEDED,
+                                    TransportConfig, phantom_ticks, slack_ticks)
 from lefo.sim import LinkParams, simulate_full
 
 BEFORE = [
@@ -96,3 +97,39 @@ def test_transport_config_is_checked_and_parsed():
         TransportConfig.parse("ack:timeout=3")
     with pytest.raises(ConfigError, match="refresh_ms"):
         TransportConfig(scheme="refresh", refresh_ms=0)
+
+
+@pytest.mark.parametrize("jitter", ["uniform", "normal", "pareto"])
+def test_slack_is_the_channels_largest_delay(jitter):
+    """slack + 1 = the largest arrival offset (ticks) of the channel: exact for the bounded uniform
+    jitter, the 1 − SLACK_TAIL quantile for the unbounded ones."""
+    cfg = ChannelConfig(delay_ms=1.0, jitter_ms=0.5, jitter=jitter, seed=7)
+    slot = np.arange(200_000)
+    offset = Channel(cfg).schedule(slot.size) - slot
+    slack = slack_ticks(cfg.delay_ms, cfg.jitter_ms, cfg.jitter, cfg.pareto_shape)
+    late = np.mean(offset > slack + 1)
+    if jitter == "uniform":
+        assert offset.max() == slack + 1 and late == 0.0
+    else:
+        assert 0.0 < late < 3 * SLACK_TAIL and np.mean(offset > slack) > SLACK_TAIL
+
+
+def test_keepalive_receiver_is_never_stale_without_loss_and_soon_stale_in_a_burst():
+    link = LinkParams(forward=ChannelConfig(delay_ms=1.0, jitter_ms=0.5), backward=ChannelConfig(delay_ms=1.0, jitter_ms=0.5))
+    cfg = TransportConfig(scheme="ack", keepalive_ms=1)
+    clean = simulate_full("tapping_max_stiffness_z", seed=1, duration=4.0, link=link, transport=cfg)
+    assert (clean.state_backward == CURRENT).all() and (clean.state_forward == CURRENT).all()
+    lossy = simulate_full("tapping_max_stiffness_z", seed=1, duration=4.0, link=_lossy(), transport=cfg)
+    # an independent replay of the rule: with s(t) the newest slot heard by tick t, the receiver is
+    # stale exactly where t − s(t) > K + slack (and no lost update was announced)
+    arrival, kinds = lossy.schedules.backward_arrival, lossy.kind_backward
+    n = arrival.size
+    heard = np.full(n, -1)
+    for j in np.flatnonzero((arrival >= 0) & (arrival < n) & (kinds != 0)):
+        heard[arrival[j]] = max(heard[arrival[j]], j)
+    heard = np.maximum.accumulate(heard)
+    t = np.arange(n)
+    slack = slack_ticks(1.0, 0.5, "uniform")
+    expect = (heard >= 0) & (t - heard > 1 + slack) & (lossy.state_backward != SUPERSEDED)
+    stale = lossy.state_backward == STALE
+    assert stale.any() and np.array_equal(stale, expect)

@@ -45,12 +45,13 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from scipy import stats
 
 from lefo.errors import ConfigError
 
 __all__ = ["SCHEMES", "NONE", "DATA", "RESEND", "KEEPALIVE", "ACK", "CURRENT", "STALE", "SUPERSEDED",
            "TransportConfig", "tx_decide", "tx_header", "rx_packet", "rx_state", "TP_SIZE",
-           "slack_ticks", "direction_stats", "phantom_ticks"]
+           "slack_ticks", "SLACK_TAIL", "direction_stats", "phantom_ticks"]
 
 SCHEMES: tuple[str, ...] = ("plain", "refresh", "model", "ack")
 # packet kinds of a slot
@@ -137,10 +138,32 @@ class TransportConfig:
         return dataclasses.asdict(self)
 
 
-def slack_ticks(delay_ms: float, jitter_ms: float, jitter: str) -> int:
-    """Ticks a packet may take beyond its slot before its absence counts as a loss (with margin)."""
-    spread = 2.0 * jitter_ms if jitter == "uniform" else 4.0 * jitter_ms
-    return int(math.ceil(delay_ms + spread)) + 2
+#: Tail probability at which an unbounded jitter (normal, pareto) is cut for :func:`slack_ticks`.
+SLACK_TAIL = 1e-4
+
+
+def slack_ticks(delay_ms: float, jitter_ms: float, jitter: str, pareto_shape: float = 3.0,
+                dt_ms: float = 1.0) -> int:
+    """Ticks of silence beyond the keep-alive interval after which the next packet is late.
+
+    A packet of slot s arrives at ``s + round_half_up((delay + jitter) / dt)`` (:mod:`lefo.network.channel`),
+    so at most L ticks after its slot, L the largest such offset. A receiver whose newest heard slot
+    is s expects slot s + K (K the keep-alive interval) by tick s + K + L: silence at that tick is a
+    loss, so the receiver turns stale once ``t − s > K + slack`` with slack = L − 1. For uniform
+    jitter (support [0, 2·mean)) the bound is exact: no current value is ever called stale. The
+    normal and pareto jitters are unbounded; they are cut at the 1 − ``SLACK_TAIL`` quantile, so a
+    packet later than that (one in 10 000) is concealed for the ticks it is late.
+    """
+    if jitter_ms <= 0.0:
+        extra = 0.0
+    elif jitter == "uniform":
+        extra = 2.0 * jitter_ms
+    elif jitter == "normal":  # half-normal with mean jitter_ms: σ = mean·√(π/2)
+        extra = float(stats.halfnorm.ppf(1.0 - SLACK_TAIL, scale=jitter_ms * math.sqrt(math.pi / 2.0)))
+    else:  # Lomax(α, scale λ = mean·(α − 1))
+        extra = float(stats.lomax.ppf(1.0 - SLACK_TAIL, pareto_shape, scale=jitter_ms * (pareto_shape - 1.0)))
+    largest = int(math.floor((delay_ms + extra) / dt_ms + 0.5))
+    return max(largest - 1, 0)
 
 
 # ---- the jitted state machines -----------------------------------------------------------------

@@ -203,8 +203,9 @@ def _outputs(n: int) -> tuple[np.ndarray, ...]:
 
 
 def _slacks(link: LinkParams) -> tuple[int, int]:
-    return (slack_ticks(link.forward.delay_ms, link.forward.jitter_ms, link.forward.jitter),
-            slack_ticks(link.backward.delay_ms, link.backward.jitter_ms, link.backward.jitter))
+    return (slack_ticks(link.forward.delay_ms, link.forward.jitter_ms, link.forward.jitter, link.forward.pareto_shape),
+            slack_ticks(link.backward.delay_ms, link.backward.jitter_ms, link.backward.jitter,
+                        link.backward.pareto_shape))
 
 
 def _check_kernels(kernels: dict[str, ConcealKernel] | None) -> dict[str, ConcealKernel]:
