@@ -11,14 +11,20 @@ remote row j (nothing predicted is fed back). The features, in order (w = window
 6. human side only (the leader's advantage): for each offset d, the own position and
    velocity at row q = clamp(r − d, b, o), as ``own[q, 0:6] − own[b, 0:6]``. The own force
    is never read after b (it is the lost signal itself).
+6r. robot side with own rows (``human`` = 2, :data:`ROBOT_OWN`): for each offset d, the own
+   force at q = clamp(r − d, b, o), as ``own[q, 6:9] − own[b, 6:9]``; then the replica of
+   the force the operator's device displays and the arm's response to it
+   (:mod:`lefo.conceal.k_replica`), from own rows ≤ o. The human's displayed force is the
+   robot's own force, sent and delayed: the robot knows it.
 
 Prediction: Δ[f] = bias[h, f] + Σ_i x[i] · W[h, i, f]; concealment = rem[j] + α[h, f] · Δ[f]
 where α ∈ [0, 1] is the per-horizon, per-feature shrinkage toward hold chosen on validation.
 When any feature leaves its training envelope [xlo, xhi], the concealment is hold. Beyond H
 the H-th model is used.
 
-``ip`` = [w, H, D, human, n_off, off_0 … off_{n_off−1}]
-``fp`` = [envelope (18) | bias (H·9) | α (H·9) | W (H·D·9) | xlo (D) | xhi (D)]
+``ip`` = [w, H, D, human, n_off, off_0 … off_{n_off−1}] (+ the replica's ip when human = 2)
+``fp`` = [envelope (18) | bias (H·9) | α (H·9) | W (H·D·9) | xlo (D) | xhi (D)] (+ the
+replica's fp when human = 2)
 """
 
 from __future__ import annotations
@@ -27,11 +33,20 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
+from .k_replica import REPLICA_IP, n_replica_features, replica_features_into, replica_fp_size
 
-__all__ = ["n_direct_features", "pack_direct", "direct_predict", "direct_features_into", "IP_HEAD"]
+__all__ = ["n_direct_features", "n_robot_own_features", "pack_direct", "pack_robot_own", "direct_predict", "direct_features_into",
+           "IP_HEAD", "ROBOT_OWN"]
 
 #: Leading entries of ``ip`` before the offsets.
 IP_HEAD = 5
+#: ``ip[3]``: 0 robot side (own rows ≤ b only), 1 human side, 2 robot side reading own rows ≤ o.
+ROBOT_OWN = 2
+
+
+def n_robot_own_features(n_offsets: int, n_grip: int) -> int:
+    """Features the robot side's own-row block (6r) adds to :func:`n_direct_features`'s."""
+    return 3 * n_offsets + n_replica_features(n_grip)
 
 
 def n_direct_features(window: int, n_offsets: int) -> int:
@@ -49,6 +64,23 @@ def pack_direct(window: int, horizons: int, human: bool, offsets: np.ndarray, en
     ip = np.concatenate([np.array([window, horizons, d, int(human), offsets.size], dtype=np.int64), offsets])
     fp = np.concatenate([envelope, bias.ravel(), alpha.ravel(), weights.ravel(), xlo, xhi]).astype(np.float64)
     return ip, fp
+
+
+def pack_robot_own(window: int, horizons: int, offsets: np.ndarray, replica_ip: np.ndarray, replica_fp: np.ndarray,
+                   envelope: np.ndarray, bias: np.ndarray, alpha: np.ndarray, weights: np.ndarray, xlo: np.ndarray,
+                   xhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ip, fp) of a robot-side model that reads own rows ≤ o (block 6r): as :func:`pack_direct`
+    with ``human`` = :data:`ROBOT_OWN`, the own-force offsets, and the replica's parameters
+    (:mod:`lefo.conceal.k_replica`) appended to ip and fp."""
+    offsets = np.asarray(offsets, dtype=np.int64)
+    n_grip = int(replica_ip[2])
+    d = n_direct_features(window, 0) + n_robot_own_features(offsets.size, n_grip)
+    assert weights.shape == (horizons, d, N_FEATURES), weights.shape
+    assert replica_ip.size == REPLICA_IP and replica_fp.size == replica_fp_size(n_grip)
+    ip = np.concatenate([np.array([window, horizons, d, ROBOT_OWN, offsets.size], dtype=np.int64), offsets,
+                         np.asarray(replica_ip, dtype=np.int64)])
+    fp = np.concatenate([envelope, bias.ravel(), alpha.ravel(), weights.ravel(), xlo, xhi, replica_fp])
+    return ip, fp.astype(np.float64)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -81,7 +113,7 @@ def direct_features_into(ip, own, rem, j, o, r, x):  # pragma: no cover - compil
     for f in range(3):
         x[k] = own[bb, f] - rem[jj, f]
         k += 1
-    if human:
+    if human == 1:
         for m in range(n_off):
             q = r - ip[IP_HEAD + m]
             if q < b:
@@ -96,8 +128,29 @@ def direct_features_into(ip, own, rem, j, o, r, x):  # pragma: no cover - compil
 
 
 @nb.njit(cache=True, nogil=True)
+def robot_own_into(ip, fp, fpo, own, rem, j, o, r, x, k):  # pragma: no cover - compiled
+    """Block 6r into x[k:] (the replica's fp starts at fp[fpo]); return the new k."""
+    ring = rem.shape[0]
+    n_off = ip[4]
+    b = j if j < o else o
+    bb = b % ring
+    for m in range(n_off):
+        q = r - ip[IP_HEAD + m]
+        if q < b:
+            q = b
+        if q > o:
+            q = o
+        qq = q % ring
+        for f in range(6, 9):
+            x[k] = own[qq, f] - own[bb, f]
+            k += 1
+    return replica_features_into(ip, IP_HEAD + n_off, fp, fpo, own, rem, j, o, r, x, k)
+
+
+@nb.njit(cache=True, nogil=True)
 def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - compiled
-    """Concealment of row r into out (9,); x is float64 scratch of length ≥ D + 9. Returns 1 if gated to hold."""
+    """Concealment of row r into out (9,); x is float64 scratch of length ≥ D + 9 (robot side with own
+    rows: D + 9 + 6 · n_grip). Returns 1 if gated to hold."""
     w = ip[0]
     H = ip[1]
     D = ip[2]
@@ -106,11 +159,13 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
         out[f] = rem[jj, f]
     if j < w or (j if j < o else o) < w:
         return 1  # not enough history yet: hold
-    direct_features_into(ip, own, rem, j, o, r, x)
+    k = direct_features_into(ip, own, rem, j, o, r, x)
     e = 18
     n_w = H * D * 9
     lo = e + 2 * H * 9 + n_w
     hi = lo + D
+    if ip[3] == ROBOT_OWN:
+        robot_own_into(ip, fp, hi + D, own, rem, j, o, r, x, k)
     for i in range(D):
         if x[i] < fp[lo + i] or x[i] > fp[hi + i]:
             return 1  # outside the training envelope: hold

@@ -26,7 +26,7 @@ import logging
 import numpy as np
 import scipy.linalg
 
-from ..conceal.k_direct import n_direct_features, pack_direct
+from ..conceal.k_direct import n_direct_features, n_robot_own_features, pack_direct, pack_robot_own
 from ..conceal.kernel import DIRECT, ConcealKernel, envelope_prefix
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
@@ -35,6 +35,7 @@ from ..windows import WindowSpec
 from .base import Predictor
 from .gating import Envelope, shrinkage
 from .receiver import ReceiverPart
+from .replica import ReplicaParams, fit_lag, replica_features
 
 __all__ = ["DirectRidge", "direct_features", "features_at", "register_methods"]
 
@@ -42,6 +43,8 @@ logger = logging.getLogger(__name__)
 
 #: Own-motion offsets d of the human side's "own row r − d" features.
 HUMAN_OFFSETS = (0, 1, 2, 3, 5, 8)
+#: Offsets d of the robot side's "own force at row r − d" features (with ``own_rows``).
+ROBOT_OFFSETS = (1, 2, 3, 5)
 #: Ridge strengths tried, × the number of training rows (features are standardised).
 LAMBDA_GRID = tuple(10.0 ** np.arange(-6, 2))
 
@@ -65,17 +68,23 @@ def direct_features(rem_hist: np.ndarray, own_hist: np.ndarray, own_future: np.n
 
 
 def features_at(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray, r: np.ndarray, window: int,
-                offsets: tuple[int, ...] | None) -> np.ndarray:
-    """(m, D) features of the concealment of rows r from real remote rows ≤ j and own rows ≤ o."""
+                offsets: tuple[int, ...] | None, replica: ReplicaParams | None = None) -> np.ndarray:
+    """(m, D) features of the concealment of rows r from real remote rows ≤ j and own rows ≤ o
+    (``replica``: the robot side's own-row block 6r of :mod:`lefo.conceal.k_direct`, ``offsets``
+    then its own-force offsets)."""
     j, o, r = (np.asarray(a, dtype=np.int64) for a in (j, o, r))
     b = np.minimum(j, o)
     rem_hist = rem[j[:, None] + np.arange(-window + 1, 1)]
     own_hist = own[b[:, None] + np.arange(-window + 2, 1)]
     future = None
-    if offsets:
-        q = np.clip(r[:, None] - np.asarray(offsets)[None, :], b[:, None], o[:, None])
+    q = np.clip(r[:, None] - np.asarray(offsets or (0,))[None, :], b[:, None], o[:, None])
+    if offsets and replica is None:
         future = own[q][:, :, 0:6]
-    return direct_features(rem_hist, own_hist, future)
+    x = direct_features(rem_hist, own_hist, future)
+    if replica is None:
+        return x
+    own_force = (own[q][:, :, 6:9] - own[b][:, None, 6:9]).reshape(j.size, -1) if offsets else np.zeros((j.size, 0))
+    return np.concatenate([x, own_force, replica_features(own, rem, j, o, r, replica)], axis=1)
 
 
 class DirectRidge(Predictor):
@@ -86,15 +95,23 @@ class DirectRidge(Predictor):
         horizons: H, the number of per-horizon models (beyond H the H-th is used).
         stride: use every ``stride``-th training row as an anchor (1: all).
         margin: envelope margin (× the training range of each feature).
-        own_delay: the human side is fitted to see its own rows up to r − own_delay when
-            concealing row r (1: the closed loop's receivers, which decide row r's force before
-            storing own row r; 0: the replay boundary, own motion up to the concealed row).
+        own_delay: the side is fitted to see its own rows up to r − own_delay when concealing
+            row r (1: the closed loop's receivers, which decide row r before storing own row r;
+            0: the replay boundary, own rows up to the concealed row).
+        own_rows: robot side: also read own rows up to o (block 6r of
+            :mod:`lefo.conceal.k_direct`): the own force at ``ROBOT_OFFSETS`` and its replica as
+            the operator's device displays it (:mod:`lefo.predictors.replica`), which predict the
+            human row's force; and the arm's response to that force, added to the position and
+            velocity with the physics' weight 1 (a fitted weight would learn, from a loss-free
+            run, the loop's echo of the true position in the robot's force, which a loss run
+            does not have). False: own rows up to min(j, o) only.
+        arm_grip: the grip level in [0, 1] of that arm response (None: no arm response).
     """
 
     name = "ridge-direct"
 
     def __init__(self, spec: WindowSpec, horizons: int = 64, stride: int = 1, margin: float = 0.25,
-                 own_delay: int = 1) -> None:
+                 own_delay: int = 1, own_rows: bool = True, arm_grip: float | None = 0.5) -> None:
         super().__init__(spec)
         for arg, val, low in (("horizons", horizons, 1), ("stride", stride, 1)):
             if not isinstance(val, (int, np.integer)) or val < low:
@@ -107,10 +124,25 @@ class DirectRidge(Predictor):
         if own_delay not in (0, 1):
             raise ConfigError(f"{self.name}: own_delay must be 0 or 1; got {own_delay!r}")
         self.own_delay = int(own_delay)
+        if arm_grip is not None and not (isinstance(arm_grip, (int, float)) and 0.0 <= arm_grip <= 1.0):
+            raise ConfigError(f"{self.name}: arm_grip must be a grip level in [0, 1] or None; got {arm_grip!r}")
+        self.own_rows = bool(own_rows) and self.side == "robot"
+        self.arm_grip = None if arm_grip is None else float(arm_grip)
+        self.replica_ = ReplicaParams(grips=() if arm_grip is None else (float(arm_grip),)) if self.own_rows else None
 
     @property
     def offsets(self) -> tuple[int, ...] | None:
-        return HUMAN_OFFSETS if self.side == "human" else None
+        if self.side == "human":
+            return HUMAN_OFFSETS
+        return ROBOT_OFFSETS if self.own_rows else None
+
+    @property
+    def n_features(self) -> int:
+        """D, the length of the feature vector."""
+        w = self.spec.window
+        if self.own_rows:
+            return n_direct_features(w, 0) + n_robot_own_features(len(ROBOT_OFFSETS), len(self.replica_.grips))
+        return n_direct_features(w, len(self.offsets or ()))
 
     def _anchors(self, part: ReceiverPart) -> np.ndarray:
         w, n = self.spec.window, len(part)
@@ -121,8 +153,8 @@ class DirectRidge(Predictor):
 
     def _xy(self, part: ReceiverPart, j, h) -> tuple[np.ndarray, np.ndarray]:
         r = j + h
-        o = np.maximum(r - self.own_delay, j) if self.side == "human" else j  # the leader's own motion
-        x = features_at(part.own, part.view, j, o, r, self.spec.window, self.offsets)
+        o = np.maximum(r - self.own_delay, j) if self.side == "human" or self.own_rows else j
+        x = features_at(part.own, part.view, j, o, r, self.spec.window, self.offsets, self.replica_)
         return x, part.true[r] - part.view[j]
 
     def fit(self, train: Trace, val: Trace | None = None) -> "DirectRidge":
@@ -136,7 +168,9 @@ class DirectRidge(Predictor):
         from its own rows and its view of the remote rows, targets the remote truth."""
         j_tr = self._anchors(train)[:: self.stride]
         j_va = self._anchors(val)
-        H, d = self.horizons, n_direct_features(self.spec.window, len(self.offsets or ()))
+        if self.own_rows:  # the replica's lag: the delay of the human row's force behind the robot's
+            self.replica_ = fit_lag(train.own, train.view, train.true, j_tr, self.own_delay, self.replica_)
+        H, d = self.horizons, self.n_features
         self.bias_ = np.zeros((H, N_FEATURES))
         self.weights_ = np.zeros((H, d, N_FEATURES))
         self.alpha_ = np.zeros((H, N_FEATURES))
@@ -147,7 +181,10 @@ class DirectRidge(Predictor):
             xv, yv = self._xy(val, j_va, h)
             e = Envelope.of(x, self.margin)
             env = e if env is None else env.union(e)
-            self._fit_horizon(h - 1, x, y, xv, yv)
+            if self.own_rows:
+                self._fit_horizon_own(h - 1, x, y, xv, yv)
+            else:
+                self._fit_horizon(h - 1, slice(None), slice(None), x, y, xv, yv)
         self.envelope_ = env
         for h in range(1, H + 1):  # the shrinkage of the gated model: rows outside the envelope are hold
             xv, yv = self._xy(val, j_va, h)
@@ -157,27 +194,45 @@ class DirectRidge(Predictor):
                     np.round(np.log10(self.lam_.mean(axis=1)), 1), self.alpha_.mean())
         return self
 
-    def _fit_horizon(self, k: int, x, y, xv, yv) -> None:
+    def _fit_horizon_own(self, k: int, x, y, xv, yv) -> None:
+        """Robot side with own rows: force from every feature but the arm's; position and velocity
+        from the features of rows ≤ b, on the target less the arm's response (weight 1)."""
+        base = n_direct_features(self.spec.window, 0)
+        arm = base + 3 * len(ROBOT_OFFSETS) + 3  # the arm response's columns: Δe (3), its velocity (3)
+        pv = slice(0, 6)
+        if self.replica_.grips:
+            y, yv = y.copy(), yv.copy()
+            y[:, pv] -= x[:, arm:arm + 6]
+            yv[:, pv] -= xv[:, arm:arm + 6]
+            self.weights_[k, arm + np.arange(6), np.arange(6)] = 1.0
+        self._fit_horizon(k, slice(0, base), pv, x, y, xv, yv)
+        self._fit_horizon(k, slice(0, arm), slice(6, 9), x, y, xv, yv)
+
+    def _fit_horizon(self, k: int, cols: slice, outs: slice, x, y, xv, yv) -> None:
+        """Ridge of targets y[:, outs] on features x[:, cols] into weights_[k], bias_[k], lam_[k]."""
+        x, xv, y, yv = x[:, cols], xv[:, cols], y[:, outs], yv[:, outs]
         mu, sd = x.mean(0), x.std(0)
         sd = np.where(sd > 1e-12 * np.maximum(np.abs(mu), 1e-300), sd, np.inf)  # constant: no weight
         xs, ym = (x - mu) / sd, y.mean(0)
         gram = xs.T @ xs
         evals, evecs = scipy.linalg.eigh(gram)
-        proj = evecs.T @ (xs.T @ (y - ym))  # (D, 9)
+        proj = evecs.T @ (xs.T @ (y - ym))  # (D, outputs)
         xvs = (xv - mu) / sd @ evecs  # validation features in the eigenbasis
         n = x.shape[0]
-        best = np.full(N_FEATURES, np.inf)
-        coef = np.zeros((x.shape[1], N_FEATURES))
+        best = np.full(y.shape[1], np.inf)
+        coef = np.zeros((x.shape[1], y.shape[1]))
+        lam_k = np.zeros(y.shape[1])
         for lam in LAMBDA_GRID:
             c = proj / (np.maximum(evals, 0.0)[:, None] + lam * n)  # eigenbasis coefficients
             err = ((xvs @ c + ym - yv) ** 2).mean(0)
             better = err < best
             best = np.where(better, err, best)
             coef[:, better] = c[:, better]
-            self.lam_[k, better] = lam
+            lam_k[better] = lam
         w_std = evecs @ coef  # standardised-feature weights
-        self.weights_[k] = w_std / sd[:, None]
-        self.bias_[k] = ym - (mu / sd) @ w_std
+        self.weights_[k, cols, outs] = w_std / sd[:, None]
+        self.bias_[k, outs] = ym - (mu / sd) @ w_std
+        self.lam_[k, outs] = lam_k
 
     # --- predictions --------------------------------------------------------------------
     def predict_at(self, own: np.ndarray, rem: np.ndarray, j, o, r) -> np.ndarray:
@@ -188,7 +243,7 @@ class DirectRidge(Predictor):
         ok = (j >= self.spec.window) & (np.minimum(j, o) >= self.spec.window)
         for k in np.unique(hh[ok]):
             sel = np.flatnonzero(ok & (hh == k))
-            x = features_at(own, rem, j[sel], o[sel], r[sel], self.spec.window, self.offsets)
+            x = features_at(own, rem, j[sel], o[sel], r[sel], self.spec.window, self.offsets, self.replica_)
             inside = self.envelope_.inside(x)
             delta = self.alpha_[k] * (x @ self.weights_[k] + self.bias_[k])
             out[sel[inside]] += delta[inside]
@@ -207,17 +262,28 @@ class DirectRidge(Predictor):
         if rem_hist.shape[1] != w or own_hist.shape[1] != w - 1:
             raise DataError(f"{self.name}: windows must have {w} rows; got {human_win.shape}, {robot_win.shape}")
         x = direct_features(rem_hist, own_hist, future)
+        if self.own_rows:  # rows t − w … t − 1 of both sides, one window after the other: j = o = t − 1
+            m = human_win.shape[0]
+            j = np.arange(m) * w + w - 1
+            own_flat, rem_flat = robot_win.reshape(m * w, -1), human_win.reshape(m * w, -1)
+            x = np.concatenate([x, np.zeros((m, 3 * len(ROBOT_OFFSETS))),
+                                replica_features(own_flat, rem_flat, j, j, j + 1, self.replica_)], axis=1)
         delta = self.alpha_[0] * (x @ self.weights_[0] + self.bias_[0])
         return rem_hist[:, -1, :] + np.where(self.envelope_.inside(x)[:, None], delta, 0.0)
 
     def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
         offsets = np.asarray(self.offsets or (), dtype=np.int64)
-        ip, fp = pack_direct(self.spec.window, self.horizons, self.side == "human", offsets,
-                             envelope_prefix(lo, hi), self.bias_, self.alpha_, self.weights_,
-                             self.envelope_.lo, self.envelope_.hi)
+        fitted = (envelope_prefix(lo, hi), self.bias_, self.alpha_, self.weights_, self.envelope_.lo, self.envelope_.hi)
+        if self.own_rows:
+            ip, fp = pack_robot_own(self.spec.window, self.horizons, offsets, self.replica_.ip(), self.replica_.fp(),
+                                    *fitted)
+            scratch = N_FEATURES + 6 * len(self.replica_.grips)
+        else:
+            ip, fp = pack_direct(self.spec.window, self.horizons, self.side == "human", offsets, *fitted)
+            scratch = N_FEATURES
         d = self.weights_.shape[1]
         return ConcealKernel(name=self.name, side=self.side, kind=DIRECT, window=self.spec.window,
-                             ip=ip, fp=fp, wp=np.zeros(1, dtype=np.float32), st0=np.zeros(d + N_FEATURES))
+                             ip=ip, fp=fp, wp=np.zeros(1, dtype=np.float32), st0=np.zeros(d + scratch))
 
 
 def register_methods(register, method) -> None:

@@ -91,12 +91,20 @@ def blend(pred_a: np.ndarray, pred_b: np.ndarray, true_delta: np.ndarray,
 
 def consistent_gain(pred_delta: np.ndarray, true_delta: np.ndarray, min_gain: float = MIN_GAIN) -> np.ndarray:
     """(…) bool: the prediction cuts hold's squared error by ``min_gain`` on each chronological
-    half of the rows (a gain that only one half shows is a lucky stretch, not skill)."""
+    half of the rows (a gain that only one half shows is a lucky stretch, not skill).
+
+    A half where the signal is silent (hold's squared error there at most ``min_gain`` of the
+    whole part's, e.g. no contact in that half, so no force change) can show neither skill nor
+    luck: there the prediction must only not add more than ``min_gain`` of the whole part's
+    hold error; the gain must then hold on the whole part."""
     half = pred_delta.shape[0] // 2
-    ok = np.ones(pred_delta.shape[1:], dtype=bool)
+    total = (true_delta * true_delta).sum(axis=0)
+    ok = ((pred_delta - true_delta) ** 2).sum(axis=0) <= (1.0 - min_gain) * total
     for sl in (slice(0, half), slice(half, None)):
         p, y = pred_delta[sl], true_delta[sl]
-        ok &= ((p - y) ** 2).sum(axis=0) <= (1.0 - min_gain) * (y * y).sum(axis=0)
+        err, hold = ((p - y) ** 2).sum(axis=0), (y * y).sum(axis=0)
+        silent = (hold <= min_gain * total) & (err <= min_gain * total)
+        ok &= (err <= (1.0 - min_gain) * hold) | silent
     return ok
 
 

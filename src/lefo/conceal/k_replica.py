@@ -1,0 +1,106 @@
+"""Compiled robot-side replica of what the operator's device displays, and of the hand's response.
+
+In bilateral teleoperation the force in a human row is the force the human's device displays:
+the robot's own force, sent by the backward Weber deadband and delayed by the link. The robot
+knows its own force rows, so while the human stream is lost it can rebuild that force
+(the *replica*) and the part of the hand's motion the force drives through the arm's impedance
+(M ë + B ė + K e = F_displayed; physics notes: M ≈ 0.55 kg, B ≈ 6.5 N·s/m, K ≈ 135 N/m, both
+rising with grip).
+
+Concealing human row r from the newest real human row j and own (robot) rows ≤ o:
+
+- **replica** F̂(s): the Weber deadband ‖f − last‖ > max(k‖last‖, floor) run over own force
+  rows q = j − lag + 1 … min(s − lag, o), starting from ``last`` = the human row j's force
+  (what the device showed then); F̂(s) = ``last`` (hold between updates, as the device does);
+- **forced response** Δe: the arm's deviation driven by ΔF(s) = F̂(s) − F̂(j) from rest at j,
+  semi-implicit Euler as the simulator's arm (a ← (ΔF − B ė − K e) / M; ė += a dt; e += ė dt),
+  for each (B, K) of a grip grid (the robot does not know the grip), and the device's velocity
+  of it, (Δe(r) − Δe(r − vwin)) / (vwin dt) (0 before j).
+
+Features written (x[k:]): F̂(r) − rem[j, 6:9] (3), then per grip level Δe(r) (3) and its
+velocity (3). Reads own rows ≤ o and remote row j only. Nothing allocates.
+
+``ip`` (at ``ipo``) = [lag, vwin, n_grip]; ``fp`` (at ``fpo``) = [k, floor N, dt s, M kg,
+(B N·s/m, K N/m) per grip level].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+
+__all__ = ["REPLICA_IP", "replica_fp_size", "n_replica_features", "replica_features_into"]
+
+#: Entries of ``ip`` the replica reads: lag, vwin, n_grip.
+REPLICA_IP = 3
+
+
+def replica_fp_size(n_grip: int) -> int:
+    """Entries of ``fp`` the replica reads."""
+    return 4 + 2 * n_grip
+
+
+def n_replica_features(n_grip: int) -> int:
+    """Features the replica writes."""
+    return 3 + 6 * n_grip
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _weber(own, q, l0, l1, l2, k, floor):  # pragma: no cover - compiled
+    d0, d1, d2 = own[q, 6] - l0, own[q, 7] - l1, own[q, 8] - l2
+    thr = k * math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+    if thr < floor:
+        thr = floor
+    return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) > thr
+
+
+@nb.njit(cache=True, nogil=True)
+def replica_features_into(ip, ipo, fp, fpo, own, rem, j, o, r, x, k):  # pragma: no cover - compiled
+    """Write the replica's features of the concealment of row r into x[k:]; return the new k."""
+    ring = rem.shape[0]
+    lag, vwin, n_grip = ip[ipo], ip[ipo + 1], ip[ipo + 2]
+    kw, floor, dt, mass = fp[fpo], fp[fpo + 1], fp[fpo + 2], fp[fpo + 3]
+    jj = j % ring
+    f0, f1, f2 = rem[jj, 6], rem[jj, 7], rem[jj, 8]
+    l0, l1, l2 = f0, f1, f2
+    q = j - lag + 1  # next own row the deadband replica reads
+    n_arm = 6 * n_grip
+    for i in range(2 * n_arm):  # per grip: e (3), ė (3) | e at r − vwin (3), spare (3)
+        x[k + 3 + i] = 0.0
+    back = r - vwin
+    for s in range(j, r):
+        # the displayed force at s: own rows up to s − lag through the deadband (F̂(j) = rem[j])
+        if s > j:
+            while q <= s - lag and q <= o:
+                qq = q % ring
+                if _weber(own, qq, l0, l1, l2, kw, floor):
+                    l0, l1, l2 = own[qq, 6], own[qq, 7], own[qq, 8]
+                q += 1
+        if s == back:
+            for g in range(n_grip):
+                for i in range(3):
+                    x[k + 3 + n_arm + 6 * g + i] = x[k + 3 + 6 * g + i]
+        d = (l0 - f0, l1 - f1, l2 - f2) if s > j else (0.0, 0.0, 0.0)
+        for g in range(n_grip):
+            damp, stiff = fp[fpo + 4 + 2 * g], fp[fpo + 5 + 2 * g]
+            base = k + 3 + 6 * g
+            for i in range(3):
+                # M ë + B ė + K e = ΔF, over [s, s + 1): the deviation at row s + 1
+                acc = (d[i] - damp * x[base + 3 + i] - stiff * x[base + i]) / mass
+                x[base + 3 + i] += acc * dt
+                x[base + i] += x[base + 3 + i] * dt
+    # the displayed force at r itself
+    while q <= r - lag and q <= o:
+        qq = q % ring
+        if _weber(own, qq, l0, l1, l2, kw, floor):
+            l0, l1, l2 = own[qq, 6], own[qq, 7], own[qq, 8]
+        q += 1
+    x[k], x[k + 1], x[k + 2] = l0 - f0, l1 - f1, l2 - f2
+    # per grip: e(r) stays, ė is replaced by the device's velocity of e over vwin rows
+    for g in range(n_grip):
+        base = k + 3 + 6 * g
+        for i in range(3):
+            eb = x[k + 3 + n_arm + 6 * g + i] if back > j else 0.0
+            x[base + 3 + i] = (x[base + i] - eb) / (vwin * dt)
+    return k + 3 + n_arm

@@ -1,0 +1,133 @@
+"""The robot side's replica of the force the operator's device displays, and the hand's response.
+
+The human row's force is the robot's own force as the human's receiver holds it: sent by the
+backward Weber deadband, delayed by the link. The robot side knows its own force rows, so while
+the human stream is lost it rebuilds that force from them (:class:`ReplicaParams`, the compiled
+form in :mod:`lefo.conceal.k_replica`, whose docstring defines the features) and the deviation of
+the hand it drives through the arm's impedance M ë + B ė + K e = F_displayed.
+
+This module is the numpy path (vectorised over concealments, written independently of the
+compiled one) and the fit of the replica's lag: the delay, in rows, between the robot's force
+and the human row that shows it, chosen on the training part.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..conceal.k_replica import REPLICA_IP, n_replica_features, replica_fp_size
+from ..errors import ConfigError
+from ..network.deadband import DeadbandConfig
+from ..sim.link import LinkParams
+from ..sim.operator import OperatorParams
+
+__all__ = ["ReplicaParams", "replica_features", "fit_lag", "LAGS"]
+
+#: Lags (rows) the fit chooses from: the backward link's 1–2 ms, and one more for the receiver.
+LAGS = (1, 2, 3)
+
+
+@dataclass(frozen=True)
+class ReplicaParams:
+    """Parameters of the replica (defaults: the simulator's link and operator)."""
+
+    lag: int = 2                      # rows between the robot's force and the human row showing it
+    velocity_window: int = 15         # rows of the device's backward-difference velocity
+    deadband: DeadbandConfig = LinkParams().force_deadband  # the backward sender's Weber rule (N)
+    dt_s: float = 1e-3
+    mass_kg: float = OperatorParams().mass_kg
+    grips: tuple[float, ...] = (0.5,)  # grip levels in [0, 1] whose arm response is a feature
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.lag, int) and self.lag >= 1 and isinstance(self.velocity_window, int)
+                and self.velocity_window >= 1):
+            raise ConfigError(f"ReplicaParams: lag and velocity_window must be integers >= 1 (rows); got "
+                              f"{self.lag!r}, {self.velocity_window!r}")
+        if not all(0.0 <= g <= 1.0 for g in self.grips):
+            raise ConfigError(f"ReplicaParams.grips must lie in [0, 1]; got {self.grips!r}")
+
+    def arm(self) -> np.ndarray:
+        """(n_grip, 2): (B N·s/m, K N/m) per grip level."""
+        op = OperatorParams()
+        return np.array([[op.damping_at(g), op.stiffness_at(g)] for g in self.grips], dtype=np.float64)
+
+    @property
+    def n_features(self) -> int:
+        return n_replica_features(len(self.grips))
+
+    def ip(self) -> np.ndarray:
+        out = np.array([self.lag, self.velocity_window, len(self.grips)], dtype=np.int64)
+        assert out.size == REPLICA_IP
+        return out
+
+    def fp(self) -> np.ndarray:
+        out = np.concatenate([[self.deadband.k, self.deadband.floor, self.dt_s, self.mass_kg], self.arm().ravel()])
+        assert out.size == replica_fp_size(len(self.grips))
+        return out.astype(np.float64)
+
+
+def _weber(f: np.ndarray, last: np.ndarray, cfg: DeadbandConfig) -> np.ndarray:
+    """(m,) ‖f − last‖ > max(k‖last‖, floor)."""
+    thr = np.maximum(cfg.k * np.linalg.norm(last, axis=1), cfg.floor)
+    return np.linalg.norm(f - last, axis=1) > thr
+
+
+def replica_force(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray, r: np.ndarray,
+                  params: ReplicaParams) -> np.ndarray:
+    """(m, h_max + 1, 3) the replica F̂(j + u), u = 0 … max(r − j) (rows after r: undefined)."""
+    h = r - j
+    last = rem[j, 6:9].copy()
+    out = np.empty((j.size, int(h.max()) + 1, 3))
+    out[:, 0] = last
+    for u in range(1, int(h.max()) + 1):
+        q = j + u - params.lag  # the one own row that becomes visible to the replica at j + u
+        seen = (u <= h) & (q <= o)
+        fire = seen & _weber(own[np.minimum(q, len(own) - 1), 6:9], last, params.deadband)
+        last[fire] = own[q[fire], 6:9]
+        out[:, u] = last
+    return out
+
+
+def replica_features(own: np.ndarray, rem: np.ndarray, j, o, r, params: ReplicaParams) -> np.ndarray:
+    """(m, 3 + 6 n_grip) the replica's features of the concealments of rows r (see
+    :mod:`lefo.conceal.k_replica`): F̂(r) − rem[j, 6:9]; per grip Δe(r) and its device velocity."""
+    j, o, r = (np.atleast_1d(np.asarray(a, dtype=np.int64)) for a in (j, o, r))
+    h = r - j
+    m = j.size
+    force = replica_force(own, rem, j, o, r, params)
+    delta = force - force[:, :1]  # ΔF(j + u), 0 at u = 0
+    rows = np.arange(m)
+    parts = [delta[rows, h]]
+    dt, vw = params.dt_s, params.velocity_window
+    for damp, stiff in params.arm():
+        e = np.zeros((m, 3))
+        de = np.zeros((m, 3))
+        e_back = np.zeros((m, 3))
+        for u in range(int(h.max())):  # step over [j + u, j + u + 1): e becomes the deviation at j + u + 1
+            go = (u < h)[:, None]
+            acc = (delta[:, u] - damp * de - stiff * e) / params.mass_kg
+            de = np.where(go, de + acc * dt, de)
+            e = np.where(go, e + de * dt, e)
+            at_back = (j + u + 1 == r - vw)[:, None]
+            e_back = np.where(at_back, e, e_back)
+        parts += [e, (e - e_back) / (vw * dt)]
+    return np.concatenate(parts, axis=1)
+
+
+def fit_lag(own: np.ndarray, rem: np.ndarray, true: np.ndarray, anchors: np.ndarray, o_delay: int,
+            params: ReplicaParams, horizons: tuple[int, ...] = (1, 4, 16)) -> ReplicaParams:
+    """The lag of :data:`LAGS` whose replica is nearest the true human force (training part)."""
+    best, best_err = params, np.inf
+    for lag in LAGS:
+        p = ReplicaParams(lag, params.velocity_window, params.deadband, params.dt_s, params.mass_kg, params.grips)
+        err = 0.0
+        for h in horizons:
+            j = anchors[anchors + h < len(true)]
+            r = j + h
+            f = replica_force(own, rem, j, np.maximum(r - o_delay, j), r, p)[np.arange(j.size), h]
+            err += float(((f - true[r, 6:9]) ** 2).sum())
+        if err < best_err:
+            best, best_err = p, err
+    return best

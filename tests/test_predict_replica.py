@@ -1,0 +1,164 @@
+"""The robot side's replica of the displayed force and the arm's response: known answers, both
+paths, and what the robot may not see (rows after o and j)."""
+
+import numpy as np
+import pytest
+
+from lefo.conceal.k_direct import ROBOT_OWN
+from lefo.conceal.kernel import RING, k_predict
+from lefo.conceal.loop import closed_loop_run
+from lefo.network.deadband import apply_deadband
+from lefo.network.transport import TransportConfig
+from lefo.predictors.direct import DirectRidge
+from lefo.predictors.gating import consistent_gain
+from lefo.predictors.receiver import ReceiverPart, loop_parts
+from lefo.predictors.replica import LAGS, ReplicaParams, fit_lag, replica_features
+from lefo.sim.loop import _arm_step
+from lefo.sim.operator import OperatorParams
+from lefo.windows import WindowSpec
+
+N = 400
+
+
+def synthetic_loop(lag: int, seed: int = 0):
+    """Robot rows with a wandering force; human rows whose force is that force through the Weber
+    deadband, ``lag`` rows late (what the human's device displays in a loss-free loop)."""
+    rng = np.random.default_rng(seed)
+    own = np.zeros((N, 9))
+    own[:, 6:9] = np.cumsum(rng.normal(scale=0.08, size=(N, 3)), axis=0)
+    own[:, 0:6] = rng.normal(scale=1e-3, size=(N, 6))
+    held, _ = apply_deadband(own[:, 6:9], ReplicaParams().deadband)
+    rem = rng.normal(scale=1e-3, size=(N, 9))
+    rem[lag:, 6:9] = held[:-lag]
+    rem[:lag, 6:9] = held[0]
+    return own, rem
+
+
+@pytest.mark.parametrize("lag", LAGS)
+def test_the_replica_of_a_delayed_deadband_force_is_exact(lag):
+    own, rem = synthetic_loop(lag)
+    j = np.arange(30, N - 70, 7)
+    for h in (1, 3, 20, 64):
+        r = j + h
+        x = replica_features(own, rem, j, r - 1, r, ReplicaParams(lag=lag, grips=()))
+        np.testing.assert_allclose(x[:, 0:3] + rem[j, 6:9], rem[r, 6:9], rtol=0, atol=1e-12)
+    anchors = np.arange(30, N - 20)
+    assert fit_lag(own, rem, rem, anchors, 1, ReplicaParams()).lag == lag
+
+
+def test_the_arm_response_is_the_simulators_arm():
+    own, rem = synthetic_loop(1, seed=3)
+    grip = 0.5
+    params = ReplicaParams(lag=1, grips=(grip,))
+    j, h = 100, 90
+    x = replica_features(own, rem, [j], [j + h - 1], [j + h], params)[0]
+    force = replica_features(own, rem, np.full(h, j), np.arange(j, j + h) - 1 + 0 * j, np.arange(j, j + h),
+                             ReplicaParams(lag=1, grips=()))[:, 0:3]  # ΔF̂(j + u), u = 0 … h − 1
+    force[0] = 0.0
+    # the simulator's own arm step, from rest, driven by ΔF̂ (column 6:9 of its "human" rows)
+    op = OperatorParams()
+    human = np.zeros((h, 9))
+    human[:, 6:9] = force
+    e, de = np.zeros(3), np.zeros(3)
+    path = [e.copy()]
+    opv = np.array([op.mass_kg, op.damping_ns_per_m, op.stiffness_n_per_m, op.stiffness_grip_gain,
+                    op.damping_grip_gain])
+    for t in range(h):
+        _arm_step(t, human, np.full(h, grip), opv, e, de, 1e-3)
+        path.append(e.copy())
+    np.testing.assert_allclose(x[3:6], path[h], rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(x[6:9], (path[h] - path[h - 15]) / 15e-3, rtol=1e-9, atol=1e-12)
+    assert np.abs(x[3:6]).max() > 1e-4  # the force moved the hand
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    transport = TransportConfig.parse("ack:keepalive_ms=1")
+    ref = closed_loop_run("tapping_max_stiffness_z", None, seed=0, duration=10.0, loss="none", transport=transport)
+    train, val = loop_parts(ref, "robot")
+    return DirectRidge(WindowSpec("robot", 20), horizons=10).fit_parts(train, val), train, val
+
+
+def rings(part: ReceiverPart, start: int):
+    """Rows start … start + RING − 1 of a part in rings (row t at t % RING) and as arrays."""
+    own, rem = np.zeros((RING, 9)), np.zeros((RING, 9))
+    rows = np.arange(start, start + RING)
+    own[rows % RING], rem[rows % RING] = part.own[rows], part.view[rows]
+    return own, rem
+
+
+def test_kernel_matches_numpy_path_with_own_rows_up_to_o(fitted):
+    pred, train, _ = fitted
+    kern = pred.kernel()
+    assert kern.ip[3] == ROBOT_OWN
+    st, sw, si = kern.buffers()
+    start = 3000  # in contact
+    own, rem = rings(train, start)
+    rng = np.random.default_rng(2)
+    out = np.zeros(9)
+    moved = 0
+    for _ in range(80):
+        j = start + int(rng.integers(25, RING - 60))
+        r = j + int(rng.integers(1, 40))
+        o = int(rng.integers(j, r + 1))
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, o, r, out)
+        np.testing.assert_allclose(out, pred.predict_at(train.own, train.view, j, o, r)[0], rtol=1e-9, atol=1e-12)
+        moved += not np.allclose(out[6:9], rem[j % RING, 6:9])
+    assert moved > 20  # the force is not just held
+
+
+def test_rows_after_o_and_j_do_not_move_it_and_rows_up_to_o_do(fitted):
+    pred, train, _ = fitted
+    kern = pred.kernel()
+    st, sw, si = kern.buffers()
+    start = 3000
+    own, rem = rings(train, start)
+    rng = np.random.default_rng(4)
+    out, out2 = np.zeros(9), np.zeros(9)
+    moved = 0
+    for _ in range(40):
+        j = start + int(rng.integers(40, RING - 80))
+        r = j + int(rng.integers(2, 30))
+        o = r - 1
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, o, r, out)
+        own2, rem2 = own.copy(), rem.copy()
+        after_o, after_j = np.arange(o + 1, start + RING) % RING, np.arange(j + 1, start + RING) % RING
+        own2[after_o] += rng.normal(scale=5.0, size=(after_o.size, 9))
+        rem2[after_j] += rng.normal(scale=5.0, size=(after_j.size, 9))
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own2, rem2, j, o, r, out2)
+        np.testing.assert_array_equal(out2, out)
+        own3 = own.copy()
+        during = np.arange(j + 1, o + 1) % RING
+        own3[during, 6:9] = own3[during, 6:9] * 1.1 + 0.2  # the robot's own force during the run: it may see it
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own3, rem, j, o, r, out2)
+        moved += not np.array_equal(out2, out)
+    assert moved > 10
+
+
+def test_on_the_validation_part_never_worse_than_hold(fitted):
+    pred, _, val = fitted
+    j = np.arange(25, len(val) - pred.horizons)
+    for h in range(1, pred.horizons + 1):
+        got = pred.predict_at(val.own, val.view, j, j + h - 1, j + h)
+        err = ((got - val.true[j + h]) ** 2).sum(0)
+        hold = ((val.view[j] - val.true[j + h]) ** 2).sum(0)
+        assert np.all(err <= hold * (1 + 1e-9) + 1e-30), (h, err / np.maximum(hold, 1e-300))
+    # the force: the replica makes it far better than hold at every horizon
+    got = pred.predict_at(val.own, val.view, j, j + 9, j + 10)
+    assert ((got - val.true[j + 10])[:, 6:9] ** 2).sum() < 0.2 * ((val.view[j] - val.true[j + 10])[:, 6:9] ** 2).sum()
+
+
+def test_a_silent_half_of_the_validation_part_does_not_veto_a_real_gain():
+    rng = np.random.default_rng(0)
+    y = np.zeros((400, 2))
+    y[:200] = rng.normal(size=(200, 2))  # the second half: no change at all (no contact)
+    pred = y + rng.normal(scale=0.1, size=y.shape)
+    pred[200:] = rng.normal(scale=0.01, size=(200, 2))  # tiny errors where hold is exact
+    assert consistent_gain(pred, y).tolist() == [True, True]
+    pred[200:, 1] = rng.normal(scale=1.0, size=200)  # real harm in the silent half: vetoed
+    assert consistent_gain(pred, y).tolist() == [True, False]
+    lucky = np.zeros_like(y)
+    lucky[:200] = y[:200]
+    y2 = y.copy()
+    y2[200:] = rng.normal(size=(200, 2))  # a gain on one half only, the other half not silent
+    assert consistent_gain(lucky, y2).tolist() == [False, False]
