@@ -162,3 +162,22 @@ def test_a_silent_half_of_the_validation_part_does_not_veto_a_real_gain():
     y2 = y.copy()
     y2[200:] = rng.normal(size=(200, 2))  # a gain on one half only, the other half not silent
     assert consistent_gain(lucky, y2).tolist() == [False, False]
+
+
+def test_outside_the_envelope_the_force_follows_the_replica(fitted):
+    pred, train, _ = fitted
+    kern = pred.kernel()
+    st, sw, si = kern.buffers()
+    start = 3000
+    own, rem = rings(train, start)
+    j, r = start + 290, start + 300  # the force changes here
+    rem[(j - 5) % RING, 0] += 1.0  # a remote position far outside anything seen in training
+    out = np.zeros(9)
+    k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, r - 1, r, out)
+    np.testing.assert_array_equal(out[0:6], rem[j % RING, 0:6])  # position and velocity: hold
+    own_a, rem_a = train.own[:start + RING].copy(), train.view[:start + RING].copy()
+    rem_a[j - 5, 0] += 1.0
+    f_hat = replica_features(own_a, rem_a, [j], [r - 1], [r], pred.replica_)[0, 0:3]
+    np.testing.assert_allclose(out[6:9], rem_a[j, 6:9] + pred.replica_alpha_[9] * f_hat, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(out, pred.predict_at(own_a, rem_a, j, r - 1, r)[0], rtol=1e-12, atol=1e-12)
+    assert pred.replica_alpha_.min() > 0.5 and np.abs(f_hat).max() > 0.05  # the force moved, and it follows

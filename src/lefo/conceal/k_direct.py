@@ -19,8 +19,9 @@ remote row j (nothing predicted is fed back). The features, in order (w = window
 
 Prediction: Δ[f] = bias[h, f] + Σ_i x[i] · W[h, i, f]; concealment = rem[j] + α[h, f] · Δ[f]
 where α ∈ [0, 1] is the per-horizon, per-feature shrinkage toward hold chosen on validation.
-When any feature leaves its training envelope [xlo, xhi], the concealment is hold. Beyond H
-the H-th model is used.
+When any feature leaves its training envelope [xlo, xhi], the concealment is hold (robot side
+with own rows: its force is hold + α_rep[h] · (F̂(r) − hold), the replica's own shrinkage, since
+the replica extrapolates nothing). Beyond H the H-th model is used.
 
 ``ip`` = [w, H, D, human, n_off, off_0 … off_{n_off−1}] (+ the replica's ip when human = 2)
 ``fp`` = [envelope (18) | bias (H·9) | α (H·9) | W (H·D·9) | xlo (D) | xhi (D)] (+ the
@@ -67,19 +68,22 @@ def pack_direct(window: int, horizons: int, human: bool, offsets: np.ndarray, en
 
 
 def pack_robot_own(window: int, horizons: int, offsets: np.ndarray, replica_ip: np.ndarray, replica_fp: np.ndarray,
-                   envelope: np.ndarray, bias: np.ndarray, alpha: np.ndarray, weights: np.ndarray, xlo: np.ndarray,
-                   xhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                   replica_alpha: np.ndarray, envelope: np.ndarray, bias: np.ndarray, alpha: np.ndarray,
+                   weights: np.ndarray, xlo: np.ndarray, xhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(ip, fp) of a robot-side model that reads own rows ≤ o (block 6r): as :func:`pack_direct`
     with ``human`` = :data:`ROBOT_OWN`, the own-force offsets, and the replica's parameters
-    (:mod:`lefo.conceal.k_replica`) appended to ip and fp."""
+    (:mod:`lefo.conceal.k_replica`) and its own shrinkage ``replica_alpha`` (H, 3) appended to ip
+    and fp."""
     offsets = np.asarray(offsets, dtype=np.int64)
     n_grip = int(replica_ip[2])
     d = n_direct_features(window, 0) + n_robot_own_features(offsets.size, n_grip)
     assert weights.shape == (horizons, d, N_FEATURES), weights.shape
     assert replica_ip.size == REPLICA_IP and replica_fp.size == replica_fp_size(n_grip)
+    assert replica_alpha.shape == (horizons, 3), replica_alpha.shape
     ip = np.concatenate([np.array([window, horizons, d, ROBOT_OWN, offsets.size], dtype=np.int64), offsets,
                          np.asarray(replica_ip, dtype=np.int64)])
-    fp = np.concatenate([envelope, bias.ravel(), alpha.ravel(), weights.ravel(), xlo, xhi, replica_fp])
+    fp = np.concatenate([envelope, bias.ravel(), alpha.ravel(), weights.ravel(), xlo, xhi, replica_fp,
+                         replica_alpha.ravel()])
     return ip, fp.astype(np.float64)
 
 
@@ -148,6 +152,25 @@ def robot_own_into(ip, fp, fpo, own, rem, j, o, r, x, k):  # pragma: no cover - 
 
 
 @nb.njit(cache=True, nogil=True)
+def replica_fallback(ip, fp, fpo, h, x, out):  # pragma: no cover - compiled
+    """Outside the envelope, robot side with own rows: force = hold + α_rep[h] · (F̂(r) − hold)."""
+    w, H, n_off = ip[0], ip[1], ip[4]
+    n_grip = ip[IP_HEAD + n_off + 2]
+    k = n_direct_features_nb(w) + 3 * n_off  # where F̂(r) − rem[j, 6:9] is
+    if h > H:
+        h = H
+    base = fpo + 4 + 2 * n_grip + (h - 1) * 3
+    for i in range(3):
+        out[6 + i] += fp[base + i] * x[k + i]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def n_direct_features_nb(w):  # pragma: no cover - compiled
+    """:func:`n_direct_features` without offsets (compiled)."""
+    return 9 * (w - 1) + 6 + 9 * (w - 2) + 6 + 3
+
+
+@nb.njit(cache=True, nogil=True)
 def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - compiled
     """Concealment of row r into out (9,); x is float64 scratch of length ≥ D + 9 (robot side with own
     rows: D + 9 + 6 · n_grip). Returns 1 if gated to hold."""
@@ -168,6 +191,8 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
         robot_own_into(ip, fp, hi + D, own, rem, j, o, r, x, k)
     for i in range(D):
         if x[i] < fp[lo + i] or x[i] > fp[hi + i]:
+            if ip[3] == ROBOT_OWN:  # the replica is no extrapolation: the force still follows it
+                replica_fallback(ip, fp, hi + D, r - j, x, out)
             return 1  # outside the training envelope: hold
     h = r - j
     if h > H:

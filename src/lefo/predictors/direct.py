@@ -186,19 +186,27 @@ class DirectRidge(Predictor):
             else:
                 self._fit_horizon(h - 1, slice(None), slice(None), x, y, xv, yv)
         self.envelope_ = env
+        self.replica_alpha_ = np.zeros((H, 3))
         for h in range(1, H + 1):  # the shrinkage of the gated model: rows outside the envelope are hold
             xv, yv = self._xy(val, j_va, h)
+            if self.own_rows:  # the replica alone, the force's fallback outside the envelope
+                self.replica_alpha_[h - 1] = shrinkage(xv[:, self._replica_col + np.arange(3)], yv[:, 6:9])
             pred = np.where(env.inside(xv)[:, None], xv @ self.weights_[h - 1] + self.bias_[h - 1], 0.0)
             self.alpha_[h - 1] = shrinkage(pred, yv)
         logger.info("%s (%s side): lambda/n per horizon %s, alpha mean %.2f", self.name, self.side,
                     np.round(np.log10(self.lam_.mean(axis=1)), 1), self.alpha_.mean())
         return self
 
+    @property
+    def _replica_col(self) -> int:
+        """The column of F̂(r) − rem[j, 6:9] (robot side with own rows)."""
+        return n_direct_features(self.spec.window, 0) + 3 * len(ROBOT_OFFSETS)
+
     def _fit_horizon_own(self, k: int, x, y, xv, yv) -> None:
         """Robot side with own rows: force from every feature but the arm's; position and velocity
         from the features of rows ≤ b, on the target less the arm's response (weight 1)."""
         base = n_direct_features(self.spec.window, 0)
-        arm = base + 3 * len(ROBOT_OFFSETS) + 3  # the arm response's columns: Δe (3), its velocity (3)
+        arm = self._replica_col + 3  # the arm response's columns: Δe (3), its velocity (3)
         pv = slice(0, 6)
         if self.replica_.grips:
             y, yv = y.copy(), yv.copy()
@@ -247,6 +255,9 @@ class DirectRidge(Predictor):
             inside = self.envelope_.inside(x)
             delta = self.alpha_[k] * (x @ self.weights_[k] + self.bias_[k])
             out[sel[inside]] += delta[inside]
+            if self.own_rows:  # outside: the force follows the replica alone
+                rep = self.replica_alpha_[k] * x[:, self._replica_col + np.arange(3)]
+                out[sel[~inside], 6:9] += rep[~inside]
         return out
 
     def predict_batch(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
@@ -269,14 +280,18 @@ class DirectRidge(Predictor):
             x = np.concatenate([x, np.zeros((m, 3 * len(ROBOT_OFFSETS))),
                                 replica_features(own_flat, rem_flat, j, j, j + 1, self.replica_)], axis=1)
         delta = self.alpha_[0] * (x @ self.weights_[0] + self.bias_[0])
-        return rem_hist[:, -1, :] + np.where(self.envelope_.inside(x)[:, None], delta, 0.0)
+        inside = self.envelope_.inside(x)[:, None]
+        out = rem_hist[:, -1, :] + np.where(inside, delta, 0.0)
+        if self.own_rows:
+            out[:, 6:9] += np.where(inside, 0.0, self.replica_alpha_[0] * x[:, self._replica_col + np.arange(3)])
+        return out
 
     def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
         offsets = np.asarray(self.offsets or (), dtype=np.int64)
         fitted = (envelope_prefix(lo, hi), self.bias_, self.alpha_, self.weights_, self.envelope_.lo, self.envelope_.hi)
         if self.own_rows:
             ip, fp = pack_robot_own(self.spec.window, self.horizons, offsets, self.replica_.ip(), self.replica_.fp(),
-                                    *fitted)
+                                    self.replica_alpha_, *fitted)
             scratch = N_FEATURES + 6 * len(self.replica_.grips)
         else:
             ip, fp = pack_direct(self.spec.window, self.horizons, self.side == "human", offsets, *fitted)
