@@ -11,9 +11,7 @@ remote row j (nothing predicted is fed back). The features, in order (w = window
 6. human side only (the leader's advantage): for each offset d, the own position and
    velocity at row q = clamp(r − d, b, o), as ``own[q, 0:6] − own[b, 0:6]``. The own force
    is never read after b (it is the lost signal itself).
-6r. robot side with own rows (``human`` = 2, :data:`ROBOT_OWN`): the age a of the held remote
-   row (rows, ≤ w − 1, that rem[j] equals the rows before it: the deadband's silence) and
-   v(j) · a · dt (m); for each offset d, the own
+6r. robot side with own rows (``human`` = 2, :data:`ROBOT_OWN`): for each offset d, the own
    force at q = clamp(r − d, b, o), as ``own[q, 6:9] − own[b, 6:9]``; then the replica of
    the force the operator's device displays and the arm's response to it
    (:mod:`lefo.conceal.k_replica`), from own rows ≤ o. The human's displayed force is the
@@ -47,13 +45,9 @@ IP_HEAD = 5
 ROBOT_OWN = 2
 
 
-#: Features of the view's age in block 6r: the age a (rows), and v(j) · a · dt (m, 3).
-N_AGE = 4
-
-
 def n_robot_own_features(n_offsets: int, n_grip: int) -> int:
     """Features the robot side's own-row block (6r) adds to :func:`n_direct_features`'s."""
-    return N_AGE + 3 * n_offsets + n_replica_features(n_grip)
+    return 3 * n_offsets + n_replica_features(n_grip)
 
 
 def n_direct_features(window: int, n_offsets: int) -> int:
@@ -141,25 +135,9 @@ def direct_features_into(ip, own, rem, j, o, r, x):  # pragma: no cover - compil
 def robot_own_into(ip, fp, fpo, own, rem, j, o, r, x, k):  # pragma: no cover - compiled
     """Block 6r into x[k:] (the replica's fp starts at fp[fpo]); return the new k."""
     ring = rem.shape[0]
-    w, n_off = ip[0], ip[4]
+    n_off = ip[4]
     b = j if j < o else o
     bb = b % ring
-    jj = j % ring
-    age = 0  # rows the held remote row j has not changed (the deadband's silence): how stale it is
-    for i in range(1, w):
-        same = True
-        ri = (j - i) % ring
-        for f in range(9):
-            if rem[ri, f] != rem[jj, f]:
-                same = False
-                break
-        if not same:
-            break
-        age = i
-    x[k] = age
-    for f in range(3):
-        x[k + 1 + f] = rem[jj, 3 + f] * age * fp[fpo + 2]  # v(j) · a · dt (m): dead reckoning
-    k += N_AGE
     for m in range(n_off):
         q = r - ip[IP_HEAD + m]
         if q < b:
@@ -178,7 +156,7 @@ def replica_fallback(ip, fp, fpo, h, x, out):  # pragma: no cover - compiled
     """Outside the envelope, robot side with own rows: force = hold + α_rep[h] · (F̂(r) − hold)."""
     w, H, n_off = ip[0], ip[1], ip[4]
     n_grip = ip[IP_HEAD + n_off + 2]
-    k = n_direct_features_nb(w) + N_AGE + 3 * n_off  # where F̂(r) − rem[j, 6:9] is
+    k = n_direct_features_nb(w) + 3 * n_off  # where F̂(r) − rem[j, 6:9] is
     if h > H:
         h = H
     base = fpo + 4 + 2 * n_grip + (h - 1) * 3

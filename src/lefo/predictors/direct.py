@@ -26,7 +26,7 @@ import logging
 import numpy as np
 import scipy.linalg
 
-from ..conceal.k_direct import N_AGE, n_direct_features, n_robot_own_features, pack_direct, pack_robot_own
+from ..conceal.k_direct import n_direct_features, n_robot_own_features, pack_direct, pack_robot_own
 from ..conceal.kernel import DIRECT, ConcealKernel, envelope_prefix
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
@@ -84,16 +84,7 @@ def features_at(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray, 
     if replica is None:
         return x
     own_force = (own[q][:, :, 6:9] - own[b][:, None, 6:9]).reshape(j.size, -1) if offsets else np.zeros((j.size, 0))
-    return np.concatenate([x, view_age(rem_hist, replica.dt_s), own_force, replica_features(own, rem, j, o, r, replica)],
-                          axis=1)
-
-
-def view_age(rem_hist: np.ndarray, dt_s: float) -> np.ndarray:
-    """(m, 4) the age a of the newest held remote row (rows it equals the rows before it, within
-    the window) and v · a · dt (m): how far the operator moved since that update was sent."""
-    same = (rem_hist[:, -2::-1, :] == rem_hist[:, -1:, :]).all(axis=2)  # i = 1 … w − 1
-    age = np.cumprod(same, axis=1).sum(axis=1).astype(np.float64)
-    return np.concatenate([age[:, None], rem_hist[:, -1, 3:6] * age[:, None] * dt_s], axis=1)
+    return np.concatenate([x, own_force, replica_features(own, rem, j, o, r, replica)], axis=1)
 
 
 class DirectRidge(Predictor):
@@ -209,11 +200,11 @@ class DirectRidge(Predictor):
     @property
     def _replica_col(self) -> int:
         """The column of F̂(r) − rem[j, 6:9] (robot side with own rows)."""
-        return n_direct_features(self.spec.window, 0) + N_AGE + 3 * len(ROBOT_OFFSETS)
+        return n_direct_features(self.spec.window, 0) + 3 * len(ROBOT_OFFSETS)
 
     def _fit_horizon_own(self, k: int, x, y, xv, yv) -> None:
         """Robot side with own rows: force from every feature but the arm's; position and velocity
-        from the features of rows ≤ b and the view's age, on the target less the arm's response (weight 1)."""
+        from the features of rows ≤ b, on the target less the arm's response (weight 1)."""
         base = n_direct_features(self.spec.window, 0)
         arm = self._replica_col + 3  # the arm response's columns: Δe (3), its velocity (3)
         pv = slice(0, 6)
@@ -222,7 +213,7 @@ class DirectRidge(Predictor):
             y[:, pv] -= x[:, arm:arm + 6]
             yv[:, pv] -= xv[:, arm:arm + 6]
             self.weights_[k, arm + np.arange(6), np.arange(6)] = 1.0
-        self._fit_horizon(k, slice(0, base + N_AGE), pv, x, y, xv, yv)
+        self._fit_horizon(k, slice(0, base), pv, x, y, xv, yv)
         self._fit_horizon(k, slice(0, arm), slice(6, 9), x, y, xv, yv)
 
     def _fit_horizon(self, k: int, cols: slice, outs: slice, x, y, xv, yv) -> None:
@@ -286,7 +277,7 @@ class DirectRidge(Predictor):
             m = human_win.shape[0]
             j = np.arange(m) * w + w - 1
             own_flat, rem_flat = robot_win.reshape(m * w, -1), human_win.reshape(m * w, -1)
-            x = np.concatenate([x, view_age(rem_hist, self.replica_.dt_s), np.zeros((m, 3 * len(ROBOT_OFFSETS))),
+            x = np.concatenate([x, np.zeros((m, 3 * len(ROBOT_OFFSETS))),
                                 replica_features(own_flat, rem_flat, j, j, j + 1, self.replica_)], axis=1)
         delta = self.alpha_[0] * (x @ self.weights_[0] + self.bias_[0])
         inside = self.envelope_.inside(x)[:, None]
