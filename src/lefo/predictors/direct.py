@@ -101,17 +101,19 @@ class DirectRidge(Predictor):
         own_rows: robot side: also read own rows up to o (block 6r of
             :mod:`lefo.conceal.k_direct`): the own force at ``ROBOT_OFFSETS`` and its replica as
             the operator's device displays it (:mod:`lefo.predictors.replica`), which predict the
-            human row's force; and the arm's response to that force, added to the position and
-            velocity with the physics' weight 1 (a fitted weight would learn, from a loss-free
+            human row's force; and, with ``arm_grip``, the arm's response to that force, added
+            to the position and velocity with the physics' weight 1 (a fitted weight would learn, from a loss-free
             run, the loop's echo of the true position in the robot's force, which a loss run
             does not have). False: own rows up to min(j, o) only.
-        arm_grip: the grip level in [0, 1] of that arm response (None: no arm response).
+        arm_grip: the grip level in [0, 1] of that arm response (None, the default: no arm
+            response; in the closed loop, 10 % loss, 2 seeds, nine datasets, grip 0.5 was no better
+            on the mean and up to 0.08 worse on tapping_max_stiffness_yz's position at burst 20).
     """
 
     name = "ridge-direct"
 
     def __init__(self, spec: WindowSpec, horizons: int = 64, stride: int = 1, margin: float = 0.25,
-                 own_delay: int = 1, own_rows: bool = True, arm_grip: float | None = 0.5) -> None:
+                 own_delay: int = 1, own_rows: bool = True, arm_grip: float | None = None) -> None:
         super().__init__(spec)
         for arg, val, low in (("horizons", horizons, 1), ("stride", stride, 1)):
             if not isinstance(val, (int, np.integer)) or val < low:
