@@ -4,9 +4,11 @@ paths, and what the robot may not see (rows after o and j)."""
 import numpy as np
 import pytest
 
+import lefo
 from lefo.conceal.k_direct import ROBOT_OWN
 from lefo.conceal.kernel import RING, k_predict
 from lefo.conceal.loop import closed_loop_run
+from lefo.conceal.replay import Boundary, replay_run
 from lefo.network.deadband import apply_deadband
 from lefo.network.transport import TransportConfig
 from lefo.predictors.direct import DirectRidge
@@ -15,6 +17,7 @@ from lefo.predictors.receiver import ReceiverPart, loop_parts
 from lefo.predictors.replica import LAGS, ReplicaParams, fit_lag, replica_features
 from lefo.sim.loop import _arm_step
 from lefo.sim.operator import OperatorParams
+from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
 N = 400
@@ -181,3 +184,31 @@ def test_outside_the_envelope_the_force_follows_the_replica(fitted):
     np.testing.assert_allclose(out[6:9], rem_a[j, 6:9] + pred.replica_alpha_[9] * f_hat, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(out, pred.predict_at(own_a, rem_a, j, r - 1, r)[0], rtol=1e-12, atol=1e-12)
     assert pred.replica_alpha_.min() > 0.5 and np.abs(f_hat).max() > 0.05  # the force moved, and it follows
+
+
+def _runs(mask):
+    edges = np.diff(np.r_[0, mask.view(np.int8), 0])
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
+
+
+def test_in_replay_the_boundary_holds_it_to_what_it_may_see():
+    train, val, test = lefo.simulate("tapping_max_stiffness_z", seed=0, duration=10.0).split()
+    kern = DirectRidge(WindowSpec("robot", 20), horizons=10, own_delay=0).fit(train, val).kernel()
+    rng = np.random.default_rng(5)
+    for boundary, visible in ((Boundary(), ()), (Boundary(robot=("position", "velocity")), (6, 7, 8))):
+        base = replay_run(test, {"robot": kern}, burst_mean=5.0, seed=3, boundary=boundary)
+        lost = base.receivers["robot"].concealed
+        a, b = _runs(lost)[len(_runs(lost)) // 2]
+        human, robot = test.human.copy(), test.robot.copy()
+        human[lost] += rng.normal(size=(lost.sum(), 9))  # the lost human rows
+        hidden = [f for f in range(9) if f not in visible]
+        robot[a:b + 1, hidden] += rng.normal(size=(b + 1 - a, len(hidden)))  # its hidden own features of a run
+        moved = replay_run(Trace(test.time, human, robot, name=test.name), {"robot": kern}, burst_mean=5.0, seed=3,
+                           boundary=boundary)
+        np.testing.assert_array_equal(moved.receivers["robot"].used[:b + 1], base.receivers["robot"].used[:b + 1])
+    # what it may see moves it: its own force during the runs, where the boundary shows it
+    robot = test.robot.copy()
+    robot[lost, 6:9] += 0.5
+    moved = replay_run(Trace(test.time, test.human, robot, name=test.name), {"robot": kern}, burst_mean=5.0, seed=3,
+                       boundary=boundary)
+    assert not np.array_equal(moved.receivers["robot"].used[lost], base.receivers["robot"].used[lost])
