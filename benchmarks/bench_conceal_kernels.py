@@ -53,7 +53,7 @@ def tick_times(kern, own_true, rem_true, lost, passes: int) -> tuple[np.ndarray,
                 obs.append(clock() - t0)
             elif t - j <= MAX_HORIZON:
                 t0 = clock()
-                k_predict(*args, own, rem, j, t if human else j, t, out)
+                k_predict(*args, own, rem, j, t if human else t - 1, t, out)  # own rows as the closed loop has them
                 pre.append(clock() - t0)
                 rem[t % RING] = out
     return np.array(obs), np.array(pre)
