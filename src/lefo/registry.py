@@ -214,7 +214,8 @@ register(Method("var", "vector autoregression of both sides' 18 signals (statsmo
 # environment model, the robot-side model of the operator's motion. Each fits with ``fit(train,
 # val)`` on a trace and with ``fit_parts`` on what a receiver held in a loss-free closed loop.
 register(Method("ridge-direct", "ridge per horizon 1…H on increments at the last received sample, gated to hold "
-                "(validation shrinkage + training envelope)", DirectRidge, fitted_on="train+val", concealer=True, window=20,
+                "(validation shrinkage + training envelope); robot side: also its own force and a replica of the force "
+                "the operator's device displays", DirectRidge, fitted_on="train+val", concealer=True, window=20,
                 title="ridge-direct"))
 register(Method("contact", "operator-side online contact model (RLS surface, stiffness, damping, friction) "
                 "blended with ridge-direct, gated to hold", ContactModel, fitted_on="train+val", window=20,

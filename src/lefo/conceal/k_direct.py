@@ -25,7 +25,7 @@ the replica extrapolates nothing). Beyond H the H-th model is used.
 
 ``ip`` = [w, H, D, human, n_off, off_0 … off_{n_off−1}] (+ the replica's ip when human = 2)
 ``fp`` = [envelope (18) | bias (H·9) | α (H·9) | W (H·D·9) | xlo (D) | xhi (D)] (+ the
-replica's fp when human = 2)
+replica's fp and α_rep (H·3) when human = 2)
 """
 
 from __future__ import annotations
