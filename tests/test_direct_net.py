@@ -64,7 +64,7 @@ def test_kernel_equals_the_pytorch_forward(fitted, parts):
             scale = np.abs(ref - rem[j]) + 1e-9 * (1 + np.abs(rem[j]))
             np.testing.assert_array_less(np.abs(out - ref), 1e-4 * scale + 1e-12)
             k = min(r - j, H) - 1  # the skip alone, with the same gate: the MLP's part is the rest
-            x = features_at(own, rem, [j], [o], [r], 20, fitted.offsets)
+            x = features_at(own, rem, [j], [o], [r], 20, fitted.offsets, fitted.ridge.replica_)
             skip = rem[j] + fitted.alpha_[k] * (x @ fitted.ridge.weights_[k] + fitted.ridge.bias_[k])[0]
             net_moved += np.abs(out - skip).max() > 1e-6 * np.abs(ref - rem[j]).max()
         for o in (j - 2, j - 1, j - 2):  # own rows behind j (a replay boundary): b = o, the cache follows b
@@ -116,8 +116,12 @@ def test_outside_the_training_envelope_is_hold(fitted, parts):
     rem[j - 5] += 10.0  # far outside anything seen in training
     rem_r[j - 5] += 10.0
     k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own_r, rem_r, j, o, r, out)
-    np.testing.assert_array_equal(out, rem[j])
-    np.testing.assert_array_equal(fitted.predict_at(own, rem, j, o, r)[0], rem[j])
+    np.testing.assert_array_equal(out[:6], rem[j][:6])  # position and velocity: hold
+    fallback = fitted.ridge.predict_at(own, rem, j, o, r)[0]  # force: hold, or ridge-direct's replica (robot side)
+    np.testing.assert_allclose(out, fallback, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(fitted.predict_at(own, rem, j, o, r)[0], fallback, rtol=1e-12, atol=1e-15)
+    if fitted.side == "human":
+        np.testing.assert_array_equal(out, rem[j])
 
 
 def test_never_worse_than_hold_on_validation(fitted, parts):
@@ -125,7 +129,7 @@ def test_never_worse_than_hold_on_validation(fitted, parts):
     own, rem = val.side(fitted.side), val.side(fitted.spec.target_side)
     j = np.arange(20, len(val) - H)
     for h in range(1, H + 1):
-        o = j + h - 1 if fitted.side == "human" else j
+        o = fitted._own_bound(j, j + h)  # the rule it was fitted and gated with
         pred = fitted.predict_at(own, rem, j, o, j + h)
         err = ((pred - rem[j + h]) ** 2).sum(0)
         hold = ((rem[j] - rem[j + h]) ** 2).sum(0)

@@ -14,8 +14,8 @@ row after a new real row — and its H · 9 outputs, already × scale (= out_std
 targets), are cached in ``st``; every other tick is the skip path plus a lookup. A real row
 stored (``k_observe``) drops the cache.
 
-``ip`` = [direct ip (IP_HEAD + n_off) | D₀, depth, width, n = H · 9]
-``fp`` = [direct fp | mean (D₀) | 1 / std (D₀) | scale (n)]
+``ip`` = [direct ip | D₀, depth, width, n = H · 9, f₀] (this block is the last five entries)
+``fp`` = [direct fp | mean (D₀) | 1 / std (D₀) | scale (n)], f₀ = the length of the direct fp
 ``wp`` = per layer W (n_out × n_in, row-major) then b (n_out); the output layer's mean rows only
 ``st`` = [cached j, cached b, cache (n), x scratch (D + 9)];  ``sw`` = [z (D₀), h₀, h₁ (width each), y (n)]
 
@@ -29,7 +29,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .k_direct import IP_HEAD, direct_predict
+from .k_direct import direct_predict
 from .kernel import ENVELOPE
 
 __all__ = ["pack_dnet", "dnet_reset", "dnet_observe", "dnet_predict", "CACHE"]
@@ -38,19 +38,20 @@ __all__ = ["pack_dnet", "dnet_reset", "dnet_observe", "dnet_predict", "CACHE"]
 CACHE = 2
 
 
-def pack_dnet(ip_direct: np.ndarray, fp_direct: np.ndarray, mean: np.ndarray, std: np.ndarray,
+def pack_dnet(ip_direct: np.ndarray, fp_direct: np.ndarray, scratch: int, mean: np.ndarray, std: np.ndarray,
               scale: np.ndarray, weights: list[np.ndarray], biases: list[np.ndarray]
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """(ip, fp, wp, st0, sw_size) of one fitted network. ``weights``/``biases``: the MLP's
+    """(ip, fp, wp, st0, sw_size) of one fitted network on a fitted direct block (ip, fp and the
+    float64 scratch length its ``direct_predict`` needs). ``weights``/``biases``: the MLP's
     layers (out, in) / (out,), the last one cut to the n mean outputs."""
     horizons, d = int(ip_direct[1]), int(ip_direct[2])
     n, d0, width = horizons * 9, int(mean.shape[0]), int(weights[0].shape[0])
     assert weights[0].shape[1] == d0 and weights[-1].shape[0] == n and d0 <= d, (weights[0].shape, d0)
-    assert fp_direct.shape[0] == ENVELOPE + 2 * n + horizons * d * 9 + 2 * d
-    ip = np.concatenate([ip_direct, np.array([d0, len(weights) - 1, width, n])]).astype(np.int64)
+    assert fp_direct[ENVELOPE + n:ENVELOPE + 2 * n].shape == (n,) and scratch >= d + 9
+    ip = np.concatenate([ip_direct, np.array([d0, len(weights) - 1, width, n, fp_direct.size])]).astype(np.int64)
     fp = np.concatenate([fp_direct, mean, 1.0 / std, scale]).astype(np.float64)
     wp = np.concatenate([np.concatenate([w.ravel(), b.ravel()]) for w, b in zip(weights, biases)]).astype(np.float32)
-    st0 = np.full(CACHE + n + d + 9, 0.0)
+    st0 = np.full(CACHE + n + scratch, 0.0)
     st0[0] = st0[1] = -1.0
     return ip, fp, wp, st0, d0 + 2 * width + n
 
@@ -83,9 +84,8 @@ def _layer(wp, p, inp, n_in, outb, n_out, relu):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def _mlp(ip, fp, wp, st, sw, x):  # pragma: no cover - compiled
     """The cached outputs st[CACHE:CACHE + n] = scale · mlp((x[:D₀] − mean) / std)."""
-    base = IP_HEAD + ip[4]
-    d0, depth, width, n = ip[base], ip[base + 1], ip[base + 2], ip[base + 3]
-    fb = ENVELOPE + 2 * n + ip[1] * ip[2] * 9 + 2 * ip[2]
+    base = ip.shape[0] - 5
+    d0, depth, width, n, fb = ip[base], ip[base + 1], ip[base + 2], ip[base + 3], ip[base + 4]
     z = sw[0:d0]
     cur = sw[d0:d0 + width]
     nxt = sw[d0 + width:d0 + 2 * width]

@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..conceal.k_direct import n_direct_features, pack_direct
+from ..conceal.k_direct import n_direct_features
 from ..conceal.k_dnet import pack_dnet
-from ..conceal.kernel import DIRECT_NET, ConcealKernel, envelope_prefix
+from ..conceal.kernel import DIRECT_NET, ENVELOPE, ConcealKernel
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
 from ..model.config import TrainConfig
@@ -91,6 +91,11 @@ class DirectNet(Predictor):
     def offsets(self) -> tuple[int, ...] | None:
         return self.ridge.offsets
 
+    def _own_bound(self, j: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """o, the newest own row a fitted concealment of row r sees (ridge-direct's rule)."""
+        sees_own = self.side == "human" or self.ridge.own_rows
+        return np.maximum(r - self.ridge.own_delay, j) if sees_own else j
+
     @property
     def d0(self) -> int:
         """D₀: the MLP's inputs, the direct features that depend on j and b = min(j, o) only."""
@@ -115,8 +120,7 @@ class DirectNet(Predictor):
         x0 = None
         for h in range(1, H + 1):
             r = j + h
-            o = np.maximum(r - self.ridge.own_delay, j) if self.side == "human" else j  # as ridge-direct
-            x = features_at(part.own, part.view, j, o, r, w, self.offsets)
+            x = features_at(part.own, part.view, j, self._own_bound(j, r), r, w, self.offsets, self.ridge.replica_)
             x0 = x[:, :self.d0] if x0 is None else x0
             skip[:, h - 1] = x @ self.ridge.weights_[h - 1] + self.ridge.bias_[h - 1]
             y[:, h - 1] = part.true[r] - part.view[j]
@@ -200,10 +204,13 @@ class DirectNet(Predictor):
         ok = (j >= self.spec.window) & (np.minimum(j, o) >= self.spec.window)
         for k in np.unique(hh[ok]):
             sel = np.flatnonzero(ok & (hh == k))
-            x = features_at(own, rem, j[sel], o[sel], r[sel], self.spec.window, self.offsets)
+            x = features_at(own, rem, j[sel], o[sel], r[sel], self.spec.window, self.offsets, self.ridge.replica_)
             inside = self.ridge.envelope_.inside(x)
             delta = x @ self.ridge.weights_[k] + self.ridge.bias_[k] + self._mlp(x[:, :self.d0])[:, k]
             out[sel[inside]] += (self.alpha_[k] * delta)[inside]
+            if not inside.all():  # outside the envelope: ridge-direct's own fallback (hold, or its replica's force)
+                out_sel = sel[~inside]
+                out[out_sel] = self.ridge.predict_at(own, rem, j[out_sel], o[out_sel], r[out_sel])
         return out
 
     def predict_batch(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
@@ -227,17 +234,16 @@ class DirectNet(Predictor):
     def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
         """The compiled concealer (kind ``DIRECT_NET``, :mod:`lefo.conceal.k_dnet`)."""
         self._require_fitted()
-        offsets = np.asarray(self.offsets or (), dtype=np.int64)
-        env = self.ridge.envelope_
-        ip_d, fp_d = pack_direct(self.spec.window, self.horizons, self.side == "human", offsets,
-                                 envelope_prefix(lo, hi), self.ridge.bias_, self.alpha_, self.ridge.weights_,
-                                 env.lo, env.hi)
-        linears = hidden_linears(self.net_.mlp)
+        skip = self.ridge.kernel(lo, hi)  # the direct block; its α (k_direct's fp after bias) is the net's
         n = self.horizons * N_FEATURES
+        fp_d = skip.fp.copy()
+        fp_d[ENVELOPE + n:ENVELOPE + 2 * n] = self.alpha_.ravel()
+        linears = hidden_linears(self.net_.mlp)
         weights = [layer.weight.detach().numpy() for layer in linears]
         biases = [layer.bias.detach().numpy() for layer in linears]
         weights[-1], biases[-1] = weights[-1][:n], biases[-1][:n]  # the mean heads (not the log-variance)
         scale = (self.alpha_ * self.out_scale_).ravel()  # the MLP's part, gated as the skip
-        ip, fp, wp, st0, sw = pack_dnet(ip_d, fp_d, self.in_mean_, self.in_std_, scale, weights, biases)
+        ip, fp, wp, st0, sw = pack_dnet(skip.ip, fp_d, skip.st0.size, self.in_mean_, self.in_std_, scale, weights,
+                                        biases)
         return ConcealKernel(name=self.name, side=self.side, kind=DIRECT_NET, window=self.spec.window,
                              ip=ip, fp=fp, wp=wp, st0=st0, sw_size=sw)
