@@ -34,7 +34,7 @@ from .operator import OperatorParams, tremor
 from .proxy import ContactParams
 from .scenarios import Scenario
 
-__all__ = ["SimResult", "run", "MIN_DURATION_S", "MAX_DURATION_S", "DT_S"]
+__all__ = ["SimResult", "LoopInputs", "loop_inputs", "run", "MIN_DURATION_S", "MAX_DURATION_S", "DT_S"]
 
 log = logging.getLogger(__name__)
 
@@ -93,23 +93,70 @@ def _check_duration(duration: object, default: float) -> float:
     return d
 
 
-def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
-        operator: OperatorParams | None = None, device: FalconParams | None = None,
-        contact: ContactParams | None = None, link: LinkParams | None = None,
-        transport: TransportConfig | None = None,
-        kernels: dict[str, ConcealKernel] | None = None) -> SimResult:
-    """Simulate ``scenario`` for ``duration`` seconds (default: its own) at 1 kHz.
+@dataclass(frozen=True, eq=False)
+class LoopInputs:
+    """Everything the loop reads that no loss can change: the operator's intent, the physical
+    parameters as the loop's vectors, the scene, and both directions' channel schedules (drawn,
+    in this order, from one ``default_rng(seed)``: plan, tremor, channel seeds)."""
 
-    ``kernels`` maps a receiving side ("human" conceals robot rows, "robot" human rows) to its
-    concealer; a side left out holds."""
+    seed: int
+    duration_s: float
+    n: int
+    operator: OperatorParams
+    device: FalconParams
+    contact: ContactParams
+    link: LinkParams
+    intent: np.ndarray      # (n, 3) m: plan + tremor
+    intent_v: np.ndarray    # (n, 3) m/s
+    grip: np.ndarray        # (n,) grip level
+    planes: np.ndarray      # (P, 4)
+    boxes: np.ndarray       # (B, 6)
+    window: int             # velocity window, ticks
+    schedules: Schedules
+    plan_info: dict[str, Any]
+    tremor_info: dict[str, Any]
+
+    @property
+    def operator_vector(self) -> np.ndarray:
+        """(M kg, B N·s/m, K N/m, K grip gain, B grip gain)."""
+        o = self.operator
+        return np.array([o.mass_kg, o.damping_ns_per_m, o.stiffness_n_per_m, o.stiffness_grip_gain,
+                         o.damping_grip_gain])
+
+    @property
+    def device_vector(self) -> np.ndarray:
+        """(half width m, resolution m, max force N)."""
+        d = self.device
+        return np.array([d.workspace_half_width_m, d.resolution_m, d.max_force_n])
+
+    @property
+    def forward_deadband(self) -> np.ndarray:
+        """(velocity k, velocity floor m/s, position cap m)."""
+        lk = self.link
+        return np.array([lk.velocity_deadband.k, lk.velocity_deadband.floor, lk.position_cap_m])
+
+    @property
+    def backward_deadband(self) -> np.ndarray:
+        """(force k, force floor N)."""
+        return np.array([self.link.force_deadband.k, self.link.force_deadband.floor])
+
+    def dynamics(self) -> tuple:
+        """The loop's first arguments: intent, its velocity, grip, operator, device, window, planes,
+        boxes, contact, forward deadband."""
+        return (self.intent, self.intent_v, self.grip, self.operator_vector, self.device_vector, self.window,
+                self.planes, self.boxes, self.contact.vector(), self.forward_deadband)
+
+
+def loop_inputs(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
+                operator: OperatorParams | None = None, device: FalconParams | None = None,
+                contact: ContactParams | None = None, link: LinkParams | None = None) -> LoopInputs:
+    """The inputs of one run of ``scenario`` (what :func:`run` feeds the loop)."""
     seed = _check_seed(seed)
     duration_s = _check_duration(duration, scenario.default_duration_s)
     operator = operator or OperatorParams()
     device = device or FalconParams()
     contact = contact or ContactParams()
     link = link or LinkParams()
-    transport = transport or TransportConfig()
-    kernels = _check_kernels(kernels)
     n = int(round(duration_s / DT_S))
     rng = np.random.default_rng(seed)
 
@@ -124,17 +171,31 @@ def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
     schedules = draw_schedules(link, n, DT_S, rng)
     planes, boxes = scenario.scene.arrays()
     window = velocity_window_samples(device, DT_S)
+    return LoopInputs(seed=seed, duration_s=duration_s, n=n, operator=operator, device=device, contact=contact,
+                      link=link, intent=intent, intent_v=intent_v, grip=np.ascontiguousarray(grip), planes=planes,
+                      boxes=boxes, window=window, schedules=schedules, plan_info=plan_info, tremor_info=tremor_info)
 
+
+def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
+        operator: OperatorParams | None = None, device: FalconParams | None = None,
+        contact: ContactParams | None = None, link: LinkParams | None = None,
+        transport: TransportConfig | None = None,
+        kernels: dict[str, ConcealKernel] | None = None) -> SimResult:
+    """Simulate ``scenario`` for ``duration`` seconds (default: its own) at 1 kHz.
+
+    ``kernels`` maps a receiving side ("human" conceals robot rows, "robot" human rows) to its
+    concealer; a side left out holds."""
+    inputs = loop_inputs(scenario, seed, duration, operator=operator, device=device, contact=contact, link=link)
+    operator, device, contact, link = inputs.operator, inputs.device, inputs.contact, inputs.link
+    seed, duration_s, n, schedules, window = inputs.seed, inputs.duration_s, inputs.n, inputs.schedules, inputs.window
+    plan_info, tremor_info = inputs.plan_info, inputs.tremor_info
+    transport = transport or TransportConfig()
+    kernels = _check_kernels(kernels)
     out = _outputs(n)
     closed_loop(
-        intent, intent_v, np.ascontiguousarray(grip),
-        np.array([operator.mass_kg, operator.damping_ns_per_m, operator.stiffness_n_per_m,
-                  operator.stiffness_grip_gain, operator.damping_grip_gain]),
-        np.array([device.workspace_half_width_m, device.resolution_m, device.max_force_n]),
-        window, planes, boxes, contact.vector(),
-        np.array([link.velocity_deadband.k, link.velocity_deadband.floor, link.position_cap_m]),
+        *inputs.dynamics(),
         *schedules.forward_table,
-        np.array([link.force_deadband.k, link.force_deadband.floor]),
+        inputs.backward_deadband,
         *schedules.backward_table,
         DT_S, transport.vector(), *_slacks(link), *_kernel_args(kernels["human"]),
         *_kernel_args(kernels["robot"]), *out,
@@ -166,7 +227,7 @@ def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
     log.debug("simulated %s seed=%d: %d samples, contact %.2f, packet-rate reduction fwd %.3f bwd %.3f",
               scenario.name, seed, n, stats["contact_fraction"],
               stats["packet_rate_reduction"]["forward"], stats["packet_rate_reduction"]["backward"])
-    return SimResult(trace=trace, goal_m=goal, hand_m=hand, intent_m=intent, constraints=constraints,
+    return SimResult(trace=trace, goal_m=goal, hand_m=hand, intent_m=inputs.intent, constraints=constraints,
                      slipping=slipping, sent_forward=sent_f, sent_backward=sent_b, schedules=schedules,
                      transport=transport, kind_forward=out[6], kind_backward=out[7], held_forward=out[8],
                      held_backward=out[9], state_forward=out[10], state_backward=out[11],
