@@ -23,18 +23,38 @@ def sample() -> np.ndarray:
 
 
 def test_round_trip_and_layout():
-    data = pk.encode("human", 123456, 987654321, sample(), pk.FLAG_DUPLICATE, session=77, counter=9, key=KEY)
-    assert len(data) == pk.PACKET_SIZE == 84
-    assert data[:4] == pk.MAGIC and data[4] == pk.PACKET_VERSION
+    data = pk.encode("human", 123456, 987654321, sample(), pk.FLAG_DUPLICATE, session=77, counter=9, key=KEY,
+                     kind=pk.RESEND, update=123456, ack=4321)
+    assert len(data) == pk.PACKET_SIZE == 132
+    assert data[:4] == pk.MAGIC and data[4] == pk.PACKET_VERSION == 3
     out = np.zeros(9)
-    status, seq, time_us, flags, counter = pk.decode_into(data, len(data), "human", out, session=77, key=KEY)
-    assert (status, seq, time_us, flags, counter) == (pk.OK, 123456, 987654321, pk.FLAG_DUPLICATE, 9)
-    np.testing.assert_array_equal(out, sample().astype(np.float32))
+    got = pk.decode_into(data, len(data), "human", out, session=77, key=KEY)
+    assert got == (pk.OK, 123456, 987654321, pk.FLAG_DUPLICATE, 9, pk.RESEND, 123456, 4321)
+    np.testing.assert_array_equal(out, sample())  # float64: the rows travel unrounded
     # an independent reading of the layout and of the tag (HMAC-SHA-256, first 16 bytes)
-    fields = struct.unpack("<4sBBHIIIQ9fI16s", data)
-    assert fields[2] == 0 and fields[4] == 77 and fields[5] == 9 and fields[6] == 123456
-    assert fields[-2] == zlib.crc32(data[:64])
-    assert fields[-1] == hmac.new(KEY, data[:68], hashlib.sha256).digest()[:16]
+    fields = struct.unpack("<4sBBHIIIQBxxxii9dI16s", data)
+    assert fields[2] == 0 and fields[4] == 77 and fields[5] == 9 and fields[6] == 123456 and fields[8] == pk.RESEND
+    assert fields[9] == 123456 and fields[10] == 4321
+    assert fields[-2] == zlib.crc32(data[:112])
+    assert fields[-1] == hmac.new(KEY, data[:116], hashlib.sha256).digest()[:16]
+
+
+def test_header_only_packets_carry_no_row():
+    for kind in (pk.KEEPALIVE, pk.ACK):
+        data = pk.encode("robot", 50, 7, None, session=3, counter=4, key=KEY, kind=kind, update=41, ack=-1)
+        assert len(data) == pk.HEADER_PACKET_SIZE == 60
+        out = np.full(9, 42.0)
+        assert pk.decode_into(data, len(data), "robot", out, session=3, key=KEY) == (pk.OK, 50, 7, 0, 4, kind, 41, -1)
+        assert np.all(out == 42.0)
+        fields = struct.unpack("<4sBBHIIIQBxxxiiI16s", data)
+        assert fields[-2] == zlib.crc32(data[:40])
+    # a data kind in a header-only length, or a header kind with a row: refused
+    short = bytearray(pk.encode("robot", 1, 1, None, kind=pk.KEEPALIVE))
+    short[28] = pk.DATA
+    struct.pack_into("<I", short, 40, zlib.crc32(bytes(short[:40])))
+    assert pk.decode_into(bytes(short), 60, "robot", np.zeros(9))[0] == pk.BAD_KIND
+    with pytest.raises(ConfigError, match="packet kind"):
+        pk.encode("robot", 1, 1, None, kind=0)
 
 
 def test_sequence_wraps_at_32_bits():
@@ -51,7 +71,7 @@ def corrupt(data: bytes, offset: int, value: int) -> bytes:
 
 def recrc(data: bytes) -> bytes:
     b = bytearray(data)
-    struct.pack_into("<I", b, 64, zlib.crc32(bytes(b[:64])))
+    struct.pack_into("<I", b, 112, zlib.crc32(bytes(b[:112])))
     return bytes(b)
 
 
@@ -66,8 +86,8 @@ def test_malformed_packets_give_their_status(case, expected):
         "truncated": good[:-1], "empty": b"", "oversize": good + b"\x00",
         "magic": corrupt(good, 0, ord("X")),
         "version": recrc(corrupt(good, 4, 99)),  # a future version with a valid checksum
-        "crc": corrupt(good, 66, good[66] ^ 0xFF),
-        "payload_bit": corrupt(good, 30, good[30] ^ 0x01),
+        "crc": corrupt(good, 114, good[114] ^ 0xFF),
+        "payload_bit": corrupt(good, 50, good[50] ^ 0x01),
         "side": pk.encode("human", 7, 7000, sample()),
         "nan": pk.encode("robot", 7, 7000, np.array([np.nan] + [0.0] * 8)),
     }[case]
@@ -84,11 +104,11 @@ def test_random_bytes_never_crash():
     good = pk.encode("human", 1, 2, sample())
     seen = set()
     for i in range(3000):
-        n = int(rng.integers(0, 100))
+        n = int(rng.integers(0, 150))
         data = bytes(rng.integers(0, 256, size=n, dtype=np.uint8))
         if i % 3 == 0:  # mostly-valid packets with random damage
             b = bytearray(good)
-            b[int(rng.integers(0, 68))] ^= int(rng.integers(1, 256))
+            b[int(rng.integers(0, 116))] ^= int(rng.integers(1, 256))
             data = bytes(b)
         status, *_ = pk.decode_into(data, len(data), "human", out)
         assert status in range(len(pk.STATUS_NAMES))
@@ -116,11 +136,11 @@ def test_tag_refuses_forgeries_and_other_sessions():
     forged = {  # each one CRC-valid: the checksum alone would take it
         "no key": pk.encode("robot", 8, 8000, sample(), session=5, counter=2),
         "another key": pk.encode("robot", 8, 8000, sample(), session=5, counter=2, key=bytes(32)),
-        "edited sample": recrc(corrupt(good, 30, good[30] ^ 0x01)),
+        "edited sample": recrc(corrupt(good, 50, good[50] ^ 0x01)),
         "edited flags (a BYE)": recrc(corrupt(good, 6, pk.FLAG_BYE)),
     }
     for name, data in forged.items():
-        assert zlib.crc32(data[:64]) == struct.unpack_from("<I", data, 64)[0], name
+        assert zlib.crc32(data[:112]) == struct.unpack_from("<I", data, 112)[0], name
         assert pk.decode_into(data, len(data), "robot", out, session=5, key=KEY)[0] == pk.BAD_MAC, name
     other = pk.encode("robot", 8, 8000, sample(), session=6, counter=2, key=KEY)
     assert pk.decode_into(other, len(other), "robot", out, session=5, key=KEY)[0] == pk.WRONG_SESSION

@@ -29,6 +29,11 @@ from conftest import smooth_trace
 KEY = bytes(range(1, 33))
 
 
+def endpoint_config(tmp_path, **kw) -> EndpointConfig:
+    return EndpointConfig(role="remote", side="robot", mode="replay", inputs=str(tmp_path / "in.npz"),
+                          out=str(tmp_path), method="hold", kernel=str(tmp_path / "k.safetensors"), **kw)
+
+
 def test_forged_replayed_and_foreign_datagrams_are_never_used(tmp_path):
     tr = smooth_trace(3000)
     session = TeleopSession(tr, TeleopConfig(duration_s=1.2, method="hold", start_row=1000), {}, tmp_path)
@@ -54,8 +59,9 @@ def test_forged_replayed_and_foreign_datagrams_are_never_used(tmp_path):
     assert p["rejected"] == {"unauthenticated": 21, "wrong_session": 1, "replayed": 0, "wrong_source": 1}, p
     assert p["malformed_total"] == 0 and p["bye"] <= 1, p  # the operator's own BYE only, if it came in time
     assert rem["peer_bye_tick"] == -1 or rem["peer_bye_tick"] > 1100, rem  # ... at the end, not the forged one
-    assert rem["concealment"]["arrived"]["accuracy"] == pytest.approx(1.0)  # nothing forged was used
-    used = np.load(tmp_path / "robot_used.npy")
+    used, state, held = (np.load(tmp_path / f"robot_{k}.npy") for k in ("used", "state", "held"))
+    current = (state == 0) & (held >= 0)
+    np.testing.assert_array_equal(used[current], tr.human[1000:2200][held[current]])  # nothing forged was used
     assert np.abs(used).max() < 5.0 < np.abs(far).min()
 
 
@@ -71,7 +77,7 @@ def _receive_all(link: Link, timeout_s: float = 1.0) -> list[tuple[int, int]]:
 
 
 def test_a_replayed_datagram_from_the_pinned_peer_is_refused(tmp_path):
-    cfg = EndpointConfig(role="remote", side="robot", own="-", out=str(tmp_path), lag=0, session_id=3)
+    cfg = endpoint_config(tmp_path, session_id=3)
     link = Link(cfg, KEY)
     try:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
@@ -81,7 +87,7 @@ def test_a_replayed_datagram_from_the_pinned_peer_is_refused(tmp_path):
             copy = pk.encode("human", 1, 0, np.zeros(9), pk.FLAG_DUPLICATE, session=3, counter=1, key=KEY)
             for data in (first, first, copy, first):  # the same bytes again = a captured datagram replayed
                 peer.sendto(data, addr)
-            assert _receive_all(link) == [(1, 0), (1, pk.FLAG_DUPLICATE)]
+            assert [g[:2] for g in _receive_all(link)] == [(1, 0), (1, pk.FLAG_DUPLICATE)]
             assert link.stats.rejected["replayed"] == 2
             for c in range(2, 5000):  # a long run moves the window on: counter 1 is far behind it
                 peer.sendto(pk.encode("human", c, 0, np.zeros(9), session=3, counter=c, key=KEY), addr)
@@ -98,10 +104,10 @@ def test_a_replayed_datagram_from_the_pinned_peer_is_refused(tmp_path):
 def test_non_loopback_bind_needs_a_key(tmp_path, monkeypatch):
     monkeypatch.delenv(pk.KEY_ENV, raising=False)
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
-    cfg = EndpointConfig(role="remote", side="robot", own="-", out=str(tmp_path), lag=0, bind="0.0.0.0")
+    cfg = endpoint_config(tmp_path, bind="0.0.0.0")
     with pytest.raises(ConfigError, match="refusing to bind '0.0.0.0' without a session key"):
         cfg.session_key()
-    assert EndpointConfig(role="r", side="robot", own="-", out="-", lag=0).session_key() is None  # loopback
+    assert endpoint_config(tmp_path).session_key() is None  # loopback
     monkeypatch.setenv(pk.KEY_ENV, KEY.hex())
     assert cfg.session_key() == KEY
     with pytest.raises(ConfigError, match="without authentication"):
@@ -112,8 +118,7 @@ def test_non_loopback_bind_needs_a_key(tmp_path, monkeypatch):
 
 
 def test_endpoint_process_refuses_an_open_bind_without_a_key(tmp_path):
-    cfg = EndpointConfig(role="remote", side="robot", own=str(tmp_path / "own.npy"), out=str(tmp_path), lag=0,
-                         bind="0.0.0.0", method="hold")
+    cfg = endpoint_config(tmp_path, bind="0.0.0.0")
     path = tmp_path / "cfg.json"
     path.write_text(json.dumps(cfg.to_json()))
     env = {k: v for k, v in os.environ.items() if k != pk.KEY_ENV}
@@ -181,3 +186,4 @@ def test_a_session_with_a_given_key_on_an_open_bind(tmp_path, monkeypatch):
     for e in report["endpoints"].values():
         assert e["exit_code"] == 0 and e["authenticated"] and e["rows"] == 500, e
         assert e["packets"]["rejected_total"] == 0 and e["packets"]["used"] > 400, e["packets"]
+        assert e["departure_from_in_process"]["used"]["max_abs"] < np.inf

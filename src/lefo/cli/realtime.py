@@ -182,19 +182,28 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _teleop(args: argparse.Namespace) -> int:
+    from ..errors import ConfigError
     from ..realtime.methods import lean_models
     from ..realtime.teleop import TeleopConfig, format_report, run_teleop
 
-    trace = _trace(args, args.checkpoint)
-    start = args.start_row
-    if start is None:  # the test part, unless the session is longer than it
-        start = trace.split_indices()[1]
-        if start + int(args.session * 1000) > len(trace):
-            start = max(0, len(trace) - int(args.session * 1000))
-    config = TeleopConfig(duration_s=args.session, start_row=start, loss_rate=args.loss,
-                          burst_mean=args.burst, delay_ms=args.delay, jitter_ms=args.jitter,
-                          duplicate=args.duplicate, seed=args.seed, method=args.method, bind=args.bind,
-                          guard=args.guard, key_file=args.key_file, authenticate=not args.no_auth)
+    if args.closed_loop and not args.dataset:
+        raise ConfigError("--closed-loop runs the simulator's operator and environment: give --dataset NAME "
+                          "(a recorded --trace can only be replayed)")
+    trace, start = None, 0
+    if not args.closed_loop:
+        trace = _trace(args, args.checkpoint)
+        start = args.start_row
+        if start is None:  # the test part, unless the session is longer than it
+            start = trace.split_indices()[1]
+            if start + int(args.session * 1000) > len(trace):
+                start = max(0, len(trace) - int(args.session * 1000))
+    config = TeleopConfig(duration_s=args.session, mode="closed-loop" if args.closed_loop else "replay",
+                          dataset=args.dataset, sim_seed=args.sim_seed, start_row=start, loss_rate=args.loss,
+                          burst_mean=args.burst, delay_ms=args.delay, jitter_ms=args.jitter, duplicate=args.duplicate,
+                          seed=args.seed, method=args.method, boundary=_boundary(args.hide),
+                          **({"transport": args.transport} if args.transport else {}),
+                          bind=args.bind, period_us=args.period_us, guard=args.guard, key_file=args.key_file,
+                          authenticate=not args.no_auth)
     models = lean_models(args.checkpoint) if args.checkpoint else {}
     report = run_teleop(trace, models, config)
     print(json.dumps(report, indent=2) if args.json else format_report(report))
@@ -288,18 +297,43 @@ def _register_sweep(sub: argparse._SubParsersAction) -> None:
 def _register_teleop(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("teleop", help="a live 1 kHz session: operator and remote processes over UDP",
                        description="Operator (human side) and remote (robot side) endpoints as two processes "
-                                   "exchanging UDP datagrams at 1 kHz, with a seeded impairment stage; both conceal.")
-    p.add_argument("--checkpoint", help="LeFo checkpoint (needed for --method lefo)")
+                                   "exchanging UDP datagrams at 1 kHz through the deadband transport, with a seeded "
+                                   "impairment stage; both conceal with the method's kernel, fitted here. "
+                                   "--closed-loop runs the simulator's operator and device in one process and the "
+                                   "environment in the other; otherwise each replays its side of a trace behind the "
+                                   "information boundary. The output names the mode.")
+    p.add_argument("--checkpoint", help="LeFo checkpoint (needed for --method lefo or mse)")
     _add_source(p)
+    p.add_argument("--closed-loop", action="store_true",
+                   help="run the simulator's loop across the two processes (needs --dataset; the session lasts "
+                        "--duration simulated seconds from the start)")
     p.add_argument("--duration", dest="session", type=float, default=10.0, help="session length, s (default 10)")
-    p.add_argument("--start-row", type=int_in(0, 10**12), default=None, help="first trace row replayed (default: the test part)")
-    _add_loss(p, 0.0)
+    p.add_argument("--start-row", type=int_in(0, 10**12), default=None,
+                   help="replay: first trace row replayed (default: the test part)")
+    p.add_argument("--loss", type=float, default=0.0, help="packet loss rate, a fraction (default 0)")
+    p.add_argument("--burst", type=float, default=1.0,
+                   help="mean loss-burst length in packets: 1 = Bernoulli, > 1 = Gilbert-Elliott (default 1)")
+    p.add_argument("--delay", type=float, default=None, help="one-way delay, ms (default: the simulator's, 1)")
+    p.add_argument("--jitter", type=float, default=None,
+                   help="mean extra uniform jitter, ms (default: the simulator's, 0.5)")
+    p.add_argument("--seed", type=int, default=0, help="replay: channel seed (default 0; closed loop: from --sim-seed)")
     p.add_argument("--duplicate", type=float, default=0.0, help="probability a packet is sent twice (default 0)")
-    p.add_argument("--method", default="lefo", help="lefo, hold or extrapolation (default lefo)")
+    p.add_argument("--method", default="lefo",
+                   help="any registered method, as lefo conceal --methods names them (default lefo, which needs "
+                        "--checkpoint); fitted here as lefo conceal fits it, run in each endpoint as a kernel")
+    p.add_argument("--transport", default=None,
+                   help="the deadband transport, scheme[:key=ms,...] with scheme plain, refresh, model or ack "
+                        "(default: the closed loop's, ack:keepalive_ms=1)")
+    p.add_argument("--hide", action="append", default=[], metavar="SIDE=GROUPS",
+                   help="replay: own feature groups a receiver may not see while concealing, e.g. human=force "
+                        "(the default) or robot=none (repeatable)")
+    p.add_argument("--period-us", type=int_in(100, 100_000), default=1000,
+                   help="wall-clock tick, µs (default 1000; the simulated step stays 1 ms)")
     p.add_argument("--bind", default="127.0.0.1", help="address both endpoints bind (default loopback)")
     p.add_argument("--key-file", default=None,
                    help="session key, hex (default: $LEFO_SESSION_KEY, else a fresh random key per session)")
     p.add_argument("--no-auth", action="store_true",
                    help="send untagged datagrams (loopback only; every datagram is HMAC-SHA-256 tagged by default)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
     _add_guard(p)
     p.set_defaults(func=_teleop)

@@ -7,6 +7,11 @@ refused). Protocol on its standard streams: it binds its socket (port 0: the sys
 prints ``READY <port>``, waits (at most ``ready_timeout_s``) for
 ``GO <peer_host> <peer_port> <t0_ns>``, runs, writes its report, prints ``DONE``.
 
+What it computes per tick is its side (:mod:`lefo.realtime.sides`): in ``closed-loop`` mode the
+simulator's operator or remote half of the loop, in ``replay`` mode a recorded side behind the
+information boundary; both through the deadband transport (:mod:`lefo.network.transport`) and one
+concealer kernel, read from the kernel file the session wrote (:mod:`lefo.realtime.kernel_file`).
+
 Authentication: every datagram carries the session id, a datagram counter and an
 HMAC-SHA-256 tag under the session key (:mod:`lefo.realtime.packet`). A datagram with a bad
 tag, another session's id, a counter already seen (a replay), or — once the first authentic
@@ -14,23 +19,26 @@ datagram has pinned the peer's address — another source address is counted und
 ``rejected`` and never used. Without a key the endpoint binds only a loopback address.
 
 Per tick k (deadline t0 + offset + k·period on the machine-wide monotonic clock that
-``time.perf_counter_ns`` reads, so both processes share the schedule):
+``time.perf_counter_ns`` reads, so both processes share the schedule; the remote ticks half a
+period after the operator):
 
-1. the impairment stage sends the packets its seeded channel schedule releases at tick k
-   (lost ones never; delayed ones later; jitter reorders them; duplicates go twice);
-2. every datagram waiting on the socket is checked (malformed, unauthenticated, replayed,
-   wrong-session, wrong-source, wrong-side, duplicate, stale packets are counted and dropped)
-   and handed to the :class:`~lefo.realtime.streaming.StreamingPredictor`;
-3. row k − lag is committed: the remote value used is the real sample if it came in time,
-   else the concealment.
+1. every datagram waiting on the socket is checked (malformed, unauthenticated, replayed,
+   wrong-session, wrong-source, wrong-side, duplicate, stale packets are counted and dropped) and
+   goes through the ingress impairment stage: the incoming direction's seeded channel schedule,
+   the simulator's own (:meth:`lefo.network.Channel.schedule`), drops the slots it loses and holds
+   the others until their arrival tick (so the emulated delay includes the real transit); a slot
+   that comes in after that tick (a process woken late) is handed on at once and counted ``late``:
+   the session then departs from the simulator's schedule;
+2. the slots due at tick k reach the side's receiver, and the side's tick k runs
+   (:meth:`lefo.realtime.sides.Side.tick`: the transport's receiver, the held or concealed remote
+   row, this side's row k, slot k's header) — the receive path, timed;
+3. slot k's packet goes out if the transport sends one (data, re-send, keep-alive or
+   acknowledgement; a copy too where the outgoing channel's seeded duplicate stream says so).
 
-Pacing: sleep until ``spin_us`` before the deadline, then busy-wait. While it waits, the
-endpoint already pushes its own sample of the row and prepares the row's concealment
-(:meth:`StreamingPredictor.prepare`), so a missing packet costs no forward pass inside the
-tick. A tick whose work (deadline → commit) ends after the next tick's deadline missed its
-deadline. The loop allocates no arrays and the garbage collector is off while it runs.
-SIGTERM / SIGINT end the loop at the next tick; the endpoint then says BYE to its peer and
-writes its report. Every wait has a timeout.
+Pacing: sleep until ``spin_us`` before the deadline, then busy-wait. A tick whose work ends after
+the next tick's deadline missed its deadline. The loop allocates no arrays and the garbage
+collector is off while it runs. SIGTERM / SIGINT end the loop at the next tick; the endpoint then
+says BYE to its peer and writes its report. Every wait has a timeout.
 """
 
 from __future__ import annotations
@@ -52,15 +60,25 @@ from typing import Any, TextIO
 import numpy as np
 
 from ..errors import ConfigError, LefoError
-from ..features import N_FEATURES, SIDES
+from ..features import SIDES
 from ..network import Channel, ChannelConfig, arrival_table
+from ..network.transport import ACK, DATA, KEEPALIVE, NONE, RESEND, TransportConfig
 from . import packet as pk
+from ._files import write_json, write_npy
+from .kernel_file import load_kernel
 from .link import Link
-from ._files import read_npy, write_json, write_npy
-from .methods import baseline_predictor
-from .streaming import ACCEPTED, DUPLICATE, EARLY, LATE, STALE, TOO_EARLY, StreamingPredictor
+from .sides import ClosedSide, ReplaySide, Side
 
-__all__ = ["EndpointConfig", "run_endpoint", "main", "is_loopback"]
+__all__ = ["EndpointConfig", "run_endpoint", "main", "is_loopback", "MODES", "read_inputs"]
+
+#: What an endpoint computes: the simulator's half of the loop, or a recorded side.
+MODES = ("closed-loop", "replay")
+#: Arrays of an endpoint's inputs file, per mode (see :func:`read_inputs`).
+_INPUTS = {"closed-loop": {"human": ("rows", "intent", "intent_v", "grip", "operator", "device", "window", "forward",
+                                     "dt"),
+                           "robot": ("rows", "init", "planes", "boxes", "contact", "device", "window", "backward", "dt")},
+           "replay": {"human": ("own", "init", "hidden"), "robot": ("own", "init", "hidden")}}
+
 
 def is_loopback(host: str) -> bool:
     """True when ``host`` (an address or a name, resolved once) is a loopback address."""
@@ -79,23 +97,23 @@ class EndpointConfig:
     """Everything one endpoint needs (written as JSON by the session, read back by the process)."""
 
     role: str                   # "operator" or "remote" (for the report)
-    side: str                   # the side this endpoint replays: "human" or "robot"
-    own: str                    # .npy of (n, 9) own samples replayed row by row
-    out: str                    # folder for <side>_report.json, _used.npy, _arrived.npy, _received.npy
-    lag: int                    # rows between receiving row k's deadline and committing it
-    method: str = "lefo"        # "lefo" (needs ``model``) or a baseline name
-    model: str | None = None    # lean .safetensors of this side (method "lefo")
-    channel: ChannelConfig = field(default_factory=ChannelConfig)  # this direction's impairments
+    side: str                   # the side this endpoint plays: "human" or "robot"
+    mode: str                   # "closed-loop" (the simulator's half of the loop) or "replay" (recorded rows)
+    inputs: str                 # .npz of the side's inputs (see read_inputs)
+    out: str                    # folder for <side>_report.json and the <side>_*.npy arrays
+    method: str                 # the concealer's registered name (checked against the kernel file)
+    kernel: str                 # the concealer's kernel file (lefo.realtime.kernel_file)
+    channel: ChannelConfig = field(default_factory=ChannelConfig)  # the incoming direction's impairments (seeded)
+    peer_channel: ChannelConfig = field(default_factory=ChannelConfig)  # the outgoing one's (its duplicates)
+    transport: str = "ack:keepalive_ms=1"  # TransportConfig.spec of both directions
+    slack: int = 4              # ticks of delay before the receiver's silence counts (transport.slack_ticks)
     offset_us: int = 0          # this endpoint's tick offset within the period, µs
-    period_us: int = 1000       # tick period, µs (1 kHz)
+    period_us: int = 1000       # tick period, µs (1 kHz; the simulated step stays 1 ms)
     spin_us: int = 250          # busy-wait before each deadline, µs
     bind: str = "127.0.0.1"     # address to bind (a non-loopback one needs a key)
     port: int = 0               # 0: the system picks
-    max_lag: int = 32           # rows a late packet may trail and still resynchronise the window
-    max_early: int = 32         # rows a packet may lead
     drain_ticks: int = 0        # extra ticks after the last row for late packets
     ready_timeout_s: float = 60.0
-    bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # (lo, hi) clip envelope of the concealment
     session_id: int = 0         # the id both endpoints' datagrams carry
     key_file: str | None = None  # hex session key; None: $LEFO_SESSION_KEY, else unauthenticated (loopback only)
     replay_window: int = 4096   # datagram counters remembered against replays
@@ -103,7 +121,9 @@ class EndpointConfig:
     def __post_init__(self) -> None:
         if self.side not in SIDES:
             raise ConfigError(f"endpoint side must be one of {SIDES}; got {self.side!r}")
-        for name in ("lag", "drain_ticks", "port", "max_lag", "max_early", "spin_us", "offset_us"):
+        if self.mode not in MODES:
+            raise ConfigError(f"endpoint mode must be one of {MODES}; got {self.mode!r}")
+        for name in ("drain_ticks", "port", "spin_us", "offset_us", "slack"):
             if int(getattr(self, name)) < 0:
                 raise ConfigError(f"endpoint {name} must be >= 0; got {getattr(self, name)!r}")
         if self.period_us < 100:
@@ -112,11 +132,10 @@ class EndpointConfig:
             raise ConfigError(f"endpoint replay_window must be in [64, 2**20]; got {self.replay_window}")
         if not 0 <= self.session_id <= 0xFFFFFFFF:
             raise ConfigError(f"endpoint session_id must be a uint32; got {self.session_id}")
+        TransportConfig.parse(self.transport)  # a clear error now
 
     def to_json(self) -> dict[str, Any]:
-        out = dataclasses.asdict(self)
-        out["bounds"] = None if self.bounds is None else [list(b) for b in self.bounds]
-        return out
+        return dataclasses.asdict(self)
 
     @classmethod
     def from_json(cls, obj: dict[str, Any], where: str = "endpoint config") -> EndpointConfig:
@@ -127,8 +146,7 @@ class EndpointConfig:
         obj = dict(obj)
         try:
             obj["channel"] = ChannelConfig(**obj.get("channel", {}))
-            if obj.get("bounds") is not None:
-                obj["bounds"] = tuple(tuple(float(v) for v in b) for b in obj["bounds"])
+            obj["peer_channel"] = ChannelConfig(**obj.get("peer_channel", {}))
             return cls(**obj)
         except TypeError as exc:
             raise ConfigError(f"{where}: {exc}") from None
@@ -143,6 +161,23 @@ class EndpointConfig:
         return key
 
 
+def read_inputs(path: str | os.PathLike, mode: str, side: str) -> dict[str, np.ndarray]:
+    """The arrays of an endpoint's inputs file (an .npz without pickles): closed loop, operator:
+    rows (1,) = n, intent, intent_v (n, 3), grip (n,), operator (5,), device (3,), window (1,), forward (3,), dt (1,);
+    remote: init (9,), planes, boxes, contact (6,), device, window, backward (2,), dt; replay: own
+    (n, 9), init (9,) (the remote row held before the first arrival), hidden bool (9,)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: np.ascontiguousarray(z[k]) for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"endpoint inputs {path}: not a readable .npz ({exc}); the session writes it") from None
+    missing = [k for k in _INPUTS[mode][side] if k not in arrays]
+    if missing:
+        raise ConfigError(f"endpoint inputs {path}: the {mode} {side} side needs {', '.join(missing)}; it holds "
+                          f"{', '.join(sorted(arrays))}")
+    return arrays
+
+
 class _Stop:
     """Set by SIGTERM / SIGINT; checked once per tick."""
 
@@ -153,35 +188,19 @@ class _Stop:
         self.signal = signum
 
 
-def _predictor(cfg: EndpointConfig) -> StreamingPredictor:
-    bounds = None if cfg.bounds is None else (np.asarray(cfg.bounds[0]), np.asarray(cfg.bounds[1]))
-    kwargs = {"max_lag": cfg.max_lag, "max_early": cfg.max_early, "bounds": bounds}
-    if cfg.method == "lefo":
-        if cfg.model is None:
-            raise ConfigError("endpoint method 'lefo' needs model (a lean .safetensors)")
-        sp = StreamingPredictor.from_checkpoint(cfg.model, **kwargs)
-    else:
-        sp = StreamingPredictor.from_predictor(baseline_predictor(cfg.method, cfg.side, None), **kwargs)
-    if sp.side != cfg.side:
-        raise ConfigError(f"the model at {cfg.model} is for the {sp.side} side; this endpoint is the {cfg.side} side")
-    return sp
-
-
 @dataclass
 class _Record:
-    """What the loop writes per row and per tick (preallocated)."""
+    """What the loop writes per tick (preallocated)."""
 
-    n: int
     n_ticks: int
 
     def __post_init__(self) -> None:
-        self.used = np.zeros((self.n, N_FEATURES))
-        self.arrived = np.zeros(self.n, dtype=bool)
-        self.received = np.zeros(self.n, dtype=bool)
-        self.compute_ns = np.zeros(self.n_ticks, dtype=np.int64)
-        self.prepare_ns = np.zeros(self.n_ticks, dtype=np.int64)
-        self.cpu_ns = np.zeros(self.n_ticks, dtype=np.int64)  # CPU time of the tick: wall minus preemption
-        self.sent = self.duplicated = self.missed = self.ticks_run = 0
+        self.tick_ns = np.zeros(self.n_ticks, dtype=np.int64)     # the side's tick: the receive path
+        self.compute_ns = np.zeros(self.n_ticks, dtype=np.int64)  # deadline → end of the tick's work
+        self.cpu_ns = np.zeros(self.n_ticks, dtype=np.int64)      # CPU time of that work
+        self.sent = np.zeros(5, dtype=np.int64)                   # datagrams by transport kind (index = kind)
+        self.duplicated = self.missed = self.ticks_run = self.dropped = 0
+        self.first_late_due = -1  # the earliest scheduled tick of a packet handed on after it
         self.peer_bye_tick = self.last_rx_tick = -1
         self.longest_silence = 0
 
@@ -197,43 +216,76 @@ def _handshake(link: Link, cfg: EndpointConfig, ready_out: TextIO, go_in: TextIO
     return int(line[3])
 
 
-def _drain(link: Link, sp: StreamingPredictor, rec: _Record, k: int) -> None:
-    """Step 2 of a tick: every authentic datagram waiting into the predictor (or a counter)."""
+def _drain(link: Link, side: Side, rec: _Record, k: int, arrival: np.ndarray) -> None:
+    """Step 1 of a tick: every authentic datagram waiting, through the ingress impairment stage
+    (lost by the schedule: dropped; early: kept for its tick; late: handed on now) or a counter."""
     stats = link.stats
     while link.receive() == pk.OK:
-        seq, flags = link.last
+        seq, flags, kind, update, ack, _ = link.last
         stats.received += 1
         rec.last_rx_tick = k
         if flags & pk.FLAG_BYE:
             stats.bye += 1
             rec.peer_bye_tick = k
             continue
+        stats.count_kind(kind)
         if seq < stats.highest_seq:
             stats.reordered += 1
         else:
             stats.highest_seq = seq
-        if seq >= rec.n:
+        if seq >= side.n:
             stats.stale += 1
             continue
-        result = sp.receive(seq, link.feat)
-        if result == DUPLICATE:
-            stats.duplicate += 1
-        elif result == STALE or result == TOO_EARLY:
+        due = int(arrival[seq])
+        if due < 0:
+            rec.dropped += 1
+            continue
+        if k > due and (rec.first_late_due < 0 or due < rec.first_late_due):
+            rec.first_late_due = due
+        if k >= side.n:  # after the last row: nothing left to hand it to
             stats.stale += 1
-        else:
-            stats.used += 1
-            rec.received[seq] = True
-            if result == LATE:
+            continue
+        if not side.store(seq, kind, update, ack, link.feat if kind == DATA or kind == RESEND else None):
+            stats.duplicate += 1
+            continue
+        if k >= due:  # its tick has passed (or is now, before the table's turn): hand it on
+            if k > due:
                 stats.late += 1
-            elif result == ACCEPTED or result == EARLY:
+            else:
                 stats.on_time += 1
+            side.hand_over(seq)
 
 
-def _loop(cfg: EndpointConfig, link: Link, sp: StreamingPredictor, own: np.ndarray, rec: _Record,
-          schedule: tuple[np.ndarray, np.ndarray, np.ndarray], t0: int, stop: _Stop) -> None:
+def _due(side: Side, stats: pk.PacketStats, k: int, starts: np.ndarray, packets: np.ndarray,
+         arrival: np.ndarray) -> None:
+    """The slots the schedule delivers at tick k that came in before it (those that came at k
+    were handed on by :func:`_drain`)."""
+    for m in range(starts[k], starts[k + 1]):
+        s = int(packets[m])
+        if side.seen[s] and not side.handed[s]:
+            stats.on_time += 1
+            side.hand_over(s)
+
+
+def _send(link: Link, side: Side, rec: _Record, k: int, t0: int, cfg: EndpointConfig, dup: np.ndarray) -> None:
+    """Step 3: slot k's packet, if the transport sends one (the peer's ingress stage decides its fate)."""
+    kind = int(side.kind_tx[k])
+    if kind == NONE:
+        return
+    sent_us = (t0 + (cfg.offset_us + k * cfg.period_us) * 1000) // 1000
+    upd, ack, row = int(side.upd_tx[k]), int(side.ack_tx[k]), side.rows_tx[k]
+    link.send(k, sent_us, row, kind=kind, update=upd, ack=ack)
+    rec.sent[kind] += 1
+    if dup[k]:
+        rec.duplicated += 1
+        link.send(k, sent_us, row, pk.FLAG_DUPLICATE, kind=kind, update=upd, ack=ack)
+
+
+def _loop(cfg: EndpointConfig, link: Link, side: Side, rec: _Record,
+          schedule: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], t0: int, stop: _Stop) -> None:
     """The 1 kHz loop (see the module docstring); allocates no arrays."""
-    starts, packets, dup = schedule
-    n, lag = rec.n, cfg.lag
+    arrival, starts, packets, dup = schedule
+    n = side.n
     period, offset, spin = cfg.period_us * 1000, cfg.offset_us * 1000, cfg.spin_us * 1000
     clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
     for k in range(rec.n_ticks):
@@ -243,28 +295,17 @@ def _loop(cfg: EndpointConfig, link: Link, sp: StreamingPredictor, own: np.ndarr
         now = clock()
         if deadline - now > spin:
             time.sleep((deadline - now - spin) * 1e-9)
-        row = k - lag
-        if 0 <= row < n:  # off the critical path: the row's own sample and its concealment
-            p0 = clock()
-            sp.push_own(own[row])
-            sp.prepare()
-            rec.prepare_ns[k] = clock() - p0
         while clock() < deadline:
             pass
         begin, cpu_begin = clock(), cpu_clock()
-        for j in range(starts[k], starts[k + 1]):  # 1. impairment stage → sendto
-            seq = int(packets[j])
-            sent_us = (t0 + offset + seq * period) // 1000
-            link.send(seq, sent_us, own[seq])
-            rec.sent += 1  # released by the impairment stage (a failed send is also a send error)
-            if dup[seq]:
-                rec.duplicated += 1
-                link.send(seq, sent_us, own[seq], pk.FLAG_DUPLICATE)
-        _drain(link, sp, rec, k)  # 2.
+        _drain(link, side, rec, k, arrival)  # 1.
         rec.longest_silence = max(rec.longest_silence, k - rec.last_rx_tick)
-        if 0 <= row < n:  # 3. commit row k − lag
-            rec.arrived[row] = sp.has_real(row)
-            rec.used[row] = sp.commit()
+        if k < n:  # 2. the side's tick: receiver, own row, slot k's header; 3. slot k out
+            _due(side, link.stats, k, starts, packets, arrival)
+            a = clock()
+            side.tick(k)
+            rec.tick_ns[k] = clock() - a
+            _send(link, side, rec, k, t0, cfg, dup)
         end = clock()
         rec.cpu_ns[k] = cpu_clock() - cpu_begin
         rec.compute_ns[k] = end - begin
@@ -280,28 +321,53 @@ def _percentiles(ns: np.ndarray) -> dict[str, float]:
     return {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)), "max": float(us.max())}
 
 
-def _report(cfg: EndpointConfig, sp: StreamingPredictor, link: Link, rec: _Record, stop: _Stop,
-            scheduled_sends: int) -> dict[str, Any]:
+def _report(cfg: EndpointConfig, side: Side, link: Link, rec: _Record, stop: _Stop) -> dict[str, Any]:
     t = rec.ticks_run
-    rows = max(0, min(rec.n, t - cfg.lag))
-    received = int(rec.received[:rows].sum())
+    rows = max(0, min(side.n, t))
+    kinds = side.kind_tx[:rows]
+    sent = {name: int(rec.sent[k]) for name, k in (("data", DATA), ("resends", RESEND), ("keepalives", KEEPALIVE),
+                                                   ("acks", ACK))}
     return {
-        "role": cfg.role, "side": cfg.side, "method": sp.name, "ticks": t, "rows": rows,
-        "rows_expected": rec.n,
+        "role": cfg.role, "side": cfg.side, "mode": cfg.mode, "method": cfg.method, "kernel": side.kernel.name,
+        "transport": cfg.transport, "ticks": t, "rows": rows, "rows_expected": side.n,
         "stopped_by_signal": signal.Signals(stop.signal).name if stop.signal else None,
         "authenticated": link.key is not None, "session_id": cfg.session_id,
-        "packets": {"scheduled": rec.n, "sent": rec.sent, "duplicated": rec.duplicated,
-                    "dropped_by_impairment": rec.n - scheduled_sends, "send_errors": link.send_errors,
-                    "recv_errors": link.recv_errors, **link.stats.to_json()},
-        "rows_received": received, "rows_lost": rows - received,
-        "rows_concealed": int(rows - rec.arrived[:rows].sum()), "longest_silence_ticks": int(rec.longest_silence),
+        "sent": {"slots_with_a_packet": int(np.count_nonzero(kinds)), **sent, "total": int(rec.sent.sum()),
+                 "duplicated": rec.duplicated, "send_errors": link.send_errors},
+        "packets": {"recv_errors": link.recv_errors, "dropped_by_impairment": rec.dropped, **link.stats.to_json()},
+        "rows_concealed": int(np.count_nonzero(side.state[:rows])),
+        "in_flight_at_end": int(np.count_nonzero(side.seen & ~side.handed)),  # came early, due after the last row
+        "longest_silence_ticks": int(rec.longest_silence),
         "peer_bye_tick": rec.peer_bye_tick, "last_rx_tick": rec.last_rx_tick,
         "outage": bool(rows and (t - 1 - rec.last_rx_tick) > 100),
+        "receive_path_us": _percentiles(rec.tick_ns[:rows]),
         "compute_us": _percentiles(rec.compute_ns[:t]),
         "compute_cpu_us": _percentiles(rec.cpu_ns[:t]),
-        "prepare_us": _percentiles(rec.prepare_ns[:t][rec.prepare_ns[:t] > 0]),
-        "missed_deadlines": rec.missed, "lag_rows": cfg.lag,
+        "missed_deadlines": rec.missed, "first_late_due": rec.first_late_due,
     }
+
+
+def _side(cfg: EndpointConfig, tp_spec: TransportConfig) -> Side:
+    """The side this endpoint plays, with its kernel (checked against the config)."""
+    kernel = load_kernel(cfg.kernel, side=cfg.side, name=cfg.method)
+    arrays = read_inputs(cfg.inputs, cfg.mode, cfg.side)
+    tp = tp_spec.vector()
+    if cfg.mode == "closed-loop":
+        return ClosedSide(cfg.side, kernel, arrays, tp, cfg.slack)
+    own = arrays["own"]
+    if own.ndim != 2 or own.shape[1] != 9:
+        raise ConfigError(f"{cfg.inputs}: own samples must have shape (n, 9); got {own.shape}")
+    return ReplaySide(cfg.side, kernel, own, arrays["init"], arrays["hidden"], tp, cfg.slack)
+
+
+def _write_outputs(cfg: EndpointConfig, side: Side, rows: int, report: dict[str, Any]) -> None:
+    out = Path(cfg.out)
+    arrays = {"used": side.used, "state": side.state, "held": side.held, "rows": side.rows_tx, "kind": side.kind_tx}
+    if isinstance(side, ClosedSide):
+        arrays |= {"hand" if cfg.side == "human" else "goal": side.hand_or_goal}
+    for name, a in arrays.items():
+        write_npy(out / f"{cfg.side}_{name}.npy", a[:rows])
+    write_json(out / f"{cfg.side}_report.json", report)
 
 
 def run_endpoint(cfg: EndpointConfig, ready_out: TextIO = sys.stdout, go_in: TextIO = sys.stdin) -> dict[str, Any]:
@@ -310,36 +376,27 @@ def run_endpoint(cfg: EndpointConfig, ready_out: TextIO = sys.stdout, go_in: Tex
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     key = cfg.session_key()
-    own = np.ascontiguousarray(read_npy(cfg.own), dtype=np.float64)  # (n, 9) replayed samples
-    if own.ndim != 2 or own.shape[1] != N_FEATURES:
-        raise ConfigError(f"{cfg.own}: own samples must have shape (n, {N_FEATURES}); got {own.shape}")
-    n = own.shape[0]
-    drain = cfg.lag + cfg.drain_ticks
-    channel = Channel(cfg.channel)  # the impairment stage's seeded schedule
-    starts, packets = arrival_table(channel.schedule(n), n + drain)
-    schedule = (starts, packets, channel.duplicates(n))
-    sp = _predictor(cfg)
-    for i in range(min(n, sp.spec.window + 3)):  # warm the kernels before the clock starts
-        sp.step(own[i], None)
-    sp.reset()
+    transport = TransportConfig.parse(cfg.transport)
+    _side(cfg, transport).tick(0)  # compile / load the kernels before the clock starts
+    side = _side(cfg, transport)
+    n = side.n
+    ticks = n + cfg.drain_ticks
+    arrival = Channel(cfg.channel).schedule(n)  # the ingress impairment stage: the simulator's schedule
+    starts, packets = arrival_table(arrival, n)
+    schedule = (arrival, starts, packets, Channel(cfg.peer_channel).duplicates(n))
     link = Link(cfg, key)
-    rec = _Record(n, n + drain)
+    rec = _Record(ticks)
     try:
         t0 = _handshake(link, cfg, ready_out, go_in)
         gc.disable()
         try:
-            _loop(cfg, link, sp, own, rec, schedule, t0, stop)
+            _loop(cfg, link, side, rec, schedule, t0, stop)
         finally:
             gc.enable()
     finally:
-        link.close(link.feat)
-    report = _report(cfg, sp, link, rec, stop, int(starts[-1]) if starts.size else 0)
-    out = Path(cfg.out)
-    rows = report["rows"]
-    write_npy(out / f"{cfg.side}_used.npy", rec.used[:rows])
-    write_npy(out / f"{cfg.side}_arrived.npy", rec.arrived[:rows])
-    write_npy(out / f"{cfg.side}_received.npy", rec.received[:rows])
-    write_json(out / f"{cfg.side}_report.json", report)
+        link.close()
+    report = _report(cfg, side, link, rec, stop)
+    _write_outputs(cfg, side, report["rows"], report)
     return report
 
 

@@ -35,9 +35,11 @@ class Link:
         self.window = pk.ReplayWindow(cfg.replay_window)
         self.stats = pk.PacketStats()
         self.sbuf, self.rbuf = bytearray(pk.PACKET_SIZE), bytearray(RECV_SIZE)
+        self.view = memoryview(self.sbuf)
         self.feat = np.zeros(N_FEATURES)
         self.counter = 0
-        self.last: tuple[int, int] = (0, 0)  # (seq, flags) of the datagram receive() accepted
+        # (seq, flags, kind, update, ack, time_us) of the datagram receive() accepted
+        self.last: tuple[int, int, int, int, int, int] = (0, 0, 0, -1, -1, 0)
         self.peer: tuple[str, int] = ("", 0)
         self.source: Any = None  # the peer's address, pinned by the first authentic datagram
         self.send_errors = self.recv_errors = 0
@@ -46,12 +48,13 @@ class Link:
         self.sock.bind((cfg.bind, cfg.port))
         self.sock.setblocking(False)
 
-    def send(self, seq: int, time_us: int, features: np.ndarray, flags: int = 0) -> None:
-        pk.encode_into(self.sbuf, self.side, seq, time_us, features, flags, session=self.session,
-                       counter=self.counter, key=self.key)
+    def send(self, seq: int, time_us: int, features: np.ndarray | None, flags: int = 0, *, kind: int = pk.DATA,
+             update: int | None = None, ack: int = -1) -> None:
+        size = pk.encode_into(self.sbuf, self.side, seq, time_us, features, flags, session=self.session,
+                              counter=self.counter, key=self.key, kind=kind, update=update, ack=ack)
         self.counter += 1
         try:
-            self.sock.sendto(self.sbuf, self.peer)
+            self.sock.sendto(self.view[:size], self.peer)
         except OSError:  # peer gone (ICMP port unreachable) or buffer full: keep ticking
             self.send_errors += 1
 
@@ -65,7 +68,7 @@ class Link:
             except OSError:  # e.g. ECONNREFUSED from an earlier send: an error, not a packet
                 self.recv_errors += 1
                 return -1
-            status, seq, _, flags, counter = pk.decode_into(self.rbuf, nbytes, self.peer_side, self.feat,
+            status, seq, time_us, flags, counter, kind, update, ack = pk.decode_into(self.rbuf, nbytes, self.peer_side, self.feat,
                                                             session=self.session, key=self.key)
             if status != pk.OK:
                 self.stats.count(status)
@@ -77,12 +80,12 @@ class Link:
                 self.stats.rejected["replayed"] += 1
                 continue
             self.source = source
-            self.last = (seq, flags)
+            self.last = (seq, flags, kind, update, ack, time_us)
             return pk.OK
 
-    def close(self, features: np.ndarray) -> None:
-        """Say BYE (best effort) and close the socket."""
+    def close(self) -> None:
+        """Say BYE (a header-only datagram, best effort) and close the socket."""
         try:
-            self.send(0, time.perf_counter_ns() // 1000, features, pk.FLAG_BYE)
+            self.send(0, time.perf_counter_ns() // 1000, None, pk.FLAG_BYE, kind=pk.KEEPALIVE)
         finally:
             self.sock.close()

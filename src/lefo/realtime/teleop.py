@@ -1,17 +1,28 @@
 """A live teleoperation session: operator and remote endpoints as two processes over UDP.
 
-The operator endpoint replays the human side of a trace, the remote endpoint the robot side
-in lockstep (row k at tick k of a shared 1 kHz schedule; the remote ticks half a period
-after the operator, so an operator packet sent at tick k is due at the remote's tick k and
-the remote's answer at the operator's tick k + 1). Each endpoint's impairment stage drops
-(Bernoulli / Gilbert–Elliott), delays, reorders (by jitter) and duplicates its outgoing
-packets by a seeded :class:`lefo.network.ChannelConfig`; both conceal with the
-:class:`~lefo.realtime.streaming.StreamingPredictor`.
+Two modes (each output names its mode, and in replay the boundary):
+
+- ``closed-loop`` (``lefo teleop --closed-loop``, a simulated ``dataset``): the operator process
+  runs the simulator's operator and device (the dataset's intent, arm impedance, device
+  quantisation and velocity filter), the remote process the environment (finger proxy, contact
+  force); each displays or follows what its receiver used, so a concealed packet changes what
+  happens next on both ends (:func:`lefo.sim.step.operator_tick` / ``remote_tick``).
+- ``replay``: each endpoint replays its side of a recorded trace (every row a packet) and conceals
+  behind the information boundary (:class:`lefo.conceal.replay.Boundary`).
+
+Both run the simulator's deadband transport (:mod:`lefo.network.transport`; default the closed
+loop's, :data:`lefo.conceal.loop.DEFAULT_TRANSPORT`) on the simulator's link (1 ms delay + 0.5 ms
+uniform jitter unless told otherwise) with a seeded impairment stage in each sender, and conceal
+with any registered method: its kernel is fitted here (:mod:`lefo.realtime.session_setup`) and
+shipped to each endpoint as a kernel file (:mod:`lefo.realtime.kernel_file`). The remote ticks half
+a period after the operator; a slot's packet reaches the peer at the tick the channel's schedule
+says, so a session whose every packet is on time computes what its in-process twin computes
+(reported beside it, with hold's figures: :mod:`lefo.realtime.teleop_report`).
 
 The endpoints are started with ``subprocess`` (``python -m lefo.realtime.endpoint``; no
 pickling), talk to the session over their standard streams, write their outputs to a
-temporary folder, and the session scores them against the trace. Every wait has a timeout;
-SIGINT / SIGTERM to the session are passed on to both endpoints, which stop cleanly.
+temporary folder, and the session scores them. Every wait has a timeout; SIGINT / SIGTERM to the
+session are passed on to both endpoints, which stop cleanly.
 
 Every session has its own random id and, unless told otherwise, its own random 256-bit key
 (written, mode 0600, into the session's temporary folder and handed to both endpoints by
@@ -23,6 +34,8 @@ whether the session completed (both endpoints exited 0 and committed every row).
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import json
 import logging
 import os
@@ -38,55 +51,75 @@ from typing import Any
 
 import numpy as np
 
+from .. import registry
+from .._files import jsonable, write_bytes
+from ..conceal.kernel import hold_kernel
+from ..conceal.loop import DEFAULT_TRANSPORT, lossy_link
+from ..conceal.replay import DEFAULT_BOUNDARY, Boundary
 from ..errors import ConfigError, LefoError
 from ..features import OTHER_SIDE, SIDES
-from ..metrics import evaluate_all
-from ..network import ChannelConfig
+from ..network import Channel, ChannelConfig
+from ..network.transport import TransportConfig
+from ..sim import get_scenario
+from ..sim.link import LinkParams
+from ..sim.runner import loop_inputs
 from ..trace import Trace
 from . import packet as pk
-from ._files import read_npy, write_json, write_npy
-from .conceal import run_lengths
-from .endpoint import EndpointConfig, is_loopback
-from .methods import envelope
+from ._files import read_npy, write_json
+from .endpoint import MODES, EndpointConfig, is_loopback
+from .kernel_file import save_kernel
+from .session_setup import (closed_inputs, closed_sides, in_process, replay_inputs, replay_sides, session_kernels,
+                            slacks)
+from .teleop_report import ROLE, format_report, problems, receiver_scores
 
 __all__ = ["TeleopConfig", "TeleopSession", "run_teleop", "problems", "format_report"]
 
 log = logging.getLogger(__name__)
 
-_ROLE = {"human": "operator", "robot": "remote"}
+_LINK = LinkParams()  # the simulator's link: its delays are the session's defaults
 
 
 @dataclass(frozen=True)
 class TeleopConfig:
     """Settings of one session (both directions share the impairment model, seeds differ).
 
-    duration_s: seconds of trace replayed (from ``start_row``).
+    duration_s: seconds of session (replay: of trace from ``start_row``; closed loop: simulated).
+    mode: ``replay`` or ``closed-loop`` (needs ``dataset``).
+    dataset / sim_seed: closed loop: the simulated dataset and its seed (intent, tremor, channel seeds).
     loss_rate / burst_mean: 1 → Bernoulli, > 1 → Gilbert–Elliott (mean loss run in packets).
-    delay_ms / jitter_ms: impairment delay and mean uniform jitter, ms; the receivers' playout
-        deadline absorbs the constant delay (extra lag rows), jitter beyond it is late.
+    delay_ms / jitter_ms: one-way delay and mean uniform jitter, ms (None: the simulator's link,
+        1 ms and 0.5 ms); the backward delay must be at least 0.5 ms (one tick).
     duplicate: probability a packet is sent twice.
-    method: ``lefo`` (the checkpoint's lean networks) or a baseline name.
+    seed: replay: the channel seeds (forward seed + 1, backward seed).
+    method: a registered method (``lefo`` / ``mse`` from a checkpoint's networks).
+    transport: the deadband transport, ``TransportConfig.parse`` text (default the closed loop's).
+    boundary: replay: the own features a receiver may not see while concealing.
     bind: address both endpoints bind (loopback unless told otherwise).
-    guard: envelope margin (see :func:`lefo.realtime.methods.envelope`, from the trace's
-        training part) both receivers clip their concealment to; None: unguarded.
+    period_us: the wall-clock tick (the simulated step stays 1 ms; a longer tick gives a loaded
+        machine room to keep the schedule).
+    guard: envelope margin every concealment is clipped to; None: unguarded.
     key_file: a file holding the session key as hex (both hosts use the same); None: the key
         in ``$LEFO_SESSION_KEY``, else a fresh random one for this session.
     authenticate: False sends untagged datagrams (loopback only; for measurements).
     """
 
     duration_s: float = 2.0
+    mode: str = "replay"
+    dataset: str | None = None
+    sim_seed: int = 0
     start_row: int = 0
     loss_rate: float = 0.0
     burst_mean: float = 1.0
-    delay_ms: float = 0.0
-    jitter_ms: float = 0.0
+    delay_ms: float | None = None
+    jitter_ms: float | None = None
     duplicate: float = 0.0
     seed: int = 0
     method: str = "lefo"
+    transport: str = DEFAULT_TRANSPORT.spec
+    boundary: Boundary = DEFAULT_BOUNDARY
     bind: str = "127.0.0.1"
     period_us: int = 1000
     startup_timeout_s: float = 120.0
-    max_lag: int = 32
     guard: float | None = 0.5
     key_file: str | None = None
     authenticate: bool = True
@@ -98,28 +131,49 @@ class TeleopConfig:
             raise ConfigError(f"loss rate must be in [0, 1) and burst >= 1; got {self.loss_rate!r}, {self.burst_mean!r}")
         if self.period_us < 100:
             raise ConfigError(f"period must be >= 100 µs; got {self.period_us}")
-        if self.method not in ("lefo", "hold", "extrapolation"):
-            raise ConfigError(f"--method must be lefo, hold or extrapolation (the ones an endpoint can run "
-                              f"without fitting); got {self.method!r}")
+        if self.mode not in MODES:
+            raise ConfigError(f"mode must be one of {MODES}; got {self.mode!r}")
+        if self.mode == "closed-loop" and self.dataset is None:
+            raise ConfigError("--closed-loop needs a simulated --dataset (a recorded trace can only be replayed)")
+        registry.get(self.method)  # lists the registered names
+        TransportConfig.parse(self.transport)
+        if not isinstance(self.boundary, Boundary):
+            raise ConfigError(f"boundary must be a lefo.conceal.replay.Boundary; got {type(self.boundary).__name__}")
         if not self.authenticate and not is_loopback(self.bind):
             raise ConfigError(f"refusing to bind {self.bind!r} without authentication: any host that reaches the ports "
                               f"could inject samples. Bind 127.0.0.1, or keep authentication on (the default)")
         if self.key_file is not None and not self.authenticate:
             raise ConfigError("a key file was given with authentication off: drop one of them")
+        self.link()  # the backward delay's check
 
-    def channel(self, direction: int) -> ChannelConfig:
+    @property
+    def delay(self) -> tuple[float, float]:
+        """(delay ms, jitter ms) in effect."""
+        return (_LINK.forward.delay_ms if self.delay_ms is None else float(self.delay_ms),
+                _LINK.forward.jitter_ms if self.jitter_ms is None else float(self.jitter_ms))
+
+    def link(self) -> LinkParams:
+        """The simulator's link with this session's delay, jitter and loss (replay: seeded here;
+        closed loop: the simulator reseeds it from ``sim_seed``)."""
+        delay, jitter = self.delay
         loss = "none" if self.loss_rate == 0 else ("bernoulli" if self.burst_mean == 1 else "gilbert_elliott")
-        return ChannelConfig(delay_ms=self.delay_ms, jitter_ms=self.jitter_ms, loss=loss, loss_rate=self.loss_rate,
-                             burst_mean=self.burst_mean, duplicate=self.duplicate, seed=self.seed + direction)
+        base = LinkParams(forward=ChannelConfig(delay_ms=delay, jitter_ms=jitter, seed=self.seed + 1),
+                          backward=ChannelConfig(delay_ms=delay, jitter_ms=jitter, seed=self.seed))
+        return lossy_link(loss, self.loss_rate, self.burst_mean, base)
+
+    def to_json(self) -> dict[str, Any]:
+        return jsonable(dataclasses.asdict(self))
 
 
 @dataclass
 class TeleopSession:
-    """Two running endpoints. ``start()`` → ``wait()`` → ``report``; ``terminate()`` stops both."""
+    """Two running endpoints. ``start()`` → ``wait()`` → ``report``; ``terminate()`` stops both.
 
-    trace: Trace
+    ``trace``: the recording replayed (replay mode; None in closed loop)."""
+
+    trace: Trace | None
     config: TeleopConfig
-    models: dict[str, Any]  # side → LeanModel (method "lefo") or None
+    models: dict[str, Any]  # side → LeanModel (methods lefo / mse) or nothing
     workdir: Path
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     logs: dict[str, Any] = field(default_factory=dict)
@@ -128,6 +182,9 @@ class TeleopSession:
     ports: dict[str, int] = field(default_factory=dict)  # side → UDP port its endpoint bound
     session_id: int = 0
     key_path: Path | None = None  # the session key's file (None: unauthenticated)
+    twin: dict[str, dict[str, Any]] = field(default_factory=dict)  # "method" / "hold" → side → arrays
+    truth: dict[str, np.ndarray] = field(default_factory=dict)  # replay: side → the remote rows it receives
+    source: str = ""
 
     def _key(self) -> Path | None:
         cfg = self.config
@@ -139,19 +196,61 @@ class TeleopSession:
         key = pk.read_key(None) or pk.new_key()
         return pk.write_key(self.workdir / "session.key", key)
 
-    def start(self) -> None:
+    def _prepare(self) -> dict[str, tuple[dict[str, np.ndarray], dict[str, ChannelConfig], Any]]:
+        """side → (its inputs, sending side → channel, its kernel); fills the in-process twin."""
         cfg = self.config
-        n = int(round(cfg.duration_s * 1000.0 * 1000 / cfg.period_us))
+        transport = TransportConfig.parse(cfg.transport)
+        n = int(round(cfg.duration_s * 1000.0))
+        if cfg.mode == "closed-loop":
+            self.source = cfg.dataset
+            scenario = get_scenario(cfg.dataset)
+            inputs = loop_inputs(scenario, cfg.sim_seed, cfg.duration_s, link=cfg.link())
+            kernels = session_kernels(cfg.method, cfg.mode, models=self.models, guard=cfg.guard, transport=transport,
+                                      link=cfg.link(), dataset=cfg.dataset, seed=cfg.sim_seed, duration_s=cfg.duration_s)
+            # the device's first row (no packet can have arrived at tick 0): the remote's goal and proxy start there
+            init = closed_sides(inputs, np.zeros(9), {s: hold_kernel(s) for s in SIDES}, transport)["human"]
+            init.tick(0)
+            channels = {"human": inputs.schedules.forward, "robot": inputs.schedules.backward}
+            make = lambda ks: closed_sides(inputs, init.rows_tx[0], ks, transport)  # noqa: E731
+            arrays = closed_inputs(inputs, init.rows_tx[0])
+        else:
+            trace = self._replayed(n)
+            kernels = session_kernels(cfg.method, cfg.mode, models=self.models, guard=cfg.guard, transport=transport,
+                                      link=cfg.link(), fit_trace=self.trace.slice(0, self.trace.split_indices()[1]))
+            link = cfg.link()
+            channels = {"human": link.forward, "robot": link.backward}
+            make = lambda ks: replay_sides(trace, ks, transport, link, cfg.boundary)  # noqa: E731
+            arrays = replay_inputs(trace, cfg.boundary)
+            self.truth = {s: trace.side(OTHER_SIDE[s]) for s in SIDES}
+        arrival = {"forward": Channel(channels["human"]).schedule(n), "backward": Channel(channels["robot"]).schedule(n)}
+        for name, ks in (("method", kernels), ("hold", {s: hold_kernel(s, kernels[s].fp[:9], kernels[s].fp[9:18])
+                                                          for s in SIDES})):
+            sides = in_process(make(ks), arrival)
+            self.twin[name] = {s: {"used": sides[s].used, "state": sides[s].state, "rows": sides[s].rows_tx}
+                               for s in SIDES}
+        dup = {s: dataclasses.replace(c, duplicate=cfg.duplicate) for s, c in channels.items()}
+        self.n_rows = n
+        return {s: (arrays[s], dup, kernels[s]) for s in SIDES}
+
+    def _replayed(self, n: int) -> Trace:
+        cfg = self.config
+        if self.trace is None:
+            raise ConfigError("a replay session needs a trace (give --dataset or --trace)")
         stop = cfg.start_row + n
         if stop > len(self.trace):
             raise ConfigError(f"trace {self.trace.name!r} has {len(self.trace)} rows; a {cfg.duration_s:g} s session "
                               f"from row {cfg.start_row} needs {stop} (shorten --duration)")
-        self.n_rows = n
+        self.source = self.trace.name
+        return self.trace.slice(cfg.start_row, stop)
+
+    def start(self) -> None:
+        cfg = self.config
+        prepared = self._prepare()
         self.session_id = pk.new_session_id()
         self.key_path = self._key()
-        for direction, side in ((1, "human"), (0, "robot")):
+        for side in ("human", "robot"):
             path = self.workdir / f"{side}_config.json"
-            write_json(path, self._endpoint_config(side, direction, stop).to_json())
+            write_json(path, self._endpoint_config(side, *prepared[side]).to_json())
             env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
             self.logs[side] = open(self.workdir / f"{side}_stderr.txt", "wb")
             self.procs[side] = subprocess.Popen(
@@ -167,33 +266,25 @@ class TeleopSession:
             assert proc.stdin is not None
             proc.stdin.write(f"GO {cfg.bind} {ports[OTHER_SIDE[side]]} {self.t0_ns}\n")
             proc.stdin.flush()
-        log.info("session started: %d rows, ports %s", n, ports)
+        log.info("session started: %d rows, ports %s", self.n_rows, ports)
 
-    def _endpoint_config(self, side: str, direction: int, stop: int) -> EndpointConfig:
+    def _endpoint_config(self, side: str, arrays: dict[str, np.ndarray], channels: dict[str, ChannelConfig],
+                         kernel: Any) -> EndpointConfig:
+        """``channels``: sending side → its direction's channel (the receiver's ingress stage applies it)."""
         cfg = self.config
-        own = self.trace.side(side)[cfg.start_row:stop]
-        write_npy(self.workdir / f"{side}_own.npy", own)
-        model_path = None
-        if cfg.method == "lefo":
-            model = self.models.get(side)
-            if model is None:
-                raise ConfigError(f"method 'lefo' needs the {side}-side network (give --checkpoint)")
-            model_path = str(model.save(self.workdir / f"{side}_lean.safetensors"))
-        extra = int(round(cfg.delay_ms * 1000 / cfg.period_us))
+        inputs = self.workdir / f"{side}_inputs.npz"
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        write_bytes(inputs, buf.getvalue())
+        kernel_path = save_kernel(kernel, self.workdir / f"{side}_kernel.safetensors")
+        half = cfg.period_us // 2
         return EndpointConfig(
-            role=_ROLE[side], side=side, own=str(self.workdir / f"{side}_own.npy"), out=str(self.workdir),
-            lag=(1 if side == "human" else 0) + extra, method=cfg.method, model=model_path,
-            channel=cfg.channel(direction), offset_us=0 if side == "human" else cfg.period_us // 2,
-            period_us=cfg.period_us, bind=cfg.bind, max_lag=cfg.max_lag, max_early=cfg.max_lag,
-            drain_ticks=int(2 * cfg.jitter_ms * 1000 / cfg.period_us) + 2, ready_timeout_s=cfg.startup_timeout_s,
-            bounds=self._bounds(side), session_id=self.session_id,
-            key_file=None if self.key_path is None else str(self.key_path))
-
-    def _bounds(self, side: str) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
-        if self.config.guard is None:
-            return None
-        lo, hi = envelope(self.trace.split()[0], side, self.config.guard)
-        return tuple(lo.tolist()), tuple(hi.tolist())
+            role=ROLE[side], side=side, mode=cfg.mode, inputs=str(inputs), out=str(self.workdir), method=kernel.name,
+            kernel=str(kernel_path), channel=channels[OTHER_SIDE[side]], peer_channel=channels[side],
+            transport=cfg.transport, slack=slacks(cfg.link())[side], offset_us=0 if side == "human" else half,
+            period_us=cfg.period_us, bind=cfg.bind,
+            drain_ticks=int(2 * cfg.delay[1] + cfg.delay[0]) + 3, ready_timeout_s=cfg.startup_timeout_s,
+            session_id=self.session_id, key_file=None if self.key_path is None else str(self.key_path))
 
     def _await_ready(self, side: str, proc: subprocess.Popen, deadline: float) -> int:
         assert proc.stdout is not None
@@ -249,32 +340,31 @@ class TeleopSession:
 
     def _report(self, status: dict[str, Any]) -> dict[str, Any]:
         cfg = self.config
-        out: dict[str, Any] = {"trace": self.trace.name, "rows": self.n_rows, "config": cfg.__dict__.copy(), "endpoints": {}}
+        delay, jitter = cfg.delay
+        out: dict[str, Any] = {"mode": cfg.mode, "source": self.source, "rows": self.n_rows, "config": cfg.to_json(),
+                               "boundary": cfg.boundary.describe() if cfg.mode == "replay" else None,
+                               "link": {"delay_ms": delay, "jitter_ms": jitter}, "endpoints": {}}
+        live: dict[str, dict[str, np.ndarray]] = {}
         for side in SIDES:
             path = self.workdir / f"{side}_report.json"
             entry: dict[str, Any] = {"exit_code": status.get(side)}
-            if not path.is_file():
+            if path.is_file():
+                entry.update(json.loads(path.read_text()))
+                live[side] = {k: read_npy(self.workdir / f"{side}_{k}.npy") for k in ("used", "state", "rows")}
+            else:
                 entry["error"] = "the endpoint died before writing its report"
-                out["endpoints"][_ROLE[side]] = entry
-                continue
-            rep = json.loads(path.read_text())
-            used = read_npy(self.workdir / f"{side}_used.npy")
-            arrived = read_npy(self.workdir / f"{side}_arrived.npy")
-            # the truth as it goes on the wire (float32 features): arrived rows then score exactly
-            true = self.trace.side(OTHER_SIDE[side])[cfg.start_row:cfg.start_row + used.shape[0]]
-            true = true.astype(np.float32).astype(np.float64)
-            acc: dict[str, Any] = {}
-            for name, mask in (("all", np.ones(arrived.shape, bool)), ("arrived", arrived), ("concealed", ~arrived)):
-                if mask.sum() >= 2:
-                    m = evaluate_all(used[mask], true[mask])
-                    acc[name] = {"rows": int(mask.sum()),
-                                 **{k: float(np.nanmean(v)) for k, v in m.items() if k in ("accuracy", "range_accuracy",
-                                                                                          "nrmse_accuracy")}}
-            runs = run_lengths(~arrived)
-            entry.update(rep)
-            entry["concealment"] = acc
-            entry["longest_concealed_run"] = int(runs.max()) if runs.size else 0
-            out["endpoints"][_ROLE[side]] = entry
+            out["endpoints"][ROLE[side]] = entry
+        for side, arrays in live.items():
+            peer = OTHER_SIDE[side]
+            if cfg.mode == "replay":
+                true, twin_true, hold_true = (self.truth[side],) * 3
+            else:  # the truth is the peer's rows in this very run (live, or the twin's)
+                true = live[peer]["rows"] if peer in live else np.full((self.n_rows, 9), np.nan)
+                twin_true, hold_true = self.twin["method"][peer]["rows"], self.twin["hold"][peer]["rows"]
+            rows = min(arrays["used"].shape[0], true.shape[0])
+            arrays = {k: v[:rows] for k, v in arrays.items()}
+            out["endpoints"][ROLE[side]].update(receiver_scores(arrays, true[:rows], self.twin["method"][side],
+                                                                self.twin["hold"][side], twin_true, hold_true))
         return out
 
 
@@ -315,50 +405,3 @@ def run_teleop(trace: Trace, models: dict[str, Any], config: TeleopConfig) -> di
         return report
 
 
-def problems(report: dict[str, Any]) -> list[str]:
-    """Why a session did not complete (empty when both endpoints ran every row and exited 0)."""
-    out = [f"interrupted by {report['interrupted']}"] if report.get("interrupted") else []
-    for role, e in report["endpoints"].items():
-        if "error" in e:
-            out.append(f"the {role} endpoint {e['error'][len('the endpoint '):]} (exit code {e['exit_code']})")
-            continue
-        if e["exit_code"] != 0:
-            out.append(f"the {role} endpoint exited with code {e['exit_code']}")
-        if e["rows"] < report["rows"]:
-            out.append(f"the {role} endpoint committed {e['rows']} of {report['rows']} rows"
-                       + (f" (stopped by {e['stopped_by_signal']})" if e.get("stopped_by_signal") else ""))
-    return out
-
-
-def format_report(report: dict[str, Any]) -> str:
-    """A short human-readable report of :func:`run_teleop`."""
-    c = report["config"]
-    lines = [f"lefo teleop: {report['trace']}, {report['rows']} rows ({c['duration_s']:g} s), method {c['method']}, "
-             f"loss {c['loss_rate']:.0%} (mean burst {c['burst_mean']:g}), delay {c['delay_ms']:g} ms, "
-             f"jitter {c['jitter_ms']:g} ms, duplicate {c['duplicate']:.0%}"]
-    if report.get("problems"):
-        lines.append("INCOMPLETE SESSION: " + "; ".join(report["problems"]))
-    for role, e in report["endpoints"].items():
-        if "error" in e:
-            lines.append(f"[{role}] {e['error']} (exit code {e['exit_code']})")
-            continue
-        p = e["packets"]
-        lines.append(f"[{role}] ({e['side']} side) ticks {e['ticks']}, rows {e['rows']}, exit {e['exit_code']}"
-                     + (f", stopped by {e['stopped_by_signal']}" if e.get("stopped_by_signal") else ""))
-        lines.append(f"  sent {p['sent']} (+{p['duplicated']} duplicates, {p['dropped_by_impairment']} dropped by the "
-                     f"impairment stage); received {p['received']}: used {p['used']} (on time {p['on_time']}, late "
-                     f"{p['late']}), duplicate {p['duplicate']}, stale {p['stale']}, reordered {p['reordered']}, "
-                     f"malformed {p['malformed_total']}")
-        lines.append(f"  rows lost {e['rows_lost']}, concealed {e['rows_concealed']} (longest run "
-                     f"{e['longest_concealed_run']}){', OUTAGE: peer silent' if e['outage'] else ''}")
-        for name, a in e["concealment"].items():
-            lines.append(f"  accuracy [{name}, {a['rows']} rows]: LeFo {a.get('accuracy', float('nan')):.4f}, range "
-                         f"{a.get('range_accuracy', float('nan')):.4f}, NRMSE {a.get('nrmse_accuracy', float('nan')):.4f}")
-        cu = e["compute_us"]
-        pu = e.get("prepare_us", {"p50": 0.0, "p99": 0.0})
-        cc = e.get("compute_cpu_us", {"p50": 0.0, "p99": 0.0})
-        lines.append(f"  compute per tick (wall) p50 {cu['p50']:.1f} µs, p99 {cu['p99']:.1f} µs, max {cu['max']:.1f} µs; "
-                     f"CPU time p50 {cc['p50']:.1f} µs, p99 {cc['p99']:.1f} µs; concealment prepared before the "
-                     f"deadline p50 {pu['p50']:.1f} µs, p99 {pu['p99']:.1f} µs")
-        lines.append(f"  ticks that missed their {c['period_us'] / 1000:g} ms deadline: {e['missed_deadlines']} of {e['ticks']}")
-    return "\n".join(lines)
