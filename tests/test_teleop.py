@@ -129,10 +129,10 @@ def test_closed_loop_session_is_the_simulator_across_two_processes(tmp_path):
     """No loss: the twin is the simulator's loss-free run bit for bit; the live rows are the twin's
     up to the first late packet; the fitted kernel is what the endpoints ran."""
     config = TeleopConfig(duration_s=1.5, mode="closed-loop", dataset=DATASET, sim_seed=2, method="ridge-direct",
-                          period_us=2000)
+                          delay_ms=4.0, period_us=2000)  # 4 ticks of delay: room for a process woken late
     session, report = run_session(tmp_path, None, config)
     assert not report["problems"], report["problems"]
-    ref = reference_run(DATASET, seed=2, duration=1.5)
+    ref = reference_run(DATASET, seed=2, duration=1.5, link=config.link())
     for side in ("human", "robot"):
         np.testing.assert_array_equal(session.twin["method"][side]["rows"], ref.trace.side(side))
     rows = {s: live(tmp_path, s)["rows"] for s in ("human", "robot")}
@@ -150,11 +150,12 @@ def test_closed_loop_session_is_the_simulator_across_two_processes(tmp_path):
 
 def test_closed_loop_session_with_loss_conceals_only_when_the_transport_says(tmp_path):
     config = TeleopConfig(duration_s=1.5, mode="closed-loop", dataset=DATASET, sim_seed=3, method="ridge-direct",
-                          loss_rate=0.1, burst_mean=5.0, period_us=2000)
+                          loss_rate=0.1, burst_mean=5.0, delay_ms=4.0, period_us=2000)
     session, report = run_session(tmp_path, None, config)
     assert not report["problems"], report["problems"]
     # the twin is the simulator's lossy run with the same fitted kernels and channel seeds
-    fit = closed_loop_run(DATASET, None, seed=3 + TRAINING_SEED_OFFSET, duration=1.5, loss="none")
+    fit = closed_loop_run(DATASET, None, seed=3 + TRAINING_SEED_OFFSET, duration=1.5, loss="none",
+                          link=config.link())
     kernels = {s: fit_on_loop("ridge-direct", s, fit) for s in ("human", "robot")}
     sim = run(get_scenario(DATASET), 3, 1.5, link=config.link(), transport=TransportConfig.parse(config.transport),
               kernels=kernels)
