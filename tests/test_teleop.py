@@ -23,7 +23,6 @@ import time
 import zlib
 
 import numpy as np
-import pytest
 import torch
 
 from lefo.conceal.fitting import fit_on_loop

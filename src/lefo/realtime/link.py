@@ -19,7 +19,7 @@ from ..features import N_FEATURES, OTHER_SIDE
 from . import packet as pk
 
 if TYPE_CHECKING:  # the config's module imports this one
-    from .endpoint import EndpointConfig
+    from .endpoint_config import EndpointConfig
 
 __all__ = ["Link", "RECV_SIZE"]
 

@@ -31,7 +31,7 @@ from ..conceal.run import LoopRun, ReceiverRun
 from ..conceal.session import TRAINING_SEED_OFFSET
 from ..errors import ConfigError
 from ..features import OTHER_SIDE, SIDES
-from ..network.channel import Channel, ChannelConfig
+from ..network.channel import Channel
 from ..network.transport import NONE, TransportConfig, slack_ticks
 from ..sim.link import LinkParams
 from ..sim.runner import DT_S, LoopInputs
@@ -152,8 +152,3 @@ def _hand_over(sender: Side, receiver: Side, slots: list[int]) -> None:
         kind = int(sender.kind_tx[slot])
         if kind != NONE:
             receiver.arrive(slot, kind, int(sender.upd_tx[slot]), int(sender.ack_tx[slot]), sender.rows_tx[slot])
-
-
-def channel_pair(link: LinkParams) -> dict[str, ChannelConfig]:
-    """direction → its channel (with the seed the endpoint's impairment stage draws from)."""
-    return {"forward": link.forward, "backward": link.backward}

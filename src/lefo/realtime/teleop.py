@@ -70,7 +70,7 @@ from .endpoint import MODES, EndpointConfig, is_loopback
 from .kernel_file import save_kernel
 from .session_setup import (closed_inputs, closed_sides, in_process, replay_inputs, replay_sides, session_kernels,
                             slacks)
-from .teleop_report import ROLE, format_report, problems, receiver_scores
+from .teleop_report import ROLE, format_report, problems, score_endpoints
 
 __all__ = ["TeleopConfig", "TeleopSession", "run_teleop", "problems", "format_report"]
 
@@ -211,7 +211,8 @@ class TeleopSession:
             init = closed_sides(inputs, np.zeros(9), {s: hold_kernel(s) for s in SIDES}, transport)["human"]
             init.tick(0)
             channels = {"human": inputs.schedules.forward, "robot": inputs.schedules.backward}
-            make = lambda ks: closed_sides(inputs, init.rows_tx[0], ks, transport)  # noqa: E731
+            def make(ks: dict[str, Any]) -> dict[str, Any]:
+                return closed_sides(inputs, init.rows_tx[0], ks, transport)
             arrays = closed_inputs(inputs, init.rows_tx[0])
         else:
             trace = self._replayed(n)
@@ -219,7 +220,8 @@ class TeleopSession:
                                       link=cfg.link(), fit_trace=self.trace.slice(0, self.trace.split_indices()[1]))
             link = cfg.link()
             channels = {"human": link.forward, "robot": link.backward}
-            make = lambda ks: replay_sides(trace, ks, transport, link, cfg.boundary)  # noqa: E731
+            def make(ks: dict[str, Any]) -> dict[str, Any]:
+                return replay_sides(trace, ks, transport, link, cfg.boundary)
             arrays = replay_inputs(trace, cfg.boundary)
             self.truth = {s: trace.side(OTHER_SIDE[s]) for s in SIDES}
         arrival = {"forward": Channel(channels["human"]).schedule(n), "backward": Channel(channels["robot"]).schedule(n)}
@@ -354,17 +356,7 @@ class TeleopSession:
             else:
                 entry["error"] = "the endpoint died before writing its report"
             out["endpoints"][ROLE[side]] = entry
-        for side, arrays in live.items():
-            peer = OTHER_SIDE[side]
-            if cfg.mode == "replay":
-                true, twin_true, hold_true = (self.truth[side],) * 3
-            else:  # the truth is the peer's rows in this very run (live, or the twin's)
-                true = live[peer]["rows"] if peer in live else np.full((self.n_rows, 9), np.nan)
-                twin_true, hold_true = self.twin["method"][peer]["rows"], self.twin["hold"][peer]["rows"]
-            rows = min(arrays["used"].shape[0], true.shape[0])
-            arrays = {k: v[:rows] for k, v in arrays.items()}
-            out["endpoints"][ROLE[side]].update(receiver_scores(arrays, true[:rows], self.twin["method"][side],
-                                                                self.twin["hold"][side], twin_true, hold_true))
+        score_endpoints(out["endpoints"], live, self.truth if cfg.mode == "replay" else None, self.twin)
         return out
 
 

@@ -23,10 +23,10 @@ from typing import Any
 import numpy as np
 
 from ..conceal.yardsticks import ratio_to_hold
-from ..features import GROUPS
+from ..features import GROUPS, OTHER_SIDE
 from .conceal import run_lengths
 
-__all__ = ["receiver_scores", "problems", "format_report", "ROLE"]
+__all__ = ["receiver_scores", "score_endpoints", "problems", "format_report", "ROLE"]
 
 ROLE = {"human": "operator", "robot": "remote"}
 
@@ -35,7 +35,8 @@ def _rmse(used: np.ndarray, true: np.ndarray, mask: np.ndarray) -> dict[str, flo
     if not mask.any():
         return {g: None for g in GROUPS}
     err = used[mask] - true[mask]
-    return {g: float(np.sqrt(np.mean(err[:, sl] ** 2))) for g, sl in GROUPS.items()}
+    out = {g: float(np.sqrt(np.mean(err[:, sl] ** 2))) for g, sl in GROUPS.items()}
+    return {g: (v if np.isfinite(v) else None) for g, v in out.items()}
 
 
 def _figures(used: np.ndarray, true: np.ndarray, state: np.ndarray) -> dict[str, Any]:
@@ -70,6 +71,25 @@ def receiver_scores(live: dict[str, np.ndarray], true: np.ndarray, twin: dict[st
     return {"concealment": _figures(live["used"], true[:rows], live["state"]),
             "in_process": {"method": method, "hold": hold, "ratio_to_hold_concealed": ratio},
             "departure_from_in_process": departure}
+
+
+def score_endpoints(endpoints: dict[str, dict[str, Any]], live: dict[str, dict[str, np.ndarray]],
+                    truth: dict[str, np.ndarray] | None, twin: dict[str, dict[str, Any]]) -> None:
+    """Add :func:`receiver_scores` to each endpoint's entry that wrote its arrays. ``truth``: replay,
+    side → the remote rows it receives (the recording); None in closed loop, where the truth is the
+    peer's rows of the same run (live; the twin's for the twin)."""
+    for side, arrays in live.items():
+        peer = OTHER_SIDE[side]
+        if truth is not None:
+            true = twin_true = hold_true = truth[side]
+        else:
+            n = arrays["used"].shape[0]
+            true = live[peer]["rows"] if peer in live else np.full((n, arrays["used"].shape[1]), np.nan)
+            twin_true, hold_true = twin["method"][peer]["rows"], twin["hold"][peer]["rows"]
+        rows = min(arrays["used"].shape[0], true.shape[0])
+        cut = {k: v[:rows] for k, v in arrays.items()}
+        endpoints[ROLE[side]].update(receiver_scores(cut, true[:rows], twin["method"][side], twin["hold"][side],
+                                                     twin_true, hold_true))
 
 
 def problems(report: dict[str, Any]) -> list[str]:
