@@ -41,7 +41,7 @@ from lefo.sim.runner import run
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
-from conftest import smooth_trace
+from conftest import sine_lag_trace, smooth_trace
 
 torch.set_num_threads(1)
 DATASET = "tapping_max_stiffness_z"
@@ -257,3 +257,61 @@ def test_sigterm_stops_the_teleop_command_cleanly(tmp_path):
     for e in report["endpoints"].values():
         assert e["exit_code"] == 0 and e["stopped_by_signal"] == "SIGTERM", e
         assert 0 < e["ticks"] < 8000, e
+
+
+def test_the_replay_receiver_reads_no_own_sample_that_depends_on_the_lost_stream():
+    """Perturb, inside the first concealment run of each receiver, every own feature the boundary
+    hides: nothing it used up to the end of that run moves. Perturbing a feature it may see does."""
+    from lefo.conceal.replay import Boundary
+    from lefo.network.channel import Channel
+    from lefo.realtime.session_setup import held_view, in_process, replay_sides, session_kernels
+
+    tr = sine_lag_trace(3000)
+    cfg = TeleopConfig(loss_rate=0.2, burst_mean=8.0, seed=5)
+    link, transport = cfg.link(), TransportConfig.parse(cfg.transport)
+    kernels = session_kernels("var", "replay", models={}, guard=0.5, transport=transport, link=link,
+                              fit_trace=tr.slice(0, 2000))
+    assert held_view(tr.slice(0, 2000), transport, link).receivers["human"].used.shape == (2000, 9)
+    part = tr.slice(2000, 3000)
+    arrival = {d: Channel(getattr(link, d)).schedule(len(part)) for d in ("forward", "backward")}
+
+    def used(trace):
+        sides = in_process(replay_sides(trace, kernels, transport, link, Boundary()), arrival)
+        return {s: (sides[s].used.copy(), sides[s].state.copy()) for s in ("human", "robot")}
+
+    base = used(part)
+    for side, hidden, visible in (("human", slice(6, 9), slice(0, 3)), ("robot", slice(0, 9), None)):
+        u, state = base[side]
+        concealed = np.flatnonzero(state != 0)
+        a = concealed[0]
+        b = a + int(np.argmax(state[a:] == 0)) - 1  # the run's last tick
+        for cols, should_move in ((hidden, False), (visible, True)):
+            if cols is None:
+                continue
+            human, robot = part.human.copy(), part.robot.copy()
+            own = human if side == "human" else robot
+            own[a:b + 1, cols] += np.random.default_rng(0).normal(0.0, 0.01, own[a:b + 1, cols].shape)
+            moved = used(Trace(part.time, human, robot, name="perturbed"))[side][0]
+            if should_move:
+                assert not np.array_equal(moved[:b + 1], u[:b + 1]), side
+            else:
+                np.testing.assert_array_equal(moved[:b + 1], u[:b + 1])
+
+
+def test_the_cli_runs_every_method_kind_and_says_what_is_wrong(tmp_path):
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    base = [sys.executable, "-m", "lefo", "teleop", "--dataset", DATASET, "--sim-duration", "6"]
+    out = subprocess.run(base + ["--method", "var", "--duration", "0.5", "--loss", "0.1", "--json"],
+                         capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    report = json.loads(out.stdout)
+    assert report["mode"] == "replay" and report["boundary"]["human"]["hidden_own_features"] == [
+        "force_x", "force_y", "force_z"]
+    assert {e["method"] for e in report["endpoints"].values()} == {"var"}
+    for args, message in ((["--closed-loop", "--trace", "x.csv"], "a recorded --trace can only be replayed"),
+                          (["--method", "nosuch"], "unknown method 'nosuch'"),
+                          (["--method", "lefo"], "give --checkpoint"),
+                          (["--transport", "fast"], "TransportConfig.scheme must be one of")):
+        cmd = [sys.executable, "-m", "lefo", "teleop", *(args if "--trace" in args else base[4:] + ["--duration", "0.5"] + args)]
+        bad = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+        assert bad.returncode != 0 and message in bad.stderr and "Traceback" not in bad.stderr, (args, bad.stderr)
