@@ -8,9 +8,8 @@ import pytest
 
 from lefo.conceal.fitting import fit_on_loop
 from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run, lossy_link
-from lefo.network.transport import slack_ticks
 from lefo.sim import get_scenario
-from lefo.sim.runner import loop_inputs, run
+from lefo.sim.runner import loop_inputs, receiver_slacks, run
 from lefo.sim.step import operator_state, operator_tick, remote_state, remote_tick
 
 
@@ -28,8 +27,7 @@ def halves(inputs, transport, kernels, init):
     hf, hb = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     heard_f, heard_b = np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
     tp = transport.vector()
-    slack_f = slack_ticks(link.forward.delay_ms, link.forward.jitter_ms, link.forward.jitter)
-    slack_b = slack_ticks(link.backward.delay_ms, link.backward.jitter_ms, link.backward.jitter)
+    slack_f, slack_b = receiver_slacks(link)
     hk, rk = kernels["human"], kernels["robot"]
     hb_ = hk.buffers()
     rb_ = rk.buffers()

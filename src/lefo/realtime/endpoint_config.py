@@ -56,7 +56,8 @@ class EndpointConfig:
     channel: ChannelConfig = field(default_factory=ChannelConfig)  # the incoming direction's impairments (seeded)
     peer_channel: ChannelConfig = field(default_factory=ChannelConfig)  # the outgoing one's (its duplicates)
     transport: str = "ack:keepalive_ms=1"  # TransportConfig.spec of both directions
-    slack: int = 4              # ticks of delay before the receiver's silence counts (transport.slack_ticks)
+    slack: int = 1              # ticks of silence beyond the keep-alive interval before the value is stale
+                                # (lefo.sim.runner.receiver_slacks of the link; 1 for the simulator's)
     offset_us: int = 0          # this endpoint's tick offset within the period, µs
     period_us: int = 1000       # tick period, µs (1 kHz; the simulated step stays 1 ms)
     spin_us: int = 250          # busy-wait before each deadline, µs

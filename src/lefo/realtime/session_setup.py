@@ -32,9 +32,9 @@ from ..conceal.session import TRAINING_SEED_OFFSET
 from ..errors import ConfigError
 from ..features import OTHER_SIDE, SIDES
 from ..network.channel import Channel
-from ..network.transport import NONE, TransportConfig, slack_ticks
+from ..network.transport import NONE, TransportConfig
 from ..sim.link import LinkParams
-from ..sim.runner import DT_S, LoopInputs
+from ..sim.runner import DT_S, LoopInputs, receiver_slacks
 from ..trace import Trace
 from .sides import ClosedSide, ReplaySide, Side
 
@@ -46,8 +46,8 @@ CHECKPOINT_METHODS = ("lefo", "mse")
 
 def slacks(link: LinkParams) -> dict[str, int]:
     """Per receiving side, the ticks of delay before its silence counts (the simulator's rule)."""
-    f, b = link.forward, link.backward
-    return {"robot": slack_ticks(f.delay_ms, f.jitter_ms, f.jitter), "human": slack_ticks(b.delay_ms, b.jitter_ms, b.jitter)}
+    forward, backward = receiver_slacks(link)
+    return {"robot": forward, "human": backward}
 
 
 def _checkpoint_kernel(method: str, side: str, models: dict[str, Any], lo: np.ndarray | None,

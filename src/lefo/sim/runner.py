@@ -34,7 +34,7 @@ from .operator import OperatorParams, tremor
 from .proxy import ContactParams
 from .scenarios import Scenario
 
-__all__ = ["SimResult", "LoopInputs", "loop_inputs", "run", "MIN_DURATION_S", "MAX_DURATION_S", "DT_S"]
+__all__ = ["SimResult", "LoopInputs", "loop_inputs", "receiver_slacks", "run", "MIN_DURATION_S", "MAX_DURATION_S", "DT_S"]
 
 log = logging.getLogger(__name__)
 
@@ -197,7 +197,7 @@ def run(scenario: Scenario, seed: int = 0, duration: float | None = None, *,
         *schedules.forward_table,
         inputs.backward_deadband,
         *schedules.backward_table,
-        DT_S, transport.vector(), *_slacks(link), *_kernel_args(kernels["human"]),
+        DT_S, transport.vector(), *receiver_slacks(link), *_kernel_args(kernels["human"]),
         *_kernel_args(kernels["robot"]), *out,
     )
     human, robot, goal, hand, constraints, slipping = out[:6]
@@ -263,8 +263,11 @@ def _outputs(n: int) -> tuple[np.ndarray, ...]:
     return outs
 
 
-def _slacks(link: LinkParams) -> tuple[int, int]:
-    return (slack_ticks(link.forward.delay_ms, link.forward.jitter_ms, link.forward.jitter, link.forward.pareto_shape),
+def receiver_slacks(link: LinkParams) -> tuple[int, int]:
+    """(forward, backward): ticks of silence beyond the keep-alive interval before each receiver
+    (robot, human) counts its value stale (:func:`lefo.network.transport.slack_ticks`)."""
+    return (slack_ticks(link.forward.delay_ms, link.forward.jitter_ms, link.forward.jitter,
+                        link.forward.pareto_shape),
             slack_ticks(link.backward.delay_ms, link.backward.jitter_ms, link.backward.jitter,
                         link.backward.pareto_shape))
 
