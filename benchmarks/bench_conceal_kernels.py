@@ -25,10 +25,11 @@ from lefo.model.nets import DEFAULT_DEPTH, build_network
 from lefo.network.loss import ge_parameters, gilbert_elliott_loss
 from lefo.predictors.contact import ContactModel
 from lefo.predictors.direct import DirectRidge
+from lefo.predictors.mirror import MirrorModel
 from lefo.predictors.reach import ReachModel
 from lefo.windows import WindowSpec
 
-METHODS = {"human": {"ridge-direct": DirectRidge, "contact": ContactModel},
+METHODS = {"human": {"ridge-direct": DirectRidge, "contact": ContactModel, "mirror": MirrorModel},
            "robot": {"ridge-direct": DirectRidge, "reach": ReachModel}}
 
 

@@ -15,10 +15,10 @@ from conftest import smooth_trace
 
 def test_every_paper_method_is_registered_once_in_table_order() -> None:
     assert registry.names() == ("lefo", "mse", "hold", "extrapolation", "kalman", "var",
-                                "ridge-direct", "contact", "reach")
+                                "ridge-direct", "contact", "reach", "mirror")
     assert registry.checkpoint_names() == ("lefo", "mse")
     assert registry.baseline_names() == ("hold", "extrapolation", "kalman", "var")
-    assert registry.concealer_names("human") == ("ridge-direct", "contact")
+    assert registry.concealer_names("human") == ("ridge-direct", "contact", "mirror")
     assert registry.concealer_names("robot") == ("ridge-direct", "reach")
     assert all(registry.get(n).needs_checkpoint for n in registry.checkpoint_names())
     with pytest.raises(ConfigError, match="registered twice"):

@@ -29,6 +29,7 @@ from .predictors.base import Predictor
 from .predictors.baselines import HoldLast, KalmanCV, LinearExtrapolation
 from .predictors.contact import ContactModel
 from .predictors.direct import DirectRidge
+from .predictors.mirror import MirrorModel
 from .predictors.reach import ReachModel
 from .predictors.var import VARPredictor
 from .trace import Trace
@@ -222,3 +223,6 @@ register(Method("contact", "operator-side online contact model (RLS surface, sti
 register(Method("reach", "robot-side minimum-jerk model of the operator's reach, blended with ridge-direct, "
                 "gated to hold", ReachModel, fitted_on="train+val", window=20, sides=("robot",), concealer=True,
                 title="reach model"))
+register(Method("mirror", "operator-side replica of the robot side (its deadband sender, link lag and finger proxy "
+                "in the contact faces seen online), blended with ridge-direct, gated to hold", MirrorModel,
+                fitted_on="train+val", window=20, sides=("human",), concealer=True, title="remote replica"))

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..features import N_FEATURES
 
-__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
+__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
            "hold_kernel", "ENVELOPE"]
 
 #: Rows each ring buffer keeps (a power of two).
@@ -54,9 +54,12 @@ LEAN = 2  # k_lean.py: LeFo's network on the lean kernel, rolled forward
 DIRECT = 20  # direct multi-step ridge (lefo.predictors.direct)
 CONTACT = 21  # operator-side online contact model (lefo.predictors.contact)
 REACH = 22  # robot-side minimum-jerk operator-motion model (lefo.predictors.reach)
+# human side (40 …)
+MIRROR = 40  # operator-side replica of the robot side (lefo.predictors.mirror)
 
 KIND_NAMES: dict[int, str] = {HOLD: "hold", LINEAR: "linear", LEAN: "lean", DIRECT: "ridge-direct",
-                              CONTACT: "contact", REACH: "reach"}
+                              CONTACT: "contact", REACH: "reach",
+                              MIRROR: "mirror"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,8 +99,9 @@ def hold_kernel(side: str, lo: np.ndarray | None = None, hi: np.ndarray | None =
 
 # ---- the dispatch ----------------------------------------------------------------------------
 # each kind's compiled code: the kind modules import the definitions above, so they are imported
-# here as modules (numba resolves ``module.function`` when it compiles the dispatch, at first call)
-from . import k_contact, k_direct, k_lean, k_linear, k_reach  # noqa: E402
+# as modules at the end of this file (numba resolves ``module.function`` when it compiles the
+# dispatch, at first call; a kind module that imports the simulator, which imports this dispatch,
+# then finds it defined)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -117,6 +121,8 @@ def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
         k_contact.contact_reset(fp, st)
     elif kind == REACH:
         k_reach.reach_reset(st)
+    elif kind == MIRROR:
+        k_mirror.mirror_reset(fp, st)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -124,6 +130,8 @@ def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover
     """A real remote row ``j`` arrived (own rows ≤ ``o`` stored)."""
     if kind == CONTACT:
         k_contact.contact_observe(ip, fp, st, own, rem, j, o)
+    elif kind == MIRROR:
+        k_mirror.mirror_observe(ip, fp, st, own, rem, j, o)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -147,7 +155,14 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
         k_reach.reach_predict(ip, fp, st, own, rem, j, o, r, out)
         _clip(fp, out)
         return
+    if kind == MIRROR:
+        k_mirror.mirror_predict(ip, fp, st, own, rem, j, o, r, out)
+        _clip(fp, out)
+        return
     jj = j % RING
     for f in range(out.shape[0]):  # HOLD, and the fallback of every kind
         out[f] = rem[jj, f]
     _clip(fp, out)
+
+
+from . import k_contact, k_direct, k_lean, k_linear, k_mirror, k_reach  # noqa: E402

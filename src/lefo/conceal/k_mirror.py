@@ -1,0 +1,323 @@
+"""Compiled form of the operator-side replica of the remote side (kind ``MIRROR``, human side only).
+
+Model-mediated teleoperation with a replica (Mitra & Niemeyer 2008): the human side knows
+what the robot does with the human's stream, so it runs the robot's side itself. Each own row q
+(≤ o) passes through a copy of the forward sender's deadband rule (:func:`~lefo.network.deadband.
+weber_should_send` on the velocity, or the position cap; the first row always), which gives the
+position the robot receiver holds after row q; the robot's goal at robot tick t is that held
+position lag_f rows earlier. A finger proxy (:func:`lefo.sim.proxy.proxy_step`, Chai3D's
+god-object algorithm with friction) follows these goals through the environment as estimated
+online: the contact faces seen so far, axis-aligned, their intersection one convex solid (a box
+whose unseen faces lie ``FAR`` away; the ground alone is a half-space, a block with a top and a
+side wall its corner). Robot row t of the replica: the proxy P[t], its 15 ms backward
+difference, F = k (P[t] − G[t]) clamped to f_max.
+
+Faces, in :func:`mirror_observe` at every real robot row j with |F| > f_on: the axis a of the
+largest force component, the sign s of that component (the outward normal is s·e_a), accepted
+when the normal component exceeds ``normal_ratio`` × the tangential one; the face offset is the
+proxy's coordinate p_a (it rests on the face). s > 0: the solid lies below, box hi[a] = p_a.
+Free space: a real row with |F| ≤ f_on says the robot was free FREE_LAG ticks earlier (a contact
+would have been sent); where the replica's goal then lay deeper than a margin inside the
+estimated solid, the solid is cut back there (at the goal, on an axis with no face seen, on the side
+with the least room beyond all contact points seen: the nearest unseen face), so a table top learned first does
+not swallow the space beside the block it belongs to; a contact point beyond a cut undoes it.
+Re-synchronisation: a fresh real row in contact puts the replica proxy where the robot's is (the
+friction state is path-dependent: a proxy that first stuck elsewhere would stay there).
+
+What it does not replicate (approximations): forward packets lost or re-sent by the transport
+(the robot then follows its own concealment or a re-sent row), the forward jitter (one fixed
+lag_f), faces that are not axis-aligned.
+
+Concealment of row r: the replica row at r (computed from own rows ≤ r − lag_f ≤ o) and the
+direct predictor's (:mod:`lefo.conceal.k_direct`) are mixed with hold per regime (0: no face
+seen yet, 1: the replica proxy is free, 2: in contact), horizon and feature:
+out = hold + βm (replica − hold) + βd (direct − hold), β fitted on validation.
+
+``ip`` = [lag_f, H, ip_direct offset, fp_direct offset, velocity window (rows)] + the direct ip;
+``fp`` = [envelope (18) | kv, v_floor m/s, cap m, k N/m, f_max N, μs, μd, hysteresis, ε m, f_on N,
+normal_ratio, dt s, cut margin m | βm (3·H·9) | βd (3·H·9) | the direct block's fp];
+``st`` = [head (ST_HEAD) | goal sent after own row q (RING·3) | proxy P[t] (RING·3) | goal G[t]
+(RING·3) | constraints NC[t] (RING) | row scratch (9) | direct scratch].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+
+from ..network.deadband import weber_should_send
+from ..sim.proxy import proxy_step
+from .k_direct import direct_predict
+
+__all__ = ["IP_HEAD", "FP_HEAD", "RING_ROWS", "N_REGIMES", "state_size", "mirror_reset", "mirror_advance",
+           "mirror_render", "mirror_observe", "mirror_predict", "mirror_trace", "mirror_sweep"]
+
+IP_HEAD = 5
+FP_HEAD = 18 + 13
+#: Rows of the replica's own rings (the receivers' RING).
+RING_ROWS = 512
+#: Regimes with their own blend weights: no face seen, free, in contact.
+N_REGIMES = 3
+#: Where an unseen face of the estimated solid lies (m).
+FAR = 10.0
+# state layout
+_QD, _TD, _SLIP = 0, 1, 2       # last own row sent-replicated, last replica robot tick, slipping
+_LV, _LP = 3, 6                 # the sender's last sent velocity and position
+_PX = 9                         # the replica proxy (3,)
+_BOX = 12                       # the estimated solid: lo (3,), hi (3,)
+_NF = 18                        # faces seen
+_CMIN, _CMAX = 19, 22           # extent of the contact points seen (3,) each
+_AXF = 25                       # per axis (3,): 1 where a face normal to it was seen
+ST_HEAD = 28
+#: Ticks between a real robot row j that shows no contact and the replica tick it vouches for
+#: (the backward link's delay and jitter: a contact at that tick would have been sent by j).
+FREE_LAG = 3
+_GS = ST_HEAD
+_P = _GS + 3 * RING_ROWS
+_G = _P + 3 * RING_ROWS
+_NC = _G + 3 * RING_ROWS
+_ROW = _NC + RING_ROWS
+_DX = _ROW + 9
+
+
+def state_size(direct_scratch: int) -> int:
+    """Length of ``st`` with ``direct_scratch`` floats for the direct block."""
+    return _DX + direct_scratch
+
+
+@nb.njit(cache=True, nogil=True)
+def mirror_reset(fp, st):  # pragma: no cover - compiled
+    for i in range(_ROW):
+        st[i] = 0.0
+    st[_QD], st[_TD], st[_SLIP] = -1.0, -1.0, 1.0
+    for i in range(3):
+        st[_BOX + i], st[_BOX + 3 + i] = -FAR, FAR
+        st[_CMIN + i], st[_CMAX + i] = FAR, -FAR
+
+
+@nb.njit(cache=True, nogil=True)
+def _sender_row(fp, st, own, q):  # pragma: no cover - compiled
+    """The forward deadband at own row q (loop.py's _forward_trigger); the held goal after it."""
+    qq = q % own.shape[0]
+    send = q == 0
+    if not send:
+        dp2 = 0.0
+        for i in range(3):
+            dp2 += (own[qq, i] - st[_LP + i]) ** 2
+        send = weber_should_send(own[qq, 3:6], st[_LV:_LV + 3], fp[18], fp[19]) or dp2 > fp[20] * fp[20]
+    if send:
+        for i in range(3):
+            st[_LV + i] = own[qq, 3 + i]
+            st[_LP + i] = own[qq, i]
+    g = _GS + 3 * (q % RING_ROWS)
+    for i in range(3):
+        st[g + i] = st[_LP + i]
+
+
+@nb.njit(cache=True, nogil=True)
+def _proxy_tick(ip, fp, st, t):  # pragma: no cover - compiled
+    """Replica robot tick t: its goal (the held own position lag_f rows earlier), one proxy step."""
+    q = t - ip[0]
+    if q < 0:
+        q = 0
+    gs = _GS + 3 * (q % RING_ROWS)
+    g = _G + 3 * (t % RING_ROWS)
+    for i in range(3):
+        st[g + i] = st[gs + i]
+    if t == 0:  # the robot's proxy starts at the device's first position
+        for i in range(3):
+            st[_PX + i] = st[g + i]
+    planes = st[0:0].reshape((0, 4))
+    box = st[_BOX:_BOX + 6].reshape((1, 6)) if st[_NF] > 0.0 else st[0:0].reshape((0, 6))  # no face: no solid
+    nc, slip = proxy_step(st[_PX:_PX + 3], st[g:g + 3], planes, box, fp[23], fp[24], fp[25], fp[26],
+                          st[_SLIP] != 0.0)
+    st[_SLIP] = 1.0 if slip else 0.0
+    p = _P + 3 * (t % RING_ROWS)
+    for i in range(3):
+        st[p + i] = st[_PX + i]
+    st[_NC + t % RING_ROWS] = nc
+
+
+@nb.njit(cache=True, nogil=True)
+def mirror_advance(ip, fp, st, own, o):  # pragma: no cover - compiled
+    """Run the replica over own rows up to o: the sender to row o, the proxy to tick o + lag_f."""
+    for q in range(int(st[_QD]) + 1, o + 1):
+        _sender_row(fp, st, own, q)
+        st[_QD] = q
+    for t in range(int(st[_TD]) + 1, int(st[_QD]) + ip[0] + 1):
+        _proxy_tick(ip, fp, st, t)
+        st[_TD] = t
+
+
+@nb.njit(cache=True, nogil=True)
+def mirror_render(ip, fp, st, r, out):  # pragma: no cover - compiled
+    """The replica's robot row r (the newest replica tick if r is beyond it) into out (9,);
+    returns its regime (0 no face seen, 1 free, 2 contact), −1 if the replica has not started."""
+    t = int(st[_TD])
+    if r < t:
+        t = r
+    if t < 0 or int(st[_TD]) - t >= RING_ROWS - ip[4]:
+        return -1
+    w = ip[4]
+    back = t - w if t >= w else 0
+    p, pb, g = _P + 3 * (t % RING_ROWS), _P + 3 * (back % RING_ROWS), _G + 3 * (t % RING_ROWS)
+    k, fmax, win_s = fp[21], fp[22], w * fp[29]
+    f2 = 0.0
+    for i in range(3):
+        out[i] = st[p + i]
+        out[3 + i] = (st[p + i] - st[pb + i]) / win_s
+        out[6 + i] = k * (st[p + i] - st[g + i])
+        f2 += out[6 + i] ** 2
+    if f2 > fmax * fmax:
+        sc = fmax / math.sqrt(f2)
+        for i in range(3):
+            out[6 + i] *= sc
+    if st[_NF] == 0.0:
+        return 0
+    return 2 if st[_NC + t % RING_ROWS] > 0 else 1
+
+
+@nb.njit(cache=True, nogil=True)
+def _face(fp, st, rem, j):  # pragma: no cover - compiled
+    """Learn a face of the solid from real robot row j (see the module docstring)."""
+    jj = j % rem.shape[0]
+    f0, f1, f2 = rem[jj, 6], rem[jj, 7], rem[jj, 8]
+    f2sum = f0 * f0 + f1 * f1 + f2 * f2
+    if f2sum <= fp[27] * fp[27]:
+        return
+    a = 0
+    if abs(f1) > abs(f0):
+        a = 1
+    if abs(f2) > max(abs(f0), abs(f1)):
+        a = 2
+    fa = rem[jj, 6 + a]
+    tang = math.sqrt(max(f2sum - fa * fa, 0.0))
+    if abs(fa) <= fp[28] * tang:
+        return
+    if fa > 0:  # outward normal +e_a: the solid lies below the face
+        st[_BOX + 3 + a] = rem[jj, a] - fp[26]
+    else:
+        st[_BOX + a] = rem[jj, a] + fp[26]
+    for i in range(3):  # a face seen beyond a cut: the cut was too deep
+        if i != a:
+            st[_BOX + i] = min(st[_BOX + i], rem[jj, i] - fp[30])
+            st[_BOX + 3 + i] = max(st[_BOX + 3 + i], rem[jj, i] + fp[30])
+    st[_NF] += 1.0
+    st[_AXF + a] = 1.0
+    for i in range(3):
+        st[_CMIN + i] = min(st[_CMIN + i], rem[jj, i])
+        st[_CMAX + i] = max(st[_CMAX + i], rem[jj, i])
+
+
+@nb.njit(cache=True, nogil=True)
+def _free(fp, st, rem, j):  # pragma: no cover - compiled
+    """Real robot row j shows no contact, so the robot was free FREE_LAG ticks before: if the
+    replica's goal then lies deeper than the margin inside the estimated solid, that solid is too
+    big there; cut it on the axis and side with the most room beyond the contact points seen."""
+    jj = j % rem.shape[0]
+    if st[_NF] == 0.0 or rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2 > fp[27] * fp[27]:
+        return
+    t = j - FREE_LAG
+    if t < 0 or t > st[_TD] or st[_TD] - t >= RING_ROWS:
+        return
+    g = _G + 3 * (t % RING_ROWS)
+    for i in range(3):
+        if not (st[_BOX + i] + fp[30] < st[g + i] < st[_BOX + 3 + i] - fp[30]):
+            return  # outside, or within the margin of a face
+    best, axis, upper = math.inf, -1, True  # the least room beyond the contact points: the nearest face
+    for i in range(3):
+        if st[_AXF + i] != 0.0:
+            continue  # a seen face's solid goes on behind it: never cut into a slab
+        room_hi = st[g + i] - st[_CMAX + i]  # cut hi[i] at g_i: keeps every contact point
+        room_lo = st[_CMIN + i] - st[g + i]
+        if fp[30] < room_hi < best:
+            best, axis, upper = room_hi, i, True
+        if fp[30] < room_lo < best:
+            best, axis, upper = room_lo, i, False
+    if axis >= 0:
+        st[_BOX + (3 + axis if upper else axis)] = st[g + axis]
+
+
+@nb.njit(cache=True, nogil=True)
+def _resync(fp, st, rem, j):  # pragma: no cover - compiled
+    """A fresh real robot row j in contact (it differs from row j − 1, so it has just arrived):
+    the replica proxy moves to its proxy (a sticking proxy stays where the robot's is; a sliding
+    one is pulled back onto the friction cone of the next goal at the next step)."""
+    if j == 0 or st[_NF] == 0.0:
+        return
+    jj, jp = j % rem.shape[0], (j - 1) % rem.shape[0]
+    if rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2 <= fp[27] * fp[27]:
+        return
+    for f in range(9):
+        if rem[jj, f] != rem[jp, f]:
+            for i in range(3):
+                st[_PX + i] = rem[jj, i]
+            return
+
+
+@nb.njit(cache=True, nogil=True)
+def mirror_observe(ip, fp, st, own, rem, j, o):  # pragma: no cover - compiled
+    """Real robot row j arrived (own rows ≤ o): the replica runs on, a face may be learned, the
+    replica proxy re-synchronised."""
+    mirror_advance(ip, fp, st, own, o)
+    _face(fp, st, rem, j)
+    _free(fp, st, rem, j)
+    _resync(fp, st, rem, j)
+
+
+@nb.njit(cache=True, nogil=True)
+def mirror_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - compiled
+    """Concealment of robot row r into out (9,)."""
+    mirror_advance(ip, fp, st, own, o)
+    direct_predict(ip[ip[2]:], fp[ip[3]:], own, rem, j, o, r, st[_DX:], out)
+    c = st[_ROW:_ROW + 9]
+    reg = mirror_render(ip, fp, st, r, c)
+    if reg < 0:
+        return
+    H = ip[1]
+    h = r - j
+    if h > H:
+        h = H
+    bm = FP_HEAD + (reg * H + h - 1) * 9
+    bd = bm + N_REGIMES * H * 9
+    jj = j % rem.shape[0]
+    for f in range(9):
+        hold = rem[jj, f]
+        out[f] = hold + fp[bm + f] * (c[f] - hold) + fp[bd + f] * (out[f] - hold)
+
+
+@nb.njit(cache=True, nogil=True)
+def mirror_trace(ip, fp, st, own, rem, rows, regime):  # pragma: no cover - compiled
+    """Fitting helper: a loss-free receiver over full arrays own, rem (n, 9): observe every row j
+    (own rows ≤ j − 1, the closed loop's), the replica's row j into rows[j], its regime."""
+    mirror_reset(fp, st)
+    c = st[_ROW:_ROW + 9]
+    for j in range(rem.shape[0]):
+        mirror_observe(ip, fp, st, own, rem, j, j - 1 if j > 0 else 0)
+        regime[j] = mirror_render(ip, fp, st, j, c)
+        for f in range(9):
+            rows[j, f] = c[f]
+
+
+@nb.njit(cache=True, nogil=True)
+def mirror_sweep(ip, fp, st, st2, own, rem, first, H, pred, regime):  # pragma: no cover - compiled
+    """Fitting helper: observe every row of full arrays own, rem (n, 9) (own rows ≤ j − 1); at
+    each anchor j = first + m, a copy of the state runs a loss from j + 1 on as the closed loop
+    does (own rows ≤ r − 1 for row r): replica rows j + 1 … j + H into pred[m] (H, 9), their
+    regimes into regime[m] (H,)."""
+    mirror_reset(fp, st)
+    n = rem.shape[0]
+    c = st2[_ROW:_ROW + 9]
+    for j in range(n - H):
+        mirror_observe(ip, fp, st, own, rem, j, j - 1 if j > 0 else 0)
+        m = j - first
+        if m < 0:
+            continue
+        for i in range(_ROW):
+            st2[i] = st[i]
+        for h in range(1, H + 1):
+            mirror_advance(ip, fp, st2, own, j + h - 1)
+            regime[m, h - 1] = mirror_render(ip, fp, st2, j + h, c)
+            for f in range(9):
+                pred[m, h - 1, f] = c[f]

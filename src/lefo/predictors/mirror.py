@@ -1,0 +1,205 @@
+"""Operator-side replica of the remote side (``mirror``): model-mediated teleoperation.
+
+The human side knows what the robot does with the human's stream: the robot's proxy goal is
+the position the robot receiver holds, i.e. the human's own deadband-sent position, one link
+delay later; in free air the proxy is that goal; in contact it rests on the surface (finger
+proxy with friction) and F = k (proxy − goal). This predictor runs that replica
+(:mod:`lefo.conceal.k_mirror`) from its own rows, with the contact faces estimated online from
+the robot rows it receives, and conceals a lost robot row with the replica's row, mixed with the
+direct ridge predictor (:mod:`lefo.predictors.direct`) and hold per regime (no face seen, free,
+in contact), horizon and feature by weights fitted on the validation part (the replica's
+shrinkage toward hold, then the ridge's on what is left: on that part never worse than hold).
+
+Fitted from the training part (on what the receiver had and the remote truth): the forward lag
+lag_f (rows) and the friction coefficients (μs, μd) of the replica proxy from a grid, by the
+replica's position error; then the stiffness k by least squares of F = k (P − G) on the rows the
+replica has in contact, and f_max (the largest force seen). The sender's deadband parameters are
+the human side's own (:class:`~lefo.sim.link.LinkParams`' defaults unless given).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+
+import numpy as np
+
+from ..conceal import k_mirror
+from ..conceal.kernel import MIRROR, RING, ConcealKernel, envelope_prefix
+from ..errors import ConfigError, DataError
+from ..features import N_FEATURES
+from ..sim.link import LinkParams
+from ..sim.proxy import ContactParams
+from ..trace import Trace
+from ..windows import WindowSpec
+from .base import Predictor
+from .direct import DirectRidge
+from .gating import shrinkage
+from .receiver import ReceiverPart
+
+__all__ = ["MirrorModel"]
+
+logger = logging.getLogger(__name__)
+
+_LINK = LinkParams()
+#: Fixed parameters: the sender's deadband (the human side's own), the renderer's hysteresis and
+#: ε (Chai3D's algorithm constants), the force threshold and normal ratio of a face, the Falcon's
+#: velocity window (rows), the tick (s) and the depth (m) inside the solid that free space must
+#: show before the solid is cut back.
+DEFAULTS = dict(velocity_k=_LINK.velocity_deadband.k, velocity_floor=_LINK.velocity_deadband.floor,
+                position_cap=_LINK.position_cap_m, hysteresis=ContactParams().hysteresis,
+                epsilon=ContactParams().epsilon_m, f_on=0.2, normal_ratio=1.2, velocity_window=15, dt=1e-3,
+                cut_margin=5e-4)
+#: Candidate forward lags (rows) and friction coefficients tried on the training part.
+LAGS = (1, 2, 3)
+MU_STATIC = (0.3, 0.6, 1.0, 1.5)
+MU_DYNAMIC_FRACTION = (0.5, 0.7, 0.9)
+#: Fewest validation rows of a (regime, horizon) for its own blend weights (else the ridge alone).
+MIN_ROWS = 30
+
+
+class MirrorModel(Predictor):
+    """Replica of the robot side (deadband sender, link lag, finger proxy in the estimated solid).
+
+    Args:
+        spec: the run's window spec; its side must be ``"human"``.
+        horizons: H of the blend weights and of the direct fallback.
+        **params: overrides of :data:`DEFAULTS`.
+    """
+
+    name = "mirror"
+
+    def __init__(self, spec: WindowSpec, horizons: int = 64, **params) -> None:
+        super().__init__(spec)
+        if spec.side != "human":
+            raise ConfigError(f"{self.name} replicates the robot's side from the operator's own rows: it runs "
+                              f"on the human side only; got side {spec.side!r}")
+        unknown = set(params) - set(DEFAULTS)
+        if unknown:
+            raise ConfigError(f"{self.name}: unknown parameters {sorted(unknown)}; expected some of {sorted(DEFAULTS)}")
+        if not isinstance(horizons, (int, np.integer)) or horizons < 1:
+            raise ConfigError(f"{self.name}: horizons must be an integer >= 1; got {horizons!r}")
+        self.horizons = int(horizons)
+        self.params = {**DEFAULTS, **params}
+
+    # --- packing ------------------------------------------------------------------------
+    def _pack(self, lag, k, fmax, mus, mud, lo=None, hi=None, beta=None) -> tuple[np.ndarray, np.ndarray]:
+        p, H = self.params, self.horizons
+        dk = self.direct_.kernel(lo, hi)
+        bm, bd = beta if beta is not None else (np.zeros((k_mirror.N_REGIMES, H, N_FEATURES)),) * 2
+        head = np.array([lag, H, k_mirror.IP_HEAD, 0, p["velocity_window"]], dtype=np.int64)
+        fp = np.concatenate([envelope_prefix(lo, hi),
+                             [p["velocity_k"], p["velocity_floor"], p["position_cap"], k, fmax, mus, mud,
+                              p["hysteresis"], p["epsilon"], p["f_on"], p["normal_ratio"], p["dt"], p["cut_margin"]],
+                             bm.ravel(), bd.ravel(), dk.fp])
+        head[3] = fp.size - dk.fp.size
+        return np.concatenate([head, dk.ip]), fp
+
+    def _state(self) -> np.ndarray:
+        return np.zeros(k_mirror.state_size(self.direct_.kernel().st0.size))
+
+    def _trace(self, part: ReceiverPart, ip, fp) -> tuple[np.ndarray, np.ndarray]:
+        rows = np.zeros((len(part), N_FEATURES))
+        regime = np.zeros(len(part), dtype=np.int64)
+        k_mirror.mirror_trace(ip, fp, self._state(), part.own, part.view, rows, regime)
+        return rows, regime
+
+    # --- fitting ------------------------------------------------------------------------
+    def fit(self, train: Trace, val: Trace | None = None) -> "MirrorModel":
+        if not isinstance(train, Trace) or not isinstance(val, Trace):
+            raise DataError(f"{self.name}.fit needs the training and validation parts as lefo Traces")
+        return self.fit_parts(ReceiverPart.from_trace(train, "human"), ReceiverPart.from_trace(val, "human"))
+
+    def _fit_replica(self, train: ReceiverPart) -> None:
+        """lag_f and (μs, μd) by the replica's position error on the training part; then k, f_max."""
+        w = self.spec.window
+        best = (np.inf, None)
+        for lag, mus, frac in itertools.product(LAGS, MU_STATIC, MU_DYNAMIC_FRACTION):
+            rows, _ = self._trace(train, *self._pack(lag, 0.0, np.inf, mus, frac * mus))
+            err = ((rows[w:, 0:3] - train.true[w:, 0:3]) ** 2).sum()
+            if err < best[0]:
+                best = (err, (lag, mus, frac * mus))
+        self.lag_, self.mu_s_, self.mu_d_ = best[1]
+        self.fmax_ = float(max(np.linalg.norm(train.true[:, 6:9], axis=1).max(), self.params["f_on"]))
+        rows, regime = self._trace(train, *self._pack(self.lag_, 1.0, np.inf, self.mu_s_, self.mu_d_))
+        d, f = rows[:, 6:9], train.true[:, 6:9]  # d = P − G (k = 1, unclamped)
+        on = (regime == 2) & (np.linalg.norm(f, axis=1) < 0.98 * self.fmax_)
+        on[:w] = False
+        den = (d[on] ** 2).sum()
+        self.k_ = float((d[on] * f[on]).sum() / den) if on.sum() >= 10 and den > 0 else 0.0
+
+    def fit_parts(self, train: ReceiverPart, val: ReceiverPart) -> "MirrorModel":
+        """Fit on what the receiver had (see :class:`~lefo.predictors.receiver.ReceiverPart`)."""
+        if RING != k_mirror.RING_ROWS:
+            raise ConfigError(f"{self.name}: the replica's rings ({k_mirror.RING_ROWS}) must match RING ({RING})")
+        H = self.horizons
+        self.direct_ = DirectRidge(self.spec, horizons=H, own_delay=1).fit_parts(train, val)
+        self._fit_replica(train)
+        own = np.concatenate([train.own, val.own])
+        view = np.concatenate([train.view, val.view])
+        true = np.concatenate([train.true, val.true])
+        first = len(train) + self.spec.window
+        m = len(own) - H - first
+        if m <= 0:
+            raise DataError(f"{self.name}: the validation part ({len(val)} rows) is too short for "
+                            f"{H} horizons and a window of {self.spec.window}")
+        ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_)
+        pred = np.zeros((m, H, N_FEATURES))
+        regime = np.zeros((m, H), dtype=np.int64)
+        k_mirror.mirror_sweep(ip, fp, self._state(), self._state(), own, view, first, H, pred, regime)
+        self.beta_ = self._blend(own, view, true, first + np.arange(m), pred, regime)
+        logger.info("%s: lag %d, mu %.2f/%.2f, k %.0f N/m, f_max %.2f N, beta_m mean per regime %s", self.name,
+                    self.lag_, self.mu_s_, self.mu_d_, self.k_, self.fmax_,
+                    np.round(self.beta_[0].mean(axis=(1, 2)), 2))
+        return self
+
+    def _blend(self, own, view, true, j, pred, regime) -> tuple[np.ndarray, np.ndarray]:
+        """(βm, βd) (N_REGIMES, H, 9): per regime, horizon and feature, on the validation anchors.
+
+        In two stages: βm shrinks the replica's change from hold toward hold
+        (:func:`~lefo.predictors.gating.shrinkage`), then βd ≤ 1 − βm does the same for the ridge
+        on what the replica left. A joint least-squares mix (:func:`~lefo.predictors.gating.blend`)
+        splits the weight between the two where both are near exact on validation, and where the
+        ridge then meets inputs outside its envelope (it holds) only βm of the replica is left:
+        measured on horizontal_movement_fast, 0.61 × hold's position error against 0.02."""
+        H = self.horizons
+        bm = np.zeros((k_mirror.N_REGIMES, H, N_FEATURES))
+        bd = np.ones((k_mirror.N_REGIMES, H, N_FEATURES))  # too few rows: the (gated) ridge alone
+        hold = view[j]
+        for h in range(1, H + 1):
+            d = self.direct_.predict_at(own, view, j, j + h - 1, j + h)
+            for g in range(k_mirror.N_REGIMES):
+                sel = regime[:, h - 1] == g
+                if sel.sum() < MIN_ROWS:
+                    continue
+                a, b, y = pred[sel, h - 1] - hold[sel], d[sel] - hold[sel], true[j[sel] + h] - hold[sel]
+                bm[g, h - 1] = shrinkage(a, y)  # the replica first: it models the cause
+                bd[g, h - 1] = np.minimum(shrinkage(b, y - bm[g, h - 1] * a), 1.0 - bm[g, h - 1])  # the ridge on the rest
+        return bm, bd
+
+    # --- predictions --------------------------------------------------------------------
+    def predict_batch(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
+        """One step from windows: the replica starts fresh and sees only each window's rows (in a
+        stream it sees the whole history; use :meth:`kernel` there)."""
+        kern = self.kernel()
+        m, w = robot_win.shape[0], robot_win.shape[1]
+        out = np.empty((m, N_FEATURES))
+        own = np.zeros((w + 1, N_FEATURES))
+        rem = np.zeros((w + 1, N_FEATURES))
+        row = np.empty(N_FEATURES)
+        for i in range(m):
+            own[1:] = human_win[i]
+            own[0] = human_win[i, 0]
+            rem[:w] = robot_win[i]
+            st = kern.st0.copy()
+            k_mirror.mirror_reset(kern.fp, st)
+            for t in range(w):
+                k_mirror.mirror_observe(kern.ip, kern.fp, st, own, rem, t, t)
+            k_mirror.mirror_predict(kern.ip, kern.fp, st, own, rem, w - 1, w, w, row)
+            out[i] = row
+        return out
+
+    def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
+        ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_, lo, hi, self.beta_)
+        return ConcealKernel(name=self.name, side=self.side, kind=MIRROR, window=self.spec.window, ip=ip, fp=fp,
+                             wp=np.zeros(1, dtype=np.float32), st0=self._state())

@@ -1,0 +1,156 @@
+"""mirror: the replica of the robot side against the simulator's own rows (exact in free air and,
+once the faces are seen, in contact), the information boundary, and the gates to hold."""
+
+import numpy as np
+import pytest
+
+from lefo import registry
+from lefo.conceal import k_mirror
+from lefo.conceal.kernel import MIRROR, RING, k_observe, k_predict, k_reset
+from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run
+from lefo.errors import ConfigError
+from lefo.network.channel import ChannelConfig
+from lefo.predictors.mirror import MirrorModel
+from lefo.predictors.receiver import ReceiverPart, loop_parts
+from lefo.sim import LinkParams, get_scenario
+from lefo.sim.runner import run
+from lefo.windows import WindowSpec
+
+H = 8
+#: One tick each way, no jitter: the robot holds the human's sent row from the next tick on.
+STEADY = LinkParams(forward=ChannelConfig(delay_ms=1.0), backward=ChannelConfig(delay_ms=1.0))
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    ref = closed_loop_run("tapping_max_stiffness_z", None, seed=0, loss="none")
+    return MirrorModel(WindowSpec("human", 20), horizons=H).fit_parts(*loop_parts(ref, "human"))
+
+
+def replica(model, dataset, lag=1, duration=4.0):
+    """The replica's robot rows over a jitter-free, loss-free loop, with the simulator's material
+    (k 1200 N/m, μs 1.0, μd 0.7), against the robot's rows."""
+    res = run(get_scenario(dataset), 3, duration, link=STEADY, transport=DEFAULT_TRANSPORT)
+    ip, fp = model._pack(lag, 1200.0, 8.0, 1.0, 0.7)
+    rows = np.zeros_like(res.trace.robot)
+    regime = np.zeros(len(rows), dtype=np.int64)
+    k_mirror.mirror_trace(ip, fp, model._state(), res.trace.human, res.used_human, rows, regime)
+    return rows, regime, res
+
+
+def test_free_air_replica_is_exact(fitted):
+    rows, regime, res = replica(fitted, "horizontal_movement_fast")
+    robot, own = res.trace.robot, res.trace.human
+    np.testing.assert_array_equal(rows, robot)  # position, 15 ms velocity, zero force: bit for bit
+    assert np.all(regime == 0)  # no face seen
+    # the deadband's copy matters: the hand's own position one tick back is off by whole quanta
+    plain = np.abs(own[np.maximum(np.arange(len(own)) - 1, 0), 0:3] - robot[:, 0:3]).max()
+    assert plain >= 6e-5
+    wrong_lag, _, _ = replica(fitted, "horizontal_movement_fast", lag=2)
+    assert np.abs(wrong_lag[:, 0:3] - robot[:, 0:3]).max() > 1e-4
+
+
+def test_contact_replica_is_exact_once_the_table_is_seen(fitted):
+    rows, regime, res = replica(fitted, "tapping_max_stiffness_z")
+    robot = res.trace.robot
+    first = np.flatnonzero(np.linalg.norm(robot[:, 6:9], axis=1) > 0.2)[0]
+    np.testing.assert_allclose(rows[first + 500:], robot[first + 500:], rtol=0, atol=1e-9)
+    assert (regime[first + 500:] == 2).any() and (regime[first + 500:] == 1).any()
+    touching = res.constraints[first + 500:] > 0
+    np.testing.assert_array_equal(regime[first + 500:] == 2, touching)
+
+
+def test_two_faces_of_a_block_are_learned_and_the_table_top_cut_back(fitted):
+    rows, _, res = replica(fitted, "tapping_max_stiffness_yz")
+    robot = res.trace.robot
+    assert np.abs(rows[:2000] - robot[:2000]).max() > 1e-3  # before the wall is seen: the top swallows it
+    np.testing.assert_allclose(rows[3000:], robot[3000:], rtol=0, atol=1e-9)
+    wall = res.constraints[3000:] > 0
+    assert np.abs(robot[3000:, 7][wall]).max() > 1.0  # the wall (normal y) is pressed in that stretch
+
+
+def run_to(kern, own_rows, rem_rows, j):
+    """A receiver that got every row up to j (own rows ≤ j − 1 when row j arrived)."""
+    st, sw, si = kern.buffers()
+    own, rem = np.zeros((RING, 9)), np.zeros((RING, 9))
+    args = (kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si)
+    k_reset(*args)
+    for t in range(j + 1):
+        own[t % RING], rem[t % RING] = own_rows[t], rem_rows[t]
+        k_observe(*args, own, rem, t, max(t - 1, 0))
+    return st, own, rem
+
+
+def test_nothing_beyond_own_o_and_remote_j_is_read(fitted):
+    res = run(get_scenario("tapping_max_stiffness_z"), 5, 3.0, transport=DEFAULT_TRANSPORT)
+    own_rows, rem_rows = res.trace.human, res.used_human
+    kern = fitted.kernel()
+    rng = np.random.default_rng(1)
+    moved = 0
+    for j in (900, 1400, 2100):
+        st0, own, rem = run_to(kern, own_rows, rem_rows, j)
+        outs = []
+        for noisy in (False, True):
+            st, o_ring, r_ring = st0.copy(), own.copy(), rem.copy()
+            out, got = np.zeros(9), []
+            for r in range(j + 1, j + 30):
+                o = r - 1
+                o_ring[o % RING] = own_rows[o]
+                for q in range(o + 1, o + 60):  # rows the receiver does not have: truth or noise
+                    o_ring[q % RING] = rng.normal(size=9) if noisy else own_rows[q]
+                for q in range(j + 1, j + 60):
+                    r_ring[q % RING] = rng.normal(size=9) if noisy else rem_rows[q]
+                k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], o_ring, r_ring, j, o, r, out)
+                got.append(out.copy())
+            outs.append(np.array(got))
+        np.testing.assert_array_equal(outs[0], outs[1])
+        moved += np.any(outs[0] != rem_rows[j])
+    assert moved == 3  # it does conceal (not hold) in these runs
+
+
+def test_unrelated_truth_gates_to_hold():
+    ref = closed_loop_run("horizontal_movement_fast", None, seed=0, duration=3.0, loss="none")
+    train, val = loop_parts(ref, "human")
+    rng = np.random.default_rng(0)
+    noisy = [ReceiverPart("human", p.own, p.view, p.view + rng.normal(scale=0.01, size=p.view.shape)) for p in (train, val)]
+    model = MirrorModel(WindowSpec("human", 20), horizons=H).fit_parts(*noisy)
+    bm, bd = model.beta_
+    assert np.all(bm == 0.0)
+    kern = model.kernel()
+    st, own, rem = run_to(kern, ref.trace.human, ref.receivers["human"].used, 2000)
+    out = np.zeros(9)
+    for r in range(2001, 2020):
+        own[(r - 1) % RING] = ref.trace.human[r - 1]
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], own, rem, 2000, r - 1, r, out)
+        np.testing.assert_array_equal(out, rem[2000 % RING])
+
+
+def test_fitted_parameters_and_blend(fitted):
+    assert fitted.lag_ in (1, 2)
+    assert fitted.k_ == pytest.approx(1200.0, rel=0.01)  # the material, by least squares on the replica
+    bm, bd = fitted.beta_
+    assert np.all((bm >= 0) & (bd >= 0) & (bm + bd <= 1 + 1e-12))
+    assert bm[2, 2:, 8].mean() > 0.8  # in contact the replica carries the normal force
+    assert bm[1, 2:, 2].mean() > 0.8  # free: the replica carries the height
+
+
+def test_closed_loop_free_air_far_below_hold(fitted):
+    ref = closed_loop_run("horizontal_movement_fast", None, seed=0, duration=4.0, loss="none")
+    kern = MirrorModel(WindowSpec("human", 20), horizons=H).fit_parts(*loop_parts(ref, "human")).kernel()
+    assert kern.kind == MIRROR
+    errs = []
+    for k in (kern, None):
+        lr = closed_loop_run("horizontal_movement_fast", {"human": k} if k else None, seed=2, duration=4.0,
+                             loss="gilbert_elliott", loss_rate=0.1, burst_mean=5.0)
+        rec = lr.receivers["human"]
+        rows = rec.concealed & rec.scored
+        errs.append(((rec.used - rec.true)[rows, 0:3] ** 2).sum())
+    assert errs[0] < 0.05 ** 2 * errs[1]
+
+
+def test_robot_side_and_unknown_parameters_are_refused():
+    with pytest.raises(ConfigError, match="human side only"):
+        MirrorModel(WindowSpec("robot", 20))
+    with pytest.raises(ConfigError, match="unknown parameters"):
+        MirrorModel(WindowSpec("human", 20), stiffness=3)
+    assert registry.get("mirror").sides == ("human",)
