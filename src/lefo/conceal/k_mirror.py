@@ -18,8 +18,8 @@ when the normal component exceeds ``normal_ratio`` × the tangential one; the fa
 proxy's coordinate p_a (it rests on the face). s > 0: the solid lies below, box hi[a] = p_a.
 Free space: a real row with |F| ≤ f_on says the robot was free FREE_LAG ticks earlier (a contact
 would have been sent); where the replica's goal then lay deeper than a margin inside the
-estimated solid, the solid is cut back there (at the goal, on an axis with no face seen, on the side
-with the least room beyond all contact points seen: the nearest unseen face), so a table top learned first does
+estimated solid, the solid is cut back there (on an axis with no face seen, on the side with the least
+room beyond all contact points seen: the nearest unseen face, put just beyond those points), so a table top learned first does
 not swallow the space beside the block it belongs to; a contact point beyond a cut undoes it.
 Re-synchronisation: a fresh real row in contact puts the replica proxy where the robot's is (the
 friction state is path-dependent: a proxy that first stuck elsewhere would stay there).
@@ -214,7 +214,7 @@ def _face(fp, st, rem, j):  # pragma: no cover - compiled
 def _free(fp, st, rem, j):  # pragma: no cover - compiled
     """Real robot row j shows no contact, so the robot was free FREE_LAG ticks before: if the
     replica's goal then lies deeper than the margin inside the estimated solid, that solid is too
-    big there; cut it on the axis and side with the most room beyond the contact points seen."""
+    big there; cut it on the unseen face nearest beyond the contact points, just past them."""
     jj = j % rem.shape[0]
     if st[_NF] == 0.0 or rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2 > fp[27] * fp[27]:
         return
@@ -235,8 +235,11 @@ def _free(fp, st, rem, j):  # pragma: no cover - compiled
             best, axis, upper = room_hi, i, True
         if fp[30] < room_lo < best:
             best, axis, upper = room_lo, i, False
-    if axis >= 0:
-        st[_BOX + (3 + axis if upper else axis)] = st[g + axis]
+    if axis >= 0:  # just beyond the contact points: a cut at the goal would leave a phantom wall there
+        if upper:
+            st[_BOX + 3 + axis] = st[_CMAX + axis] + fp[30]
+        else:
+            st[_BOX + axis] = st[_CMIN + axis] - fp[30]
 
 
 @nb.njit(cache=True, nogil=True)
