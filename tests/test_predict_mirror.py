@@ -31,7 +31,7 @@ def replica(model, dataset, lag=1, duration=4.0):
     """The replica's robot rows over a jitter-free, loss-free loop, with the simulator's material
     (k 1200 N/m, μs 1.0, μd 0.7), against the robot's rows."""
     res = run(get_scenario(dataset), 3, duration, link=STEADY, transport=DEFAULT_TRANSPORT)
-    ip, fp = model._pack(lag, 1200.0, 8.0, 1.0, 0.7)
+    ip, fp = model._pack(lag, 1200.0, 8.0, 1.0, 0.7)  # no jitter weight: the link has none
     rows = np.zeros_like(res.trace.robot)
     regime = np.zeros(len(rows), dtype=np.int64)
     k_mirror.mirror_trace(ip, fp, model._state(), res.trace.human, res.used_human, rows, regime)

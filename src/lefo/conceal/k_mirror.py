@@ -22,11 +22,15 @@ estimated solid, the solid is cut back there (on an axis with no face seen, on t
 room beyond all contact points seen: the nearest unseen face, put just beyond those points), so a table top learned first does
 not swallow the space beside the block it belongs to; a contact point beyond a cut undoes it.
 Re-synchronisation: a fresh real row in contact puts the replica proxy where the robot's is (the
-friction state is path-dependent: a proxy that first stuck elsewhere would stay there).
+friction state is path-dependent: a proxy that first stuck elsewhere would stay there), and its
+goal G = P − F / k, when the sender's copy held no such goal lately (the transport re-sent after
+a forward loss), re-synchronises the copy to the newest own row at that goal.
 
 What it does not replicate (approximations): forward packets lost or re-sent by the transport
-(the robot then follows its own concealment or a re-sent row), the forward jitter (one fixed
-lag_f), faces that are not axis-aligned.
+(the robot then follows its own concealment or a re-sent row; a re-send is caught up with at the
+next fresh contact row), the forward jitter (one fixed
+lag_f, the goal mixed with the one a row older by a fitted weight: an expectation, not the
+arrival), faces that are not axis-aligned.
 
 Concealment of row r: the replica row at r (computed from own rows ≤ r − lag_f ≤ o) and the
 direct predictor's (:mod:`lefo.conceal.k_direct`) are mixed with hold per regime (0: no face
@@ -35,7 +39,7 @@ out = hold + βm (replica − hold) + βd (direct − hold), β fitted on valida
 
 ``ip`` = [lag_f, H, ip_direct offset, fp_direct offset, velocity window (rows)] + the direct ip;
 ``fp`` = [envelope (18) | kv, v_floor m/s, cap m, k N/m, f_max N, μs, μd, hysteresis, ε m, f_on N,
-normal_ratio, dt s, cut margin m | βm (3·H·9) | βd (3·H·9) | the direct block's fp];
+normal_ratio, dt s, cut margin m, jitter weight w, goal tolerance m | βm (3·H·9) | βd (3·H·9) | the direct block's fp];
 ``st`` = [head (ST_HEAD) | goal sent after own row q (RING·3) | proxy P[t] (RING·3) | goal G[t]
 (RING·3) | constraints NC[t] (RING) | row scratch (9) | direct scratch].
 """
@@ -54,7 +58,7 @@ __all__ = ["IP_HEAD", "FP_HEAD", "RING_ROWS", "N_REGIMES", "state_size", "mirror
            "mirror_render", "mirror_observe", "mirror_predict", "mirror_trace", "mirror_sweep"]
 
 IP_HEAD = 5
-FP_HEAD = 18 + 13
+FP_HEAD = 18 + 15
 #: Rows of the replica's own rings (the receivers' RING).
 RING_ROWS = 512
 #: Regimes with their own blend weights: no face seen, free, in contact.
@@ -117,14 +121,17 @@ def _sender_row(fp, st, own, q):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, nogil=True)
 def _proxy_tick(ip, fp, st, t):  # pragma: no cover - compiled
-    """Replica robot tick t: its goal (the held own position lag_f rows earlier), one proxy step."""
+    """Replica robot tick t: its goal (the held own position lag_f rows earlier, mixed with the
+    one a row before that: the expected goal under the link's jitter), one proxy step."""
     q = t - ip[0]
     if q < 0:
         q = 0
-    gs = _GS + 3 * (q % RING_ROWS)
+    q2 = q - 1 if q > 0 else 0
+    gs, gs2 = _GS + 3 * (q % RING_ROWS), _GS + 3 * (q2 % RING_ROWS)
     g = _G + 3 * (t % RING_ROWS)
+    w = fp[31]  # the forward jitter: the row sent one tick earlier is the one held with weight w
     for i in range(3):
-        st[g + i] = st[gs + i]
+        st[g + i] = (1.0 - w) * st[gs + i] + w * st[gs2 + i]
     if t == 0:  # the robot's proxy starts at the device's first position
         for i in range(3):
             st[_PX + i] = st[g + i]
@@ -243,19 +250,70 @@ def _free(fp, st, rem, j):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _resync(fp, st, rem, j):  # pragma: no cover - compiled
-    """A fresh real robot row j in contact (it differs from row j − 1, so it has just arrived):
-    the replica proxy moves to its proxy (a sticking proxy stays where the robot's is; a sliding
-    one is pulled back onto the friction cone of the next goal at the next step)."""
+def _resync(ip, fp, st, rem, j):  # pragma: no cover - compiled
+    """A fresh real robot row j in contact (it differs from row j − 1, so it has just arrived)
+    whose proxy the replica had at none of the ticks the row may describe (within the goal
+    tolerance): the replica proxy moves to it (a sticking proxy stays where the robot's is; a
+    sliding one is pulled back onto the friction cone of the next goal at the next step), and with
+    it the replica's last velocity window of proxy rows (a jump there would read as a velocity)."""
     if j == 0 or st[_NF] == 0.0:
         return
     jj, jp = j % rem.shape[0], (j - 1) % rem.shape[0]
     if rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2 <= fp[27] * fp[27]:
         return
+    fresh = False
     for f in range(9):
-        if rem[jj, f] != rem[jp, f]:
+        fresh |= rem[jj, f] != rem[jp, f]
+    if not fresh or st[_TD] < 0:
+        return
+    td, tol = int(st[_TD]), fp[32]
+    for t in range(max(j - FREE_LAG, 0), min(j, td) + 1):  # the ticks the row may describe: in step?
+        b = _P + 3 * (t % RING_ROWS)
+        if abs(st[b] - rem[jj, 0]) < tol and abs(st[b + 1] - rem[jj, 1]) < tol and abs(st[b + 2] - rem[jj, 2]) < tol:
+            return
+    for i in range(3):
+        d = rem[jj, i] - st[_PX + i]
+        st[_PX + i] = rem[jj, i]
+        for t in range(max(td - ip[4], 0), td + 1):
+            st[_P + 3 * (t % RING_ROWS) + i] += d
+
+
+@nb.njit(cache=True, nogil=True)
+def _regoal(ip, fp, st, own, rem, j):  # pragma: no cover - compiled
+    """A fresh real robot row j in contact tells the robot's goal, G = P − F / k (unclamped). If no
+    goal the sender's copy held lately is within ``tol`` of it, the real sender re-sent (after a
+    forward loss: the transport's RESEND, which the copy cannot see) and its copy has diverged;
+    the newest own row at that goal becomes the copy's last sent row from there on."""
+    jj, jp = j % rem.shape[0], (j - 1) % rem.shape[0]
+    k, tol = fp[21], fp[32]
+    f2 = rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2
+    if j == 0 or k <= 0.0 or f2 <= fp[27] * fp[27] or f2 >= (0.95 * fp[22]) ** 2:
+        return
+    fresh = False
+    for f in range(9):
+        fresh |= rem[jj, f] != rem[jp, f]
+    if not fresh:
+        return
+    g0, g1, g2 = rem[jj, 0] - rem[jj, 6] / k, rem[jj, 1] - rem[jj, 7] / k, rem[jj, 2] - rem[jj, 8] / k
+    qd = int(st[_QD])
+    lo = j - ip[0] - 8
+    if lo < 0:
+        lo = 0
+    for q in range(lo, qd + 1):  # the goals the copy held lately
+        b = _GS + 3 * (q % RING_ROWS)
+        if abs(st[b] - g0) < tol and abs(st[b + 1] - g1) < tol and abs(st[b + 2] - g2) < tol:
+            return
+    n = own.shape[0]
+    for q in range(qd, max(qd - 64, -1), -1):  # the newest own row at that goal
+        qq = q % n
+        if abs(own[qq, 0] - g0) < tol and abs(own[qq, 1] - g1) < tol and abs(own[qq, 2] - g2) < tol:
             for i in range(3):
-                st[_PX + i] = rem[jj, i]
+                st[_LP + i] = own[qq, i]
+                st[_LV + i] = own[qq, 3 + i]
+            for r in range(q, qd + 1):
+                b = _GS + 3 * (r % RING_ROWS)
+                for i in range(3):
+                    st[b + i] = own[qq, i]
             return
 
 
@@ -266,7 +324,8 @@ def mirror_observe(ip, fp, st, own, rem, j, o):  # pragma: no cover - compiled
     mirror_advance(ip, fp, st, own, o)
     _face(fp, st, rem, j)
     _free(fp, st, rem, j)
-    _resync(fp, st, rem, j)
+    _resync(ip, fp, st, rem, j)
+    _regoal(ip, fp, st, own, rem, j)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -11,10 +11,11 @@ in contact), horizon and feature by weights fitted on the validation part (the r
 shrinkage toward hold, then the ridge's on what is left: on that part never worse than hold).
 
 Fitted from the training part (on what the receiver had and the remote truth): the forward lag
-lag_f (rows) and the friction coefficients (μs, μd) of the replica proxy from a grid, by the
-replica's position error; then the stiffness k by least squares of F = k (P − G) on the rows the
-replica has in contact, and f_max (the largest force seen). The sender's deadband parameters are
-the human side's own (:class:`~lefo.sim.link.LinkParams`' defaults unless given).
+lag_f (rows) and the friction coefficients (μs, μd) of the replica proxy from a grid, then the
+weight of the goal a row older (the forward jitter), by the replica's position error; then the stiffness k by least squares of F = k (P − G) on the rows the
+replica has in contact. The sender's deadband parameters and the force limit are the human
+side's own (:class:`~lefo.sim.link.LinkParams`' and :class:`~lefo.sim.device.FalconParams`'
+defaults unless given).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from ..conceal import k_mirror
 from ..conceal.kernel import MIRROR, RING, ConcealKernel, envelope_prefix
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
+from ..sim.device import FalconParams
 from ..sim.link import LinkParams
 from ..sim.proxy import ContactParams
 from ..trace import Trace
@@ -42,18 +44,22 @@ __all__ = ["MirrorModel"]
 logger = logging.getLogger(__name__)
 
 _LINK = LinkParams()
-#: Fixed parameters: the sender's deadband (the human side's own), the renderer's hysteresis and
+#: Fixed parameters: the sender's deadband and the device's force limit (the human side's own), the
+#: renderer's hysteresis and
 #: ε (Chai3D's algorithm constants), the force threshold and normal ratio of a face, the Falcon's
 #: velocity window (rows), the tick (s) and the depth (m) inside the solid that free space must
-#: show before the solid is cut back.
+#: show before the solid is cut back, and the tolerance (m) within which the robot's goal told by a
+#: contact row (P − F / k) matches the sender's copy (the device resolution is 64 µm).
 DEFAULTS = dict(velocity_k=_LINK.velocity_deadband.k, velocity_floor=_LINK.velocity_deadband.floor,
                 position_cap=_LINK.position_cap_m, hysteresis=ContactParams().hysteresis,
                 epsilon=ContactParams().epsilon_m, f_on=0.2, normal_ratio=1.2, velocity_window=15, dt=1e-3,
-                cut_margin=5e-4)
+                cut_margin=5e-4, goal_tol=2e-5, f_max=FalconParams().max_force_n)
 #: Candidate forward lags (rows) and friction coefficients tried on the training part.
 LAGS = (1, 2, 3)
 MU_STATIC = (0.3, 0.6, 1.0, 1.5)
 MU_DYNAMIC_FRACTION = (0.5, 0.7, 0.9)
+#: Candidate weights of the goal one row older than lag_f (the forward jitter), tried after them.
+JITTER_WEIGHTS = (0.0, 0.25, 0.5, 0.75)
 #: Fewest validation rows of a (regime, horizon) for its own blend weights (else the ridge alone).
 MIN_ROWS = 30
 
@@ -83,14 +89,14 @@ class MirrorModel(Predictor):
         self.params = {**DEFAULTS, **params}
 
     # --- packing ------------------------------------------------------------------------
-    def _pack(self, lag, k, fmax, mus, mud, lo=None, hi=None, beta=None) -> tuple[np.ndarray, np.ndarray]:
+    def _pack(self, lag, k, fmax, mus, mud, lo=None, hi=None, beta=None, jitter=0.0) -> tuple[np.ndarray, np.ndarray]:
         p, H = self.params, self.horizons
         dk = self.direct_.kernel(lo, hi)
         bm, bd = beta if beta is not None else (np.zeros((k_mirror.N_REGIMES, H, N_FEATURES)),) * 2
         head = np.array([lag, H, k_mirror.IP_HEAD, 0, p["velocity_window"]], dtype=np.int64)
         fp = np.concatenate([envelope_prefix(lo, hi),
                              [p["velocity_k"], p["velocity_floor"], p["position_cap"], k, fmax, mus, mud,
-                              p["hysteresis"], p["epsilon"], p["f_on"], p["normal_ratio"], p["dt"], p["cut_margin"]],
+                              p["hysteresis"], p["epsilon"], p["f_on"], p["normal_ratio"], p["dt"], p["cut_margin"], jitter, p["goal_tol"]],
                              bm.ravel(), bd.ravel(), dk.fp])
         head[3] = fp.size - dk.fp.size
         return np.concatenate([head, dk.ip]), fp
@@ -120,8 +126,17 @@ class MirrorModel(Predictor):
             if err < best[0]:
                 best = (err, (lag, mus, frac * mus))
         self.lag_, self.mu_s_, self.mu_d_ = best[1]
-        self.fmax_ = float(max(np.linalg.norm(train.true[:, 6:9], axis=1).max(), self.params["f_on"]))
-        rows, regime = self._trace(train, *self._pack(self.lag_, 1.0, np.inf, self.mu_s_, self.mu_d_))
+        best = (np.inf, 0.0)
+        for wj in JITTER_WEIGHTS:
+            rows, _ = self._trace(train, *self._pack(self.lag_, 0.0, np.inf, self.mu_s_, self.mu_d_, jitter=wj))
+            err = ((rows[w:, 0:3] - train.true[w:, 0:3]) ** 2).sum()
+            if err < best[0]:
+                best = (err, wj)
+        self.jitter_ = best[1]
+        # the device's limit, not the largest force of the training part: a closed loop with losses
+        # presses harder (holding: 2.66 N in training, 3.8 N under loss; a clamp there cost 1.1 N)
+        self.fmax_ = float(self.params["f_max"])
+        rows, regime = self._trace(train, *self._pack(self.lag_, 1.0, np.inf, self.mu_s_, self.mu_d_, jitter=self.jitter_))
         d, f = rows[:, 6:9], train.true[:, 6:9]  # d = P − G (k = 1, unclamped)
         on = (regime == 2) & (np.linalg.norm(f, axis=1) < 0.98 * self.fmax_)
         on[:w] = False
@@ -143,13 +158,13 @@ class MirrorModel(Predictor):
         if m <= 0:
             raise DataError(f"{self.name}: the validation part ({len(val)} rows) is too short for "
                             f"{H} horizons and a window of {self.spec.window}")
-        ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_)
+        ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_, jitter=self.jitter_)
         pred = np.zeros((m, H, N_FEATURES))
         regime = np.zeros((m, H), dtype=np.int64)
         k_mirror.mirror_sweep(ip, fp, self._state(), self._state(), own, view, first, H, pred, regime)
         self.beta_ = self._blend(own, view, true, first + np.arange(m), pred, regime)
-        logger.info("%s: lag %d, mu %.2f/%.2f, k %.0f N/m, f_max %.2f N, beta_m mean per regime %s", self.name,
-                    self.lag_, self.mu_s_, self.mu_d_, self.k_, self.fmax_,
+        logger.info("%s: lag %d (+1 at %.2f), mu %.2f/%.2f, k %.0f N/m, f_max %.2f N, beta_m mean per regime %s",
+                    self.name, self.lag_, self.jitter_, self.mu_s_, self.mu_d_, self.k_, self.fmax_,
                     np.round(self.beta_[0].mean(axis=(1, 2)), 2))
         return self
 
@@ -200,6 +215,6 @@ class MirrorModel(Predictor):
         return out
 
     def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
-        ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_, lo, hi, self.beta_)
+        ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_, lo, hi, self.beta_, self.jitter_)
         return ConcealKernel(name=self.name, side=self.side, kind=MIRROR, window=self.spec.window, ip=ip, fp=fp,
                              wp=np.zeros(1, dtype=np.float32), st0=self._state())
