@@ -26,10 +26,11 @@ from lefo.network.loss import ge_parameters, gilbert_elliott_loss
 from lefo.predictors.contact import ContactModel
 from lefo.predictors.direct import DirectRidge
 from lefo.predictors.direct_net import DirectNet
+from lefo.predictors.mirror import MirrorModel
 from lefo.predictors.reach import ReachModel
 from lefo.windows import WindowSpec
 
-METHODS = {"human": {"ridge-direct": DirectRidge, "contact": ContactModel, "lefo-direct": DirectNet},
+METHODS = {"human": {"ridge-direct": DirectRidge, "contact": ContactModel, "mirror": MirrorModel, "lefo-direct": DirectNet},
            "robot": {"ridge-direct": DirectRidge, "reach": ReachModel, "lefo-direct": DirectNet}}
 
 
