@@ -73,7 +73,8 @@ _BOX = 12                       # the estimated solid: lo (3,), hi (3,)
 _NF = 18                        # faces seen
 _CMIN, _CMAX = 19, 22           # extent of the contact points seen (3,) each
 _AXF = 25                       # per axis (3,): 1 where a face normal to it was seen
-ST_HEAD = 28
+_RS = 28                        # the replica tick of the last re-synchronisation
+ST_HEAD = 29
 #: Ticks between a real robot row j that shows no contact and the replica tick it vouches for
 #: (the backward link's delay and jitter: a contact at that tick would have been sent by j).
 FREE_LAG = 3
@@ -95,6 +96,7 @@ def mirror_reset(fp, st):  # pragma: no cover - compiled
     for i in range(_ROW):
         st[i] = 0.0
     st[_QD], st[_TD], st[_SLIP] = -1.0, -1.0, 1.0
+    st[_RS] = -1e9
     for i in range(3):
         st[_BOX + i], st[_BOX + 3 + i] = -FAR, FAR
         st[_CMIN + i], st[_CMAX + i] = FAR, -FAR
@@ -271,6 +273,7 @@ def _resync(ip, fp, st, rem, j):  # pragma: no cover - compiled
         b = _P + 3 * (t % RING_ROWS)
         if abs(st[b] - rem[jj, 0]) < tol and abs(st[b + 1] - rem[jj, 1]) < tol and abs(st[b + 2] - rem[jj, 2]) < tol:
             return
+    st[_RS] = td
     for i in range(3):
         d = rem[jj, i] - st[_PX + i]
         st[_PX + i] = rem[jj, i]
@@ -344,6 +347,12 @@ def mirror_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - co
     bm = FP_HEAD + (reg * H + h - 1) * 9
     bd = bm + N_REGIMES * H * 9
     jj = j % rem.shape[0]
+    if r - st[_RS] <= ip[4] + ip[0]:
+        # a re-synchronisation within the velocity window: the robot was not where the replica
+        # had it (a forward loss it cannot see), so its goal is unknown and the replica's
+        # catching up would read as a velocity; the velocity comes from the direct block and hold
+        for f in range(3, 6):
+            c[f] = rem[jj, f]
     for f in range(9):
         hold = rem[jj, f]
         out[f] = hold + fp[bm + f] * (c[f] - hold) + fp[bd + f] * (out[f] - hold)
