@@ -1,9 +1,10 @@
 """Per-tick cost of the predict helper's concealers, beside hold and PyTorch eager, one thread.
 
-Each method is fitted on a simulated dataset and its ConcealKernel runs as a receiver over the
-test part with 10 % Gilbert–Elliott loss (mean burst 20). Every tick is one compiled call
-timed alone from Python with ``perf_counter_ns`` (so the Python → numba dispatch is included:
-a compiled receiver loop pays less): ``observe`` on a received row, ``predict`` on a lost one.
+Each method is fitted on a simulated dataset and its ConcealKernel runs as a receiver
+(:func:`lefo.conceal.pydriver.receive`, the replay's boundary) over the test part with 10 %
+Gilbert–Elliott loss (mean burst 20). Every tick is one compiled call timed alone from Python
+with ``perf_counter_ns`` (so the Python → numba dispatch is included: a compiled receiver loop
+pays less): ``observe`` on a received row, ``predict`` on a lost one.
 Printed: median and p99 in µs, and PyTorch eager's median (the paper's default-size network,
 batch 1, ``no_grad``) over each method's median predict tick, measured in the same run.
 
@@ -19,7 +20,8 @@ import numpy as np
 import torch
 
 import lefo
-from lefo.conceal.kernel import MAX_HORIZON, RING, hold_kernel, k_observe, k_predict, k_reset
+from lefo.conceal.kernel import hold_kernel
+from lefo.conceal.pydriver import Timings, receive
 from lefo.features import OTHER_SIDE
 from lefo.model.nets import DEFAULT_DEPTH, build_network
 from lefo.network.loss import ge_parameters, gilbert_elliott_loss
@@ -33,30 +35,12 @@ METHODS = {"human": {"ridge-direct": DirectRidge, "contact": ContactModel},
 
 
 def tick_times(kern, own_true, rem_true, lost, passes: int) -> tuple[np.ndarray, np.ndarray]:
-    """(observe ns, predict ns) of every tick of ``passes`` runs over the rows."""
-    human = kern.side == "human"
-    st, sw, si = kern.buffers()
-    own, rem, out = np.zeros((RING, 9)), np.zeros((RING, 9)), np.zeros(9)
-    args = (kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si)
-    obs, pre = [], []
-    clock = time.perf_counter_ns
+    """(observe ns, predict ns) of every tick of ``passes`` runs over the rows (the reference
+    Python receiver, :mod:`lefo.conceal.pydriver`, each compiled call timed alone)."""
+    timings = Timings(time.perf_counter_ns)
     for _ in range(passes):
-        k_reset(*args)
-        j = -1
-        for t in range(len(rem_true)):
-            own[t % RING] = own_true[t]
-            if not lost[t] or j < 0:
-                rem[t % RING] = rem_true[t]
-                j = t
-                t0 = clock()
-                k_observe(*args, own, rem, j, t)
-                obs.append(clock() - t0)
-            elif t - j <= MAX_HORIZON:
-                t0 = clock()
-                k_predict(*args, own, rem, j, t if human else j, t, out)
-                pre.append(clock() - t0)
-                rem[t % RING] = out
-    return np.array(obs), np.array(pre)
+        receive(kern, own_true, rem_true, lost, timings)
+    return np.array(timings.observe_ns), np.array(timings.predict_ns)
 
 
 def torch_eager_ns(side: str, repeats: int) -> float:

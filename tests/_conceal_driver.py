@@ -1,38 +1,11 @@
-"""A plain-Python receiver over the concealer protocol, for the predictors' tests.
-
-Independent of any compiled driver: it stores rows in the two rings and calls k_reset /
-k_observe / k_predict exactly as a receiver does, with the information boundary of replay:
-the robot side sees none of its own rows during a loss run (o = j); the human side sees its
-own rows up to the concealed one, and as its own force what its device displays (the
-concealment).
-"""
+"""Test helpers around the plain-Python receiver (:mod:`lefo.conceal.pydriver`): loss patterns
+and the perturbation of what a receiver may not see."""
 
 import numpy as np
 
-from lefo.conceal.kernel import RING, k_observe, k_predict, k_reset
+from lefo.conceal.pydriver import receive
 
-
-def receive(kern, own_true: np.ndarray, rem_true: np.ndarray, lost: np.ndarray) -> np.ndarray:
-    """(n, 9) the remote values the receiver used at each row (real where received)."""
-    human = kern.side == "human"
-    st, sw, si = kern.buffers()
-    own, rem = np.zeros((RING, 9)), np.zeros((RING, 9))
-    out, used = np.zeros(9), np.zeros_like(rem_true)
-    k_reset(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si)
-    j = -1
-    for t in range(len(rem_true)):
-        own[t % RING] = own_true[t]
-        if not lost[t] or j < 0:
-            rem[t % RING] = rem_true[t]
-            j = t
-            k_observe(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, t)
-        else:
-            k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, t if human else j, t, out)
-            rem[t % RING] = out
-            if human:
-                own[t % RING, 6:9] = out[6:9]
-        used[t] = rem[t % RING]
-    return used
+__all__ = ["receive", "bursts", "hidden_perturbed"]
 
 
 def bursts(n: int, length: int, every: int, start: int = 60) -> np.ndarray:

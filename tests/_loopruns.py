@@ -39,8 +39,10 @@ def loop_run(human: np.ndarray, robot: np.ndarray, receivers: dict, *, mode: str
 #: error of each synthetic method relative to hold's (hold's error at horizon k is 1e-3·k per feature)
 FACTORS = {"hold": 1.0, "good": 0.3, "worse": 1.2}
 #: packet counters of synthetic transports, per direction (of 600 ticks)
-TRANSPORTS = {"plain": {"packets": 100, "data_packets": 100, "phantom_max_ms": 500.0},
-              "model": {"packets": 105, "data_packets": 102, "phantom_max_ms": 12.0}}
+TRANSPORTS = {"plain": {"packets": 100, "data_packets": 100, "deadband_updates": 100, "resends": 0, "keepalives": 0,
+                        "acks": 0, "phantom_max_ms": 500.0},
+              "model": {"packets": 105, "data_packets": 102, "deadband_updates": 100, "resends": 2, "keepalives": 1,
+                        "acks": 2, "phantom_max_ms": 12.0}}
 
 
 def synthetic_runner(cell, method: str) -> LoopRun:

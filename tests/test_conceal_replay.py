@@ -129,3 +129,51 @@ def test_the_leak_is_gone():
 def test_boundary_is_checked():
     with pytest.raises(ConfigError, match="unknown feature group"):
         Boundary(human=("forces",))
+
+
+def _joined(trace, starts):
+    """``trace`` as if joined from trials starting at ``starts`` (rows)."""
+    stops = [*starts[1:], len(trace)]
+    segs = [{"trial": f"t{i}", "condition": "c", "part": "test", "start": a, "stop": b}
+            for i, (a, b) in enumerate(zip(starts, stops))]
+    return Trace(trace.time, trace.human, trace.robot, name=trace.name, params={"segments": segs})
+
+
+def test_joined_trials_restart_each_receiver_at_each_segment():
+    """No window spans a join: perturbing every row of one trial moves nothing in the next, and
+    each trial's concealment is that of a receiver started afresh on it (an independent driver)."""
+    from lefo.conceal.pydriver import receive
+    from lefo.conceal.replay import RESTART_ROWS, segment_bounds
+
+    trace = smooth_trace(n=3000, seed=7)
+    train, _, test = trace.split()
+    kernels = _kernels("var", train)
+    starts = [0, 250, 420]
+    joined = _joined(test, starts)
+    assert segment_bounds(joined) == [(0, 250), (250, 420), (420, 600)] and segment_bounds(test) == [(0, 600)]
+    kw = dict(loss_rate=0.4, burst_mean=5.0, seed=3, warmup_s=0.0)
+    base = replay_run(joined, kernels, **kw)
+    rng = np.random.default_rng(1)
+    human, robot = test.human.copy(), test.robot.copy()
+    human[:250] += rng.normal(size=(250, 9))
+    robot[:250] += rng.normal(size=(250, 9))
+    moved = replay_run(_joined(_with(test, human, robot), starts), kernels, **kw)
+    for side in ("human", "robot"):
+        rec = base.receivers[side]
+        assert not rec.concealed[starts].any()  # every trial starts with a received row
+        np.testing.assert_array_equal(moved.receivers[side].used[250:], rec.used[250:])
+        scored = np.ones(600, dtype=bool)
+        for a in starts:
+            scored[a:a + RESTART_ROWS] = False
+        np.testing.assert_array_equal(rec.scored, scored)
+        # the robot receiver sees none of its own rows in a run: the Python driver does the same
+        if side == "robot":
+            a, b = 250, 420
+            fresh = receive(kernels["robot"], test.robot[a:b], test.human[a:b], rec.concealed[a:b])
+            np.testing.assert_allclose(rec.used[a:b], fresh, rtol=0, atol=1e-12)
+    # one piece (no segments), the same perturbation reaches the second trial's concealment
+    whole = replay_run(test, kernels, **kw)
+    lost = whole.receivers["robot"].concealed
+    moved_whole = replay_run(_with(test, human, robot), kernels, **kw)
+    assert not np.array_equal(moved_whole.receivers["robot"].used[250:][lost[250:]],
+                              whole.receivers["robot"].used[250:][lost[250:]])

@@ -105,7 +105,12 @@ def test_transport_table_and_goals(tmp_path):
                       seeds=(0,), transports=("plain", "model"))
     res = run_sweep(cfg, synthetic_runner)
     md = markdown(res, default_transport="model")
-    assert "| model | 20 | 0.175 | 1.050 | 1.020 | 12 |" in md      # 210 packets of 1200 slots; 105 / 100
+    # per direction of 600 ticks at 1 kHz: 100 updates, 2 re-sends, 1 keep-alive, 2 acks = 105 packets, both
+    # directions: 2 × 100 / 0.6 s = 333.3 updates /s …; 105 / 100 over plain, 105 / 600 of every sample
+    assert "| model | 20 | 333.3 | 6.7 | 3.3 | 6.7 | 350.0 | 1.050 | 0.175 | 1.020 | 12 |" in md
+    assert "| plain | 5 | 333.3 | 0.0 | 0.0 | 0.0 | 333.3 | 1.000 | 0.167 | 1.000 | 500 |" in md
+    # the trade-off table: packets over plain, phantom, felt force with hold over plain + hold's (same runs: 1)
+    assert "| model | 20 | 1.050 | 12 | 1.000 | good: 0.30 / 0.30 / 0.30 | good: 0.30 / 0.30 / 0.30 |" in md
     assert "PASS  transport model, 10% loss, burst 20: longest phantom (ms, worst run, any method) <= 20: 12.000" in md
     assert "PASS  transport model, burst 5: packets (headers included) / plain deadband's <= 1.1: 1.050" in md
     assert "PASS  transport model, burst 5: data packets / plain deadband's <= 1.1: 1.020" in md

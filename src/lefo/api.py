@@ -184,6 +184,7 @@ def _unfitted_builder(template: Estimator, guard: float | None) -> Builder:
         est = Estimator(**{**template.get_params(), "side": side}).fit(train, val)
         return est.kernel(*_envelope(train, side, guard))
 
+    build.window = template.window  # type: ignore[attr-defined]
     return build
 
 
@@ -191,23 +192,24 @@ def _fitted_builder(pair: dict[str, Estimator], guard: float | None) -> Builder:
     def use(side: str, train: Trace, val: Trace | None) -> ConcealKernel:  # fitted: used as it is
         return pair[side].kernel(*_envelope(train, side, guard))
 
+    use.window = lambda side: pair[side].window  # type: ignore[attr-defined]
     return use
 
 
-def _builders(items: list[Any], guard: float | None) -> dict[str, Builder]:
+def _builders(items: list[Any], guard: float | None, window: int | None = None) -> dict[str, Builder]:
     """name → builder of one side's kernel from (train, val), hold first: the methods of :func:`conceal`.
 
-    A name of a baseline gets exactly the builder ``lefo conceal`` uses; a network's name or an
-    unfitted estimator is fitted on each run's training data; fitted estimators (one per side,
-    e.g. from :func:`load`) are used as they are.
+    A name of a baseline gets exactly the builder ``lefo conceal`` uses, built with ``window``
+    rows (None: the method's own); a network's name or an unfitted estimator is fitted on each
+    run's training data; fitted estimators (one per side, e.g. from :func:`load`) are used as they are.
     """
     out: dict[str, Builder] = {}
     pairs: dict[str, dict[str, Estimator]] = {}
     for item in ["hold", *items]:  # hold beside every method
         if isinstance(item, str):
             known = registry.get(item)
-            out[item] = (_unfitted_builder(make_predictor(item), guard) if known.needs_checkpoint
-                         else baseline_builder(item, guard))
+            out[item] = (_unfitted_builder(make_predictor(item, **({} if window is None else {"window": window})), guard)
+                         if known.needs_checkpoint else baseline_builder(item, guard, window))
         elif isinstance(item, Estimator) and not item.fitted:
             out[item.name] = _unfitted_builder(item, guard)
         elif isinstance(item, (Estimator, Mapping)):
@@ -245,7 +247,7 @@ def _mode(source: Trace | str, mode: str | None) -> str:
 def conceal(source: Trace | str, methods: Any = ("extrapolation", "kalman"), *, loss: float = 0.1,
             burst: float = 1.0, mode: str | None = None, seed: int = 0, duration: float | None = None,
             transport: str | None = None, boundary: Boundary = DEFAULT_BOUNDARY,
-            guard: float | None = 0.5, allow_fitted: bool = False) -> Concealment:
+            guard: float | None = 0.5, allow_fitted: bool = False, window: int | None = None) -> Concealment:
     """Conceal both receivers of a lossy link with every method and hold: what ``lefo conceal`` runs.
 
     ``source``: a simulated dataset's name runs in **closed loop** (``mode="closed-loop"``, as
@@ -257,7 +259,10 @@ def conceal(source: Trace | str, methods: Any = ("extrapolation", "kalman"), *, 
     ``transport``: closed loop's deadband transport (``"ack"``, ``"refresh:refresh_ms=10"`` …);
     ``guard``: concealments clipped to the training range widened by that fraction of its width.
     A fitted estimator is used as it is (replay: it must have been fitted on ``source``'s
-    training part unless ``allow_fitted``); names and unfitted estimators are fitted here.
+    training part unless ``allow_fitted``); names and unfitted estimators are fitted here, every
+    named method with ``window`` rows of history (None: the window of the estimators given — e.g. a
+    checkpoint's, as ``lefo evaluate`` does — else each method's own); the JSON reports each
+    method's window per side.
     """
     mode = _mode(source, mode)
     if mode == "replay":  # a fitted estimator must not have learnt from the test part it conceals
@@ -265,7 +270,11 @@ def conceal(source: Trace | str, methods: Any = ("extrapolation", "kalman"), *, 
             for est in [item] if isinstance(item, Estimator) else item.values() if isinstance(item, Mapping) else []:
                 if isinstance(est, Estimator) and est.fitted:
                     _check_fitted(est, source, allow_fitted)
-    builders = _builders(_items(methods), guard)
+    given = [e for it in _items(methods) for e in (it.values() if isinstance(it, Mapping) else [it])
+             if isinstance(e, Estimator)]
+    if window is None and given:
+        window = _spec_of(_items(methods), None)[0]
+    builders = _builders(_items(methods), guard, window)
     if not (0.0 <= loss < 1.0):
         raise ConfigError(f"loss must be a fraction in [0, 1); got {loss!r} (e.g. 0.1 for 10 %)")
     kind = "none" if loss == 0 else ("bernoulli" if burst == 1 else "gilbert_elliott")

@@ -35,7 +35,7 @@ from .trace import Trace
 from .windows import WindowSpec
 
 __all__ = ["Method", "register", "names", "get", "title", "build", "fit", "run_spec", "parse_methods",
-           "baseline_names", "checkpoint_names", "concealer_names", "one_step_names", "two_sided_names"]
+           "window_of", "baseline_names", "checkpoint_names", "concealer_names", "one_step_names", "two_sided_names"]
 
 
 @dataclass(frozen=True)
@@ -177,6 +177,15 @@ def build(name: str, side: str, spec: WindowSpec | None = None, **params: Any) -
     if spec is None and method.window is not None:
         spec = WindowSpec(side, method.window)
     return method.build(run_spec(side, spec), **params)
+
+
+def window_of(name: str, side: str, spec: WindowSpec | None = None) -> int:
+    """The window (rows) ``name`` is built with for ``side``: the run's ``spec`` if given, else the
+    method's own (:attr:`Method.window`), else the default :class:`WindowSpec`'s."""
+    method = get(name)
+    if spec is not None:
+        return run_spec(side, spec).window
+    return method.window if method.window is not None else WindowSpec(side).window
 
 
 def fit(name: str, side: str, train: Trace, val: Trace | None = None, spec: WindowSpec | None = None,

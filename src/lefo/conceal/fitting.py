@@ -23,6 +23,7 @@ from .. import registry
 from ..errors import ConfigError
 from ..predictors.receiver import loop_parts
 from ..trace import Trace
+from ..windows import WindowSpec
 from .kernel import ConcealKernel, hold_kernel
 from .run import LoopRun
 
@@ -43,15 +44,17 @@ def guard_envelope(signal: np.ndarray, guard: float | None) -> tuple[np.ndarray 
     return lo - guard * width, hi + guard * width
 
 
-def fit_on_loop(name: str, side: str, ref: LoopRun, guard: float | None = 0.5) -> ConcealKernel:
-    """The kernel of method ``name`` for receiver ``side``, fitted on the loss-free run ``ref``."""
+def fit_on_loop(name: str, side: str, ref: LoopRun, guard: float | None = 0.5,
+                spec: WindowSpec | None = None) -> ConcealKernel:
+    """The kernel of method ``name`` for receiver ``side``, fitted on the loss-free run ``ref``,
+    built with the run's window ``spec`` (None: the method's own, :func:`lefo.registry.window_of`)."""
     if ref.mode != "closed-loop":
         raise ConfigError(f"fit_on_loop needs a closed-loop run; got a {ref.mode} run")
     train, val = loop_parts(ref, side)
     lo, hi = guard_envelope(train.true, guard)
     if name == HOLD_NAME:
         return hold_kernel(side, lo, hi)
-    pred = registry.build(name, side)
+    pred = registry.build(name, side, spec)
     if hasattr(pred, "fit_parts"):
         pred.fit_parts(train, val)
     else:

@@ -16,6 +16,11 @@ Every row of the recording is one packet (no deadband), received at its own tick
 receiver knows at once that a row is missing (sequence numbers) and conceals it with its kernel
 through ``k_reset`` / ``k_observe`` / ``k_predict``. Losses are drawn per direction from the
 channel's seeded Bernoulli or Gilbert–Elliott process.
+
+A trace joined from several trials (``trace.params["segments"]``, e.g. a folder of recordings read
+through a mapping) is replayed segment by segment: at each segment start both receivers restart
+(``k_reset``, empty history, the first row received), so no window and no loss run spans a join;
+the first :data:`RESTART_ROWS` rows of every segment are not scored (the receiver's history fills).
 """
 
 from __future__ import annotations
@@ -35,7 +40,11 @@ from .kernel import MAX_HORIZON, RING, ConcealKernel, hold_kernel, k_observe, k_
 from .loop import WARMUP_S, _run_position
 from .run import LoopRun, ReceiverRun
 
-__all__ = ["Boundary", "replay_run", "DEFAULT_BOUNDARY"]
+__all__ = ["Boundary", "replay_run", "replay_receiver", "segment_bounds", "DEFAULT_BOUNDARY", "RESTART_ROWS"]
+
+#: Rows after a receiver's (re)start that are not scored: its history fills (more than any
+#: registered concealer's window, 20 rows).
+RESTART_ROWS = 64
 
 
 @dataclass(frozen=True)
@@ -93,8 +102,12 @@ def replay_run(trace: Trace, kernels: dict[str, ConcealKernel] | None = None, *,
     channels = {"forward": ChannelConfig(seed=int(fwd_ss.generate_state(1)[0]), **kw),
                 "backward": ChannelConfig(seed=int(bwd_ss.generate_state(1)[0]), **kw)}
     lost = {d: Channel(c).loss_mask(n) for d, c in channels.items()}
-    lost["forward"][0] = lost["backward"][0] = False  # the first row is the receivers' common start
+    bounds = segment_bounds(trace)
+    for start, _ in bounds:  # a (re)start: the first row is the receivers' common start
+        lost["forward"][start] = lost["backward"][start] = False
     scored = trace.time - trace.time[0] >= warmup_s
+    for start, stop in bounds:  # the receiver's history fills after each (re)start
+        scored[start:min(start + RESTART_ROWS, stop)] = False
     receivers, stats = {}, {}
     for side, direction in (("human", "backward"), ("robot", "forward")):
         kern = (kernels or {}).get(side) or hold_kernel(side)
@@ -102,16 +115,26 @@ def replay_run(trace: Trace, kernels: dict[str, ConcealKernel] | None = None, *,
             raise ConfigError(f"kernels[{side!r}] is a {kern.side}-side concealer ({kern.name})")
         own = trace.human if side == "human" else trace.robot
         rem = trace.robot if side == "human" else trace.human
-        used = replay_receiver(kern, own, rem, lost[direction], boundary.mask(side), side == "human")
+        used = np.concatenate([replay_receiver(kern, own[a:b], rem[a:b], lost[direction][a:b], boundary.mask(side),
+                                               side == "human") for a, b in bounds])
         receivers[side] = ReceiverRun(side=side, method=kern.name, used=used, true=rem, concealed=lost[direction],
                                       horizon=_run_position(lost[direction]), scored=scored)
         stats[direction] = {"scheme": "every row", "packets": int(n), "lost": int(lost[direction].sum()),
                             "channel": dataclasses.asdict(channels[direction])}
     config = {"trace": trace.name, "rows": int(n), "seed": int(seed), "loss": loss, "loss_rate": float(kw["loss_rate"]),
               "burst_mean": float(kw["burst_mean"]), "warmup_s": float(warmup_s),
+              "segments": len(bounds), "restart_rows_unscored": RESTART_ROWS,
               "methods": {s: r.method for s, r in receivers.items()}}
     return LoopRun(mode="replay", trace=trace, receivers=receivers, reference=None, transport=stats,
                    boundary=boundary.describe(), config=config)
+
+
+def segment_bounds(trace: Trace) -> list[tuple[int, int]]:
+    """[(start, stop)] rows of each trial the trace was joined from, in order, covering every row
+    (one piece: [(0, n)]); a receiver restarts at each start."""
+    n = len(trace)
+    starts = sorted({0, *(int(seg["start"]) for seg in trace.params.get("segments", []) if 0 < seg["start"] < n)})
+    return list(zip(starts, [*starts[1:], n]))
 
 
 def replay_receiver(kern: ConcealKernel, own: np.ndarray, rem: np.ndarray, lost: np.ndarray,

@@ -14,7 +14,7 @@ rows and its ratio to hold's in the same run (the full yardsticks are :mod:`lefo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -24,6 +24,7 @@ from ..features import GROUPS, OTHER_SIDE, SIDES
 from ..network.transport import TransportConfig
 from .. import registry
 from ..trace import Trace
+from ..windows import WindowSpec
 from .fitting import HOLD_NAME, fit_on_loop, guard_envelope
 from .kernel import ConcealKernel, hold_kernel
 from .loop import DEFAULT_TRANSPORT, closed_loop_run, reference_run
@@ -31,7 +32,8 @@ from .replay import DEFAULT_BOUNDARY, Boundary, replay_run
 from .run import LoopRun
 from .yardsticks import ratio_to_hold
 
-__all__ = ["ConcealSession", "conceal_session", "summary", "received_training", "TRAINING_SEED_OFFSET"]
+__all__ = ["ConcealSession", "conceal_session", "summary", "received_training", "baseline_builder", "built_window",
+           "TRAINING_SEED_OFFSET"]
 
 #: Closed loop: the learned methods are fitted on the run of seed + this offset.
 TRAINING_SEED_OFFSET = 1000
@@ -45,12 +47,14 @@ class ConcealSession:
     source: str
     runs: dict[str, LoopRun]            # method → run (both receivers conceal with that method)
     table: list[dict[str, Any]]         # summary rows
+    windows: dict[str, dict[str, int | None]] = field(default_factory=dict)  # method → side → window (rows) it was built with
 
     def to_json(self) -> dict[str, Any]:
         """JSON-able (a non-finite number, e.g. the RMSE of no concealed rows, is None)."""
         first = next(iter(self.runs.values()))
         return _finite({"mode": self.mode, "source": self.source, "config": first.config, "boundary": first.boundary,
-                "transport": {m: r.transport for m, r in self.runs.items()}, "summary": self.table})
+                "transport": {m: r.transport for m, r in self.runs.items()}, "windows": self.windows,
+                "summary": self.table})
 
     def to_markdown(self) -> str:
         first = next(iter(self.runs.values()))
@@ -99,8 +103,9 @@ def _rmse(run: LoopRun, side: str) -> tuple[int, dict[str, float]]:
                           for g, sl in GROUPS.items()}
 
 
-def summary(runs: dict[str, LoopRun]) -> list[dict[str, Any]]:
-    """Per receiver and method: scored concealed rows, RMSE per group, and its ratio to hold's."""
+def summary(runs: dict[str, LoopRun], windows: dict[str, dict[str, int | None]] | None = None) -> list[dict[str, Any]]:
+    """Per receiver and method: scored concealed rows, RMSE per group, its ratio to hold's, and
+    the window the method was built with (``windows``: method → side → rows; None where unknown)."""
     if "hold" not in runs:
         raise ConfigError("the summary compares with hold: include 'hold' in the methods")
     rows = []
@@ -109,8 +114,8 @@ def summary(runs: dict[str, LoopRun]) -> list[dict[str, Any]]:
         for method, run in runs.items():
             count, rmse = _rmse(run, side)
             ratio = {g: _finite_or_none(ratio_to_hold(rmse[g], base[g])) for g in GROUPS}
-            rows.append({"receiver": side, "method": method, "concealed_rows": count, "rmse": rmse,
-                         "ratio_to_hold": ratio})
+            rows.append({"receiver": side, "method": method, "window": (windows or {}).get(method, {}).get(side),
+                         "concealed_rows": count, "rmse": rmse, "ratio_to_hold": ratio})
     return rows
 
 
@@ -126,9 +131,10 @@ def received_training(dataset: str, seed: int, duration: float | None, transport
 Builder = Callable[[str, Trace, Trace | None], ConcealKernel]
 
 
-def baseline_builder(name: str, guard: float | None = 0.5) -> Builder:
+def baseline_builder(name: str, guard: float | None = 0.5, window: int | None = None) -> Builder:
     """A builder of the registered method ``name``'s kernel for one side from (train, val), guarded
-    by the training range of the remote signal widened by ``guard`` × its width (None: unguarded).
+    by the training range of the remote signal widened by ``guard`` × its width (None: unguarded),
+    built with ``window`` rows (the run's, e.g. a checkpoint's; None: the method's own).
     A one-sided method (``contact``, ``reach``) holds on the other side. In closed loop
     :func:`conceal_session` fits it instead on what the receiver held in a loss-free loop
     (:func:`lefo.conceal.fitting.fit_on_loop`, the sweep's rule)."""
@@ -142,11 +148,27 @@ def baseline_builder(name: str, guard: float | None = 0.5) -> Builder:
         lo, hi = guard_envelope(sig, guard)
         if side not in registry.get(name).sides:
             return hold_kernel(side, lo, hi)
-        return registry.fit(name, side, train, val).kernel(lo, hi)
+        return registry.fit(name, side, train, val, _spec(side, window)).kernel(lo, hi)
 
     build.registry_name = name  # type: ignore[attr-defined]
     build.guard = guard  # type: ignore[attr-defined]
+    build.window = window  # type: ignore[attr-defined]
     return build
+
+
+def _spec(side: str, window: int | None) -> WindowSpec | None:
+    return None if window is None else WindowSpec(side, int(window))
+
+
+def built_window(build: Builder, side: str) -> int | None:
+    """The window (rows) ``build`` builds its ``side`` kernel with (None where it does not say)."""
+    name = getattr(build, "registry_name", None)
+    if name is not None:
+        if side not in registry.get(name).sides:
+            return None  # holds on this side
+        return registry.window_of(name, side, _spec(side, build.window))  # type: ignore[attr-defined]
+    window = getattr(build, "window", None)
+    return window(side) if callable(window) else window
 
 
 def _loop_kernel(build: Builder, side: str, fit_run: LoopRun, train: dict[str, Trace]) -> ConcealKernel:
@@ -156,7 +178,7 @@ def _loop_kernel(build: Builder, side: str, fit_run: LoopRun, train: dict[str, T
         return build(side, *train[side].split()[:2])
     if side not in registry.get(name).sides:
         return fit_on_loop(HOLD_NAME, side, fit_run, build.guard)  # type: ignore[attr-defined]
-    return fit_on_loop(name, side, fit_run, build.guard)  # type: ignore[attr-defined]
+    return fit_on_loop(name, side, fit_run, build.guard, _spec(side, build.window))  # type: ignore[attr-defined]
 
 
 def conceal_session(builders: dict[str, Builder], *, dataset: str | None = None, trace: Trace | None = None,
@@ -168,6 +190,7 @@ def conceal_session(builders: dict[str, Builder], *, dataset: str | None = None,
     if (dataset is None) == (trace is None):
         raise ConfigError("give a simulated dataset or a recorded trace (one of them)")
     runs: dict[str, LoopRun] = {}
+    windows = {method: {side: built_window(build, side) for side in SIDES} for method, build in builders.items()}
     if dataset is not None:
         transport = transport or DEFAULT_TRANSPORT
         train = received_training(dataset, seed + TRAINING_SEED_OFFSET, duration, transport)
@@ -179,10 +202,11 @@ def conceal_session(builders: dict[str, Builder], *, dataset: str | None = None,
             runs[method] = closed_loop_run(dataset, kernels, seed=seed, duration=duration, loss=loss,
                                            loss_rate=loss_rate, burst_mean=burst_mean, transport=transport,
                                            reference=ref)
-        return ConcealSession(mode="closed-loop", source=dataset, runs=runs, table=summary(runs))
+        return ConcealSession(mode="closed-loop", source=dataset, runs=runs, table=summary(runs, windows),
+                              windows=windows)
     train, val, test = trace.split()
     for method, build in builders.items():
         kernels = {side: build(side, train, val) for side in SIDES}
         runs[method] = replay_run(test, kernels, loss=loss, loss_rate=loss_rate, burst_mean=burst_mean, seed=seed,
                                   boundary=boundary)
-    return ConcealSession(mode="replay", source=trace.name, runs=runs, table=summary(runs))
+    return ConcealSession(mode="replay", source=trace.name, runs=runs, table=summary(runs, windows), windows=windows)

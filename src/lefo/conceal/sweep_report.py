@@ -18,7 +18,7 @@ from .sweep import SweepResult
 from .sweep_figures import figures
 from .sweep_tables import (GOAL_RATE, csv_text, dataset_table, goal_lines, headline_table, jnd_table, loop_table, md,
                            ratio_table, to_json)
-from .sweep_transport import TRANSPORT_NOTE, transport_goal_lines, transport_table
+from .sweep_transport import TRANSPORT_NOTE, tradeoff_table, transport_goal_lines, transport_table
 
 __all__ = ["markdown", "write_sweep"]
 
@@ -62,9 +62,13 @@ def markdown(result: SweepResult, note: str = "", default_transport: str | None 
         if result.loops:
             lines += [f"## Closed loop, transport {tr}", "", *md(loop_table(result, tr)), ""]
     if len(cfg.transports) > 1 or transport_table(result) is not None:
-        grid = transport_table(result)
+        grid, trade = transport_table(result), tradeoff_table(result)
         lines += ["## Transports (issue 15)", "", f"At 10 % loss ({TRANSPORT_NOTE}):", "",
-                  *(md(grid) if grid else []), "", "```",
+                  *(md(grid) if grid else []), ""]
+        if trade:
+            lines += ["The trade-off: packets against phantoms, the force felt with hold, and what the best "
+                      "concealer of each side reaches (its RMSE over hold's in the same transport):", "", *md(trade), ""]
+        lines += ["```",
                   *(transport_goal_lines(result, default_transport) if default_transport else []), "```", ""]
     lines += ["Figures: `sweep_ratio.png` (ratio to hold against loss), `sweep_horizon.png` (RMSE against the k-th "
               "concealed sample, hold beside every method), `sweep_passivity.png` (energy generated per port).", ""]

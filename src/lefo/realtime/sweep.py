@@ -20,15 +20,18 @@ Sizes: :func:`quick_config` (``make run``: 10 % loss, bursts 5 and 20, four data
 from __future__ import annotations
 
 import functools
+import hashlib
 import logging
 from typing import Any
 
+import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .. import registry
 from ..conceal.kernel import ConcealKernel, hold_kernel
 from ..conceal.fitting import fit_on_loop
 from ..conceal.loop import DEFAULT_TRANSPORT, closed_loop_run, reference_run
+from ..conceal.replay import replay_run
 from ..conceal.run import LoopRun
 from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, SweepConfig, method_parts
 from ..errors import ConfigError, LefoError
@@ -72,31 +75,72 @@ def _training(mode: str, source: str, mapping: str | None = None) -> tuple[Trace
     return trace.split()
 
 
-@functools.lru_cache(maxsize=64)
 def _kernel(mode: str, source: str, method: str, side: str, guard: float | None,
             mapping: str | None = None, transport: str | None = None) -> ConcealKernel:
     """One side's fitted kernel. Closed loop: fitted on what that receiver held in a loss-free run
     of the dataset at FIT_SEED with the cell's transport (its view is delayed and deadband-held);
     replay: on the recording's training and validation parts."""
     if mode == "closed-loop":
+        _keep_only(source)
         ref = _fit_loop(source, transport or DEFAULT_TRANSPORT.spec)
-        return fit_on_loop(method, side, ref, guard)
-    train, val, _ = _training(mode, source, mapping)
+        return _loop_kernel(source, method, side, guard, _view_key(ref, side))
+    return _replay_kernel(source, method, side, guard, mapping)
+
+
+@functools.lru_cache(maxsize=256)
+def _replay_kernel(source: str, method: str, side: str, guard: float | None, mapping: str | None) -> ConcealKernel:
+    train, val, _ = _training("replay", source, mapping)
     lo, hi = envelope(train, side, guard) if guard is not None else (None, None)
     if method == BASELINE:
         return hold_kernel(side, lo, hi)
     return registry.fit(method, side, train, val).kernel(lo, hi)
 
 
-@functools.lru_cache(maxsize=4)
+#: receiver view digest → a loss-free run with that view (a fit depends only on the view).
+_VIEWS: dict[str, LoopRun] = {}
+
+
+def _view_key(ref: LoopRun, side: str) -> str:
+    """A digest of everything a fit learns from on ``side``: its own rows, the remote rows as it
+    held them, the remote truth. Transports whose loss-free runs agree on it (e.g. plain and ack
+    with keep-alives: at 0 % loss they deliver the same updates at the same ticks) share one fit."""
+    rec = ref.receivers[side]
+    h = hashlib.sha256(side.encode())
+    for a in (ref.trace.side(side), rec.used, rec.true):
+        h.update(np.ascontiguousarray(a).tobytes())
+    key = h.hexdigest()
+    _VIEWS.setdefault(key, ref)
+    return key
+
+
+@functools.lru_cache(maxsize=256)
+def _loop_kernel(source: str, method: str, side: str, guard: float | None, view: str) -> ConcealKernel:
+    """``method`` fitted on the loss-free run whose ``side`` view has digest ``view``."""
+    return fit_on_loop(method, side, _VIEWS[view], guard)
+
+
+@functools.lru_cache(maxsize=16)
 def _fit_loop(source: str, transport: str) -> LoopRun:
     """The loss-free closed-loop run at FIT_SEED (the dataset's own length) methods are fitted on."""
     return closed_loop_run(source, None, seed=FIT_SEED, loss="none", transport=TransportConfig.parse(transport))
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=16)
 def _reference(source: str, seed: int, duration_s: float | None, transport: str):
     return reference_run(source, seed=seed, duration=duration_s, transport=TransportConfig.parse(transport))
+
+
+_SOURCE: list[str] = []
+
+
+def _keep_only(source: str) -> None:
+    """Forget the fits and runs of other sources (a worker runs one source's cells in a row, so
+    memory stays bounded by one source's loss-free runs and kernels)."""
+    if _SOURCE != [source]:
+        for cached in (_fit_loop, _loop_kernel, _reference):
+            cached.cache_clear()
+        _VIEWS.clear()
+        _SOURCE[:] = [source]
 
 
 def _kernels(cell: SweepCell, method: str) -> dict[str, ConcealKernel]:
@@ -116,9 +160,6 @@ def closed_loop_runner(cell: SweepCell, method: str) -> LoopRun:
 def replay_runner(cell: SweepCell, method: str) -> LoopRun:
     """The replay of a recorded trace's test part with the information boundary (every sample its
     own packet: the replay has no deadband transport, so ``cell.transport`` is :data:`REPLAY_TRANSPORT`)."""
-    # imported here: lefo.conceal.replay lands with the conceal helper's branch (merge it first)
-    from ..conceal.replay import replay_run
-
     test = _training(cell.mode, cell.source, cell.mapping)[2]
     return replay_run(test, _kernels(cell, method), seed=cell.seed, loss=_loss(cell.burst), loss_rate=cell.rate,
                       burst_mean=cell.burst)

@@ -1,0 +1,63 @@
+"""A plain-Python receiver over the concealer protocol: the reference driver of the kernels' tests
+and of the per-call benchmark (``benchmarks/bench_conceal_kernels.py``).
+
+Independent of the compiled drivers (:mod:`lefo.conceal.replay`, the simulator's loop): it stores
+rows in the two rings and calls ``k_reset`` / ``k_observe`` / ``k_predict`` one at a time, as a
+receiver does, with the replay's information boundary: the robot side sees none of its own rows
+during a loss run (``o = j``); the human side sees its own rows up to the concealed one, and as its
+own force what its device displays (the concealment). Beyond :data:`~lefo.conceal.kernel.MAX_HORIZON`
+rows of a run the last concealment is held, as every receiver does. The first row is received.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .kernel import MAX_HORIZON, RING, ConcealKernel, k_observe, k_predict, k_reset
+
+__all__ = ["receive", "Timings"]
+
+
+class Timings:
+    """Nanoseconds of every ``k_observe`` and ``k_predict`` call of :func:`receive` (``clock``:
+    e.g. :func:`time.perf_counter_ns`; the Python → compiled dispatch is included)."""
+
+    def __init__(self, clock: Callable[[], int]) -> None:
+        self.clock = clock
+        self.observe_ns: list[int] = []
+        self.predict_ns: list[int] = []
+
+
+def receive(kern: ConcealKernel, own_true: np.ndarray, rem_true: np.ndarray, lost: np.ndarray,
+            timings: Timings | None = None) -> np.ndarray:
+    """(n, 9) the remote values the receiver used at each row (real where received)."""
+    human = kern.side == "human"
+    st, sw, si = kern.buffers()
+    args = (kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si)
+    own, rem = np.zeros((RING, 9)), np.zeros((RING, 9))
+    out, used = np.zeros(9), np.zeros_like(rem_true)
+    clock = timings.clock if timings is not None else None
+    k_reset(*args)
+    j = -1
+    for t in range(len(rem_true)):
+        own[t % RING] = own_true[t]
+        if not lost[t] or j < 0:
+            rem[t % RING] = rem_true[t]
+            j = t
+            t0 = clock() if clock else 0
+            k_observe(*args, own, rem, j, t)
+            if clock:
+                timings.observe_ns.append(clock() - t0)
+        else:
+            if t - j < MAX_HORIZON:  # beyond it: the last concealment is held
+                t0 = clock() if clock else 0
+                k_predict(*args, own, rem, j, t if human else j, t, out)
+                if clock:
+                    timings.predict_ns.append(clock() - t0)
+            rem[t % RING] = out
+            if human:
+                own[t % RING, 6:9] = out[6:9]
+        used[t] = rem[t % RING]
+    return used
