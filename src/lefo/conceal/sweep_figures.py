@@ -153,10 +153,12 @@ def passivity_figure(result: SweepResult, rate: float | None = None, transport: 
     return _png(fig)
 
 
-def figures(result: SweepResult) -> dict[str, bytes]:
-    """File name → PNG bytes (the passivity figure only in closed loop)."""
-    out = {"sweep_ratio.png": ratio_figure(result), "sweep_horizon.png": horizon_figure(result)}
-    p = passivity_figure(result)
+def figures(result: SweepResult, transport: str | None = None) -> dict[str, bytes]:
+    """File name → PNG bytes at ``transport`` (default: the sweep's first); the passivity figure
+    only in closed loop."""
+    tr = transport if transport in result.config.transports else None
+    out = {"sweep_ratio.png": ratio_figure(result, tr), "sweep_horizon.png": horizon_figure(result, transport=tr)}
+    p = passivity_figure(result, transport=tr)
     if p is not None:
         out["sweep_passivity.png"] = p
     return out

@@ -70,8 +70,10 @@ def markdown(result: SweepResult, note: str = "", default_transport: str | None 
                       "concealer of each side reaches (its RMSE over hold's in the same transport):", "", *md(trade), ""]
         lines += ["```",
                   *(transport_goal_lines(result, default_transport) if default_transport else []), "```", ""]
-    lines += ["Figures: `sweep_ratio.png` (ratio to hold against loss), `sweep_horizon.png` (RMSE against the k-th "
-              "concealed sample, hold beside every method), `sweep_passivity.png` (energy generated per port).", ""]
+    shown = default_transport if default_transport in cfg.transports else cfg.transports[0]
+    lines += [f"Figures (transport {shown}): `sweep_ratio.png` (ratio to hold against loss), `sweep_horizon.png` (RMSE "
+              "against the k-th concealed sample, hold beside every method), `sweep_passivity.png` (energy generated "
+              "per port).", ""]
     return "\n".join(lines)
 
 
@@ -85,7 +87,7 @@ def write_sweep(result: SweepResult, folder: str | os.PathLike, note: str = "",
            "sweep.csv": write_bytes(folder / "sweep.csv", csv_text(result.rows).encode())}
     if result.loops:
         out["loops.csv"] = write_bytes(folder / "loops.csv", csv_text(result.loops).encode())
-    for name, png in figures(result).items():
+    for name, png in figures(result, default_transport).items():
         out[name] = write_bytes(folder / name, png)
     out["sweep.md"] = write_bytes(folder / "sweep.md", markdown(result, note, default_transport).encode())
     return out

@@ -38,14 +38,41 @@ TAPPING = ("tapping_max_stiffness_z", "tapping_max_stiffness_yz", "tap_and_hold_
 CONTACT = (*TAPPING, "drag_max_stiffness_y", "holding", "shearing")
 
 
+#: id(rows) → (rows, row count, {selection keys: {their values: matching rows}}): the tables ask
+#: thousands of selections of the same rows (a full sweep has ~10⁴ rows), each a dict look-up.
+_INDEX: dict[int, tuple[list, int, dict]] = {}
+
+
 def _select(rows: Iterable[dict[str, Any]], **where: Any) -> list[dict[str, Any]]:
-    return [r for r in rows if all(r.get(k) == v for k, v in where.items())]
+    """The rows whose fields equal ``where``'s values, in order."""
+    if not isinstance(rows, list) or not where:
+        return [r for r in rows if all(r.get(k) == v for k, v in where.items())]
+    entry = _INDEX.get(id(rows))
+    if entry is None or entry[0] is not rows or entry[1] != len(rows):
+        if len(_INDEX) >= 8:
+            _INDEX.clear()
+        entry = _INDEX[id(rows)] = (rows, len(rows), {})
+    keys = tuple(sorted(where))
+    by = entry[2].get(keys)
+    if by is None:
+        by = entry[2][keys] = {}
+        for r in rows:
+            by.setdefault(tuple(r.get(k) for k in keys), []).append(r)
+    return by.get(tuple(where[k] for k in keys), [])
+
+
+def _sources(rows: list[dict[str, Any]]) -> list[str]:
+    """The sources of ``rows`` in first-seen order."""
+    if not isinstance(rows, list):
+        return list(dict.fromkeys(r["source"] for r in rows))
+    _select(rows, source=None)  # indexes the rows by source (dicts keep first-seen order)
+    return [key[0] for key in _INDEX[id(rows)][2][("source",)] if key[0] is not None]
 
 
 def source_means(rows: list[dict[str, Any]], column: str, **where: Any) -> dict[str, float]:
     """source → mean over its seeds of ``column`` on the rows matching ``where`` (NaN dropped)."""
     out: dict[str, float] = {}
-    for src in dict.fromkeys(r["source"] for r in rows):
+    for src in _sources(rows):
         vals = [float(r[column]) for r in _select(rows, source=src, **where)
                 if r.get(column) is not None and not math.isnan(float(r[column]))]
         if vals:

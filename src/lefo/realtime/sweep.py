@@ -3,10 +3,15 @@
 - **closed loop** (simulated datasets): :func:`lefo.conceal.loop.closed_loop_run`, the losses
   inside the simulator's 1 kHz loop, both receivers concealing with the method, the loss-free
   run of the same intent and seeds as the reference. Each method is fitted once per (dataset,
-  side) on a loss-free simulation at :data:`FIT_SEED` (a seed no sweep cell uses), its
-  chronological training and validation parts; the sweep cells use seeds 0, 1, …
+  side, receiver view) on what that receiver held in the loss-free closed loop at :data:`FIT_SEED`
+  (a seed no sweep cell uses; :func:`lefo.conceal.fitting.fit_on_loop`), and reused by every
+  loss cell and seed: the fit does not depend on the loss. Transports whose loss-free runs give
+  the receiver the same view (a digest of its own rows, the rows it held and the truth; e.g.
+  plain and ack with keep-alives) share one fit. The sweep cells use seeds 0, 1, …
 - **replay** (recorded traces): :func:`lefo.conceal.replay.replay_run` on the trace's test
-  part with the information boundary, each method fitted on its training and validation parts.
+  part with the information boundary, each method fitted on its training and validation parts; a
+  recording joined from trials (a folder read through ``--map``) restarts both receivers at each
+  trial (:func:`lefo.conceal.replay.segment_bounds`).
 
 A method with no streaming form (its predictor's ``kernel()`` raises) cannot conceal in a running
 system and is left out with a note; so is a method that needs a trained checkpoint (``lefo train``):
@@ -82,8 +87,7 @@ def _kernel(mode: str, source: str, method: str, side: str, guard: float | None,
     replay: on the recording's training and validation parts."""
     if mode == "closed-loop":
         _keep_only(source)
-        ref = _fit_loop(source, transport or DEFAULT_TRANSPORT.spec)
-        return _loop_kernel(source, method, side, guard, _view_key(ref, side))
+        return _loop_kernel(source, method, side, guard, _view(source, transport or DEFAULT_TRANSPORT.spec, side))
     return _replay_kernel(source, method, side, guard, mapping)
 
 
@@ -113,6 +117,12 @@ def _view_key(ref: LoopRun, side: str) -> str:
     return key
 
 
+@functools.lru_cache(maxsize=64)
+def _view(source: str, transport: str, side: str) -> str:
+    """The digest of ``side``'s view in the loss-free run of ``source`` at ``transport``."""
+    return _view_key(_fit_loop(source, transport), side)
+
+
 @functools.lru_cache(maxsize=256)
 def _loop_kernel(source: str, method: str, side: str, guard: float | None, view: str) -> ConcealKernel:
     """``method`` fitted on the loss-free run whose ``side`` view has digest ``view``."""
@@ -137,7 +147,7 @@ def _keep_only(source: str) -> None:
     """Forget the fits and runs of other sources (a worker runs one source's cells in a row, so
     memory stays bounded by one source's loss-free runs and kernels)."""
     if _SOURCE != [source]:
-        for cached in (_fit_loop, _loop_kernel, _reference):
+        for cached in (_fit_loop, _view, _loop_kernel, _reference):
             cached.cache_clear()
         _VIEWS.clear()
         _SOURCE[:] = [source]
