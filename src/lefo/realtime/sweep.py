@@ -180,20 +180,24 @@ def runner_for(mode: str):
     return closed_loop_runner if mode == "closed-loop" else replay_runner
 
 
-#: Seconds of the short simulation a method is tried on before a sweep (can it conceal, on which side).
+#: Seconds of the short simulation a method is tried on before a closed-loop sweep (can it conceal,
+#: on which side); a replay tries it on the recording's training data, the fit its cells reuse.
 PROBE_S = 3.0
 
 
 def _side_error(mode: str, source: str, name: str, side: str, guard: float | None,
                 mapping: str | None) -> LefoError | None:
-    """Why ``name`` cannot conceal on ``side`` (None: it can), tried on a short trace."""
+    """Why ``name`` cannot conceal on ``side`` (None: it can): tried on a short simulation (closed
+    loop) or fitted on the recording's training data as the replay's cells are (replay)."""
     if name == BASELINE:
         return None
-    trace = simulate(source, seed=FIT_SEED, duration=PROBE_S) if mode == "closed-loop" else _recording(source, mapping)
-    train, val, _ = trace.split()
-    lo, hi = envelope(train, side, guard) if guard is not None else (None, None)
     try:
         with threadpool_limits(1):
+            if mode != "closed-loop":  # the very fit the replay's cells use (cached in this process)
+                _replay_kernel(source, name, side, guard, mapping)
+                return None
+            train, val, _ = simulate(source, seed=FIT_SEED, duration=PROBE_S).split()
+            lo, hi = envelope(train, side, guard) if guard is not None else (None, None)
             registry.fit(name, side, train, val).kernel(lo, hi)
     except LefoError as exc:
         return exc
