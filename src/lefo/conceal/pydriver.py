@@ -17,7 +17,7 @@ import numpy as np
 
 from .kernel import MAX_HORIZON, RING, ConcealKernel, k_observe, k_predict, k_reset
 
-__all__ = ["receive", "Timings"]
+__all__ = ["receive", "Timings", "windows_one_step"]
 
 
 class Timings:
@@ -64,3 +64,26 @@ def receive(kern: ConcealKernel, own_true: np.ndarray, rem_true: np.ndarray, los
                 own[t % RING, 6:9] = out[6:9]
         used[t] = rem[t % RING]
     return used
+
+
+def windows_one_step(kern: ConcealKernel, own_win: np.ndarray, rem_win: np.ndarray) -> np.ndarray:
+    """(m, 9) one step ahead from each window alone: a fresh receiver observes the window's w
+    remote rows (own rows up to each), then conceals row w with own rows up to w (the batch form
+    of a stateful kernel; in a stream it sees the whole history)."""
+    m, w = rem_win.shape[0], rem_win.shape[1]
+    out = np.empty((m, rem_win.shape[2]))
+    own = np.zeros((RING, own_win.shape[2]))
+    rem = np.zeros((RING, rem_win.shape[2]))
+    row = np.empty(rem_win.shape[2])
+    for i in range(m):
+        own[1:w + 1] = own_win[i]
+        own[0] = own_win[i, 0]
+        rem[:w] = rem_win[i]
+        st, sw, si = kern.buffers()
+        args = (kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si)
+        k_reset(*args)
+        for t in range(w):
+            k_observe(*args, own, rem, t, t)
+        k_predict(*args, own, rem, w - 1, w, w, row)
+        out[i] = row
+    return out

@@ -29,7 +29,7 @@ from torch import nn
 
 from ..errors import ConfigError
 from ..features import GROUPS, N_FEATURES
-from .losses import LOG_VAR_RANGE, gaussian_kl, split_gaussian
+from .losses import LOG_VAR_RANGE, masked_kl, masked_mse
 from .nets import build_network, hidden_linears
 
 __all__ = ["DirectHeads", "heads_loss", "gaussian_mi_heads", "residual_log_var"]
@@ -111,15 +111,9 @@ def heads_loss(side: str, method: str, heads: int, measurement_std: float = 0.1,
         raise ConfigError(f"present must be {n} booleans with at least one true; got shape {tuple(keep.shape)}")
 
     if method == "mse":
-        def mse_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-            return torch.mean((output[:, keep] - target[:, keep]) ** 2)
-        return mse_loss
-
+        return masked_mse(keep)
     if side == "robot":
-        def kl_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-            mu, log_var = split_gaussian(output)
-            return gaussian_kl(target[:, keep], mu[:, keep], log_var[:, keep], measurement_std).mean()
-        return kl_loss
+        return masked_kl(keep, measurement_std)
 
     def mi_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         out = torch.where(keep, output, target)

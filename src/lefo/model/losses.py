@@ -33,7 +33,7 @@ from ..features import GROUPS, N_FEATURES
 
 __all__ = [
     "gaussian_kl", "gaussian_mi", "gaussian_mi_grouped", "side_loss", "output_dim",
-    "split_gaussian", "LOG_VAR_RANGE",
+    "split_gaussian", "LOG_VAR_RANGE", "masked_mse", "masked_kl",
 ]
 
 LossFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
@@ -95,6 +95,21 @@ def gaussian_mi_grouped(s: torch.Tensor, s_hat: torch.Tensor, ridge: float = 1e-
     return {g: gaussian_mi(s[:, sl], s_hat[:, sl], ridge) for g, sl in GROUPS.items()}
 
 
+
+def masked_mse(keep: torch.Tensor) -> LossFn:
+    """MSE over the output columns ``keep`` (bool) selects: the MSE ablation's loss."""
+    def mse_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        return torch.mean((output[:, keep] - target[:, keep]) ** 2)
+    return mse_loss
+
+
+def masked_kl(keep: torch.Tensor, measurement_std: float) -> LossFn:
+    """The follower's Gaussian KL (output = mean ‖ log-variance) over the columns ``keep`` selects."""
+    def kl_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        mu, log_var = split_gaussian(output)
+        return gaussian_kl(target[:, keep], mu[:, keep], log_var[:, keep], measurement_std).mean()
+    return kl_loss
+
 def side_loss(side: str, method: str, measurement_std: float = 0.1, fidelity: float = 1.0,
               ridge: float = 1e-3, present: Sequence[bool] | None = None) -> LossFn:
     """The training loss of one side: ``loss(output, target) -> scalar`` on normalised tensors.
@@ -122,15 +137,9 @@ def side_loss(side: str, method: str, measurement_std: float = 0.1, fidelity: fl
         raise ConfigError(f"present must be {N_FEATURES} booleans with at least one true; got {present!r}")
 
     if method == "mse":
-        def mse_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-            return torch.mean((output[:, keep] - target[:, keep]) ** 2)
-        return mse_loss
-
+        return masked_mse(keep)
     if side == "robot":
-        def kl_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-            mu, log_var = split_gaussian(output)
-            return gaussian_kl(target[:, keep], mu[:, keep], log_var[:, keep], measurement_std).mean()
-        return kl_loss
+        return masked_kl(keep, measurement_std)
 
     def mi_loss(output: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         output = torch.where(keep, output, target)  # (b, 9): absent outputs = their constant targets

@@ -23,6 +23,7 @@ import logging
 import numpy as np
 
 from ..conceal import k_contact
+from ..conceal.pydriver import windows_one_step
 from ..conceal.kernel import CONTACT, ConcealKernel, envelope_prefix
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
@@ -144,23 +145,7 @@ class ContactModel(Predictor):
     def predict_batch(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
         """One step from windows: the online model starts fresh and sees only each window's rows
         (in a stream it sees the whole history; use :meth:`kernel` there)."""
-        kern = self.kernel()
-        m, w = robot_win.shape[0], robot_win.shape[1]
-        out = np.empty((m, N_FEATURES))
-        own = np.zeros((w + 1, N_FEATURES))
-        rem = np.zeros((w + 1, N_FEATURES))
-        row = np.empty(N_FEATURES)
-        for i in range(m):
-            own[1:] = human_win[i]
-            own[0] = human_win[i, 0]
-            rem[:w] = robot_win[i]
-            st = kern.st0.copy()
-            k_contact.contact_reset(kern.fp, st)
-            for t in range(w):
-                k_contact.contact_observe(kern.ip, kern.fp, st, own, rem, t, t)
-            k_contact.contact_predict(kern.ip, kern.fp, st, own, rem, w - 1, w, w, row)
-            out[i] = row
-        return out
+        return windows_one_step(self.kernel(), human_win, robot_win)
 
     def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
         ip, fp = self._pack(lo, hi)

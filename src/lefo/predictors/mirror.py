@@ -26,6 +26,7 @@ import logging
 import numpy as np
 
 from ..conceal import k_mirror
+from ..conceal.pydriver import windows_one_step
 from ..conceal.kernel import MIRROR, RING, ConcealKernel, envelope_prefix
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
@@ -196,23 +197,7 @@ class MirrorModel(Predictor):
     def predict_batch(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
         """One step from windows: the replica starts fresh and sees only each window's rows (in a
         stream it sees the whole history; use :meth:`kernel` there)."""
-        kern = self.kernel()
-        m, w = robot_win.shape[0], robot_win.shape[1]
-        out = np.empty((m, N_FEATURES))
-        own = np.zeros((w + 1, N_FEATURES))
-        rem = np.zeros((w + 1, N_FEATURES))
-        row = np.empty(N_FEATURES)
-        for i in range(m):
-            own[1:] = human_win[i]
-            own[0] = human_win[i, 0]
-            rem[:w] = robot_win[i]
-            st = kern.st0.copy()
-            k_mirror.mirror_reset(kern.fp, st)
-            for t in range(w):
-                k_mirror.mirror_observe(kern.ip, kern.fp, st, own, rem, t, t)
-            k_mirror.mirror_predict(kern.ip, kern.fp, st, own, rem, w - 1, w, w, row)
-            out[i] = row
-        return out
+        return windows_one_step(self.kernel(), human_win, robot_win)
 
     def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
         ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_, lo, hi, self.beta_, self.jitter_)
