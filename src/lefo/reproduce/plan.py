@@ -158,6 +158,9 @@ def quick_settings(**changes: Any) -> Settings:
         sweep=_quick_sweep(),
         sweep_segment=1000,
         inference_repeats=2000,
+        # the best concealer per side and the linear one (hold is every table's baseline); all of
+        # them (contact, reach, VAR, …) fit per dataset for minutes: `lefo conceal-sweep` has them
+        conceal_methods=("ridge-direct", "mirror/reach"),
     )
     base.update(changes)
     return Settings(**base)
