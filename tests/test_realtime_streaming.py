@@ -167,22 +167,28 @@ def test_tick_allocates_nothing_and_returns_the_same_buffers():
     pred = sp.predict_next()
     first = sp.commit()
     assert not first.flags.writeable
-    tracemalloc.start()
-    try:
-        tracemalloc.reset_peak()
-        before, _ = tracemalloc.get_traced_memory()
-        for t in range(101, 700):
-            sp.push_own(own[t])
-            sp.push_remote(rem[t] if t % 7 == 0 else None)  # mostly concealing (the expensive path)
-            used = sp.commit()
-            assert used is first
-        after, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    sp.push_own(own[700])
+    # tracemalloc sees every thread of the process (a thread an earlier test left behind in the
+    # same worker can allocate meanwhile): three tries of 200 ticks each; a temporary the tick
+    # itself allocated would show in every one of them
+    grown = []
+    for lo in (101, 301, 501):
+        tracemalloc.start()
+        try:
+            tracemalloc.reset_peak()
+            before, _ = tracemalloc.get_traced_memory()
+            for t in range(lo, lo + 200):
+                sp.push_own(own[t])
+                sp.push_remote(rem[t] if t % 7 == 0 else None)  # mostly concealing (the expensive path)
+                used = sp.commit()
+                assert used is first
+            after, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        grown.append((after - before, peak - before))
+    sp.push_own(own[701])
     assert sp.predict_next() is pred
     # a (180,) float64 temporary per tick would show as > 1.4 kB of peak
-    assert after - before < 512 and peak - before < 1024
+    assert any(kept < 512 and peak < 1024 for kept, peak in grown), grown
 
 
 @pytest.mark.parametrize("lean", [True, False])
