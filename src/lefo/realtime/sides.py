@@ -24,6 +24,7 @@ All arrays are preallocated; nothing allocates per tick.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from typing import Any
 
 import numba as nb
@@ -37,7 +38,7 @@ from ..sim.step import operator_state, operator_tick, remote_state, remote_tick
 __all__ = ["Side", "ClosedSide", "ReplaySide", "replay_tick"]
 
 
-class Side:
+class Side(ABC):
     """The transport's receiver and sender arrays of one endpoint over ``n`` rows."""
 
     def __init__(self, side: str, kernel: ConcealKernel, n: int, tp: np.ndarray, slack: int) -> None:
@@ -64,9 +65,9 @@ class Side:
         k_reset(kernel.kind, kernel.ip, kernel.fp, kernel.wp, self.st, self.sw, self.si)
 
     @property
+    @abstractmethod
     def rows_tx(self) -> np.ndarray:
         """(n, 9) this side's rows (what a data packet of slot t carries)."""
-        raise NotImplementedError
 
     def store(self, slot: int, kind: int, update: int, ack: int, row: np.ndarray | None) -> bool:
         """A packet of ``slot`` came in: keep its header and row; False (nothing stored) for a second copy."""
@@ -97,8 +98,9 @@ class Side:
         self.starts[t + 1] = self.count
         self._tick(t)
 
+    @abstractmethod
     def _tick(self, t: int) -> None:
-        raise NotImplementedError
+        """This side's own work at tick t (its receiver, its row, slot t's header)."""
 
     def kernel_args(self) -> tuple[Any, ...]:
         k = self.kernel
