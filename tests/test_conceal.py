@@ -22,6 +22,7 @@ from lefo.realtime.conceal import (BURST_CLASSES, ConcealConfig, conceal_stream,
 from lefo.realtime.lean import LeanModel
 from lefo.realtime.methods import streaming_predictors
 from lefo.realtime.streaming import StreamingPredictor
+from lefo.errors import ConfigError
 from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
@@ -149,15 +150,24 @@ def test_deadband_sends_fewer_packets_and_hold_is_its_zero_order_hold():
     assert np.array_equal(arrived, sent) and np.array_equal(used, held)
 
 
-def test_envelope_is_the_training_range_widened():
+def test_the_guard_is_the_range_of_changes_met_in_training_widened():
+    """guard_bounds against a brute-force loop over every row and horizon (an independent count)."""
+    from lefo.conceal.guard import guard_bounds
     from lefo.realtime.methods import envelope
 
-    tr = smooth_trace(500)
+    tr = smooth_trace(300)
     robot = tr.robot.copy()
-    robot[:, 8] = 0.25  # constant in training: the envelope pins it
+    robot[:, 8] = 0.25  # constant in training: the guard holds it
     tr = Trace(tr.time, tr.human, robot)
-    lo, hi = envelope(tr, "human", margin=0.5)  # the human side receives the robot's signal
-    width = robot.max(axis=0) - robot.min(axis=0)
-    np.testing.assert_allclose(lo, robot.min(axis=0) - 0.5 * width)
-    np.testing.assert_allclose(hi, robot.max(axis=0) + 0.5 * width)
-    assert lo[8] == hi[8] == 0.25
+    view = np.repeat(robot[::4], 4, axis=0)[: len(robot)]  # a held staircase, as a receiver has it
+    for h in (1, 7, 40):
+        lo, hi = guard_bounds(view, robot, 0.5, horizon=h)
+        d = np.array([robot[t + k] - view[t] for t in range(len(robot) - h) for k in range(1, h + 1)])
+        width = d.max(axis=0) - d.min(axis=0)
+        np.testing.assert_allclose(lo, np.minimum(d.min(axis=0) - 0.5 * width, 0.0))
+        np.testing.assert_allclose(hi, np.maximum(d.max(axis=0) + 0.5 * width, 0.0))
+    lo, hi = envelope(tr, "human", margin=0.5)  # replay: the view is the robot's signal itself
+    assert lo[8] == hi[8] == 0.0 and (lo <= 0).all() and (hi >= 0).all()
+    assert guard_bounds(view, robot, None) == (None, None)
+    with pytest.raises(ConfigError, match="guard"):
+        guard_bounds(view, robot, -0.1)

@@ -8,12 +8,14 @@ import pytest
 import torch
 
 from lefo.conceal.k_linear import probe_affine
-from lefo.conceal.kernel import HOLD, LEAN, LINEAR, RING, k_observe, k_predict, k_reset
+from lefo.conceal.kernel import HOLD, LEAN, LINEAR, RING, hold_kernel, k_observe, k_predict, k_reset
+from lefo.errors import ConfigError
 from lefo.model.nets import build_network
 from lefo.model.normalise import Normaliser
 from lefo.model.predictor import LefoPredictor
 from lefo.predictors.baselines import HoldLast, KalmanCV, LinearExtrapolation
 from lefo.predictors.var import VARPredictor
+from lefo.trace import Trace
 from lefo.windows import WindowSpec
 
 from conftest import smooth_trace
@@ -88,7 +90,7 @@ def test_kalman_probe_recovers_its_fir_weights():
     assert np.abs(w_r).max() < 1e-12 and np.abs(w_h - np.einsum("lf,fg->lfg", fir, np.eye(9))).max() < 1e-10
 
 
-def test_tick_by_tick_rolling_equals_one_shot_and_clips_to_the_envelope():
+def test_tick_by_tick_rolling_equals_one_shot_and_clips_the_change_to_the_guard():
     trace = smooth_trace(n=1500, seed=4)
     pred = LinearExtrapolation(WindowSpec("robot"), fit_window=2).fit(trace.split()[0])
     kern = pred.kernel()
@@ -99,10 +101,29 @@ def test_tick_by_tick_rolling_equals_one_shot_and_clips_to_the_envelope():
     for r in range(j + 1, 901):  # streaming: the receiver asks for j+1, j+2, ...
         k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, 900, r, out)
     np.testing.assert_allclose(out, _conceal(kern, trace, j, 900), atol=1e-15)
-    lo = trace.human.min(axis=0)
-    hi = lo + 1e-9
+    free = _conceal(kern, trace, j, 900)
+    lo, hi = np.full(9, -1e-9), np.full(9, 1e-9)
     clipped = _conceal(pred.kernel(lo=lo, hi=hi), trace, j, 900)
-    assert np.all(clipped >= lo) and np.all(clipped <= hi)
+    change = clipped - rem[j % RING]  # the guard bounds the change from the newest real row j
+    assert np.all(change >= lo - 1e-15) and np.all(change <= hi + 1e-15)
+    assert np.abs(free - rem[j % RING]).max() > 1e-6  # the free roll-out did move that far
+    with pytest.raises(ConfigError, match="lo must be <= 0 <= hi"):
+        pred.kernel(lo=np.full(9, 0.1), hi=np.full(9, 0.2))  # an absolute range is not a guard
+
+
+def test_the_guard_never_changes_hold_and_does_not_depend_on_where_the_motion_is():
+    """Hold is inside every guard; a concealment of the same motion shifted by a constant shifts
+    by that constant (the guard bounds changes, not positions)."""
+    trace = smooth_trace(n=1500, seed=6)
+    lo, hi = np.full(9, -1e-4), np.full(9, 1e-4)
+    own, rem = _rings(trace, "robot", 900)
+    np.testing.assert_array_equal(_conceal(hold_kernel("robot", lo, hi), trace, 880, 900), rem[880 % RING])
+    shift = np.full(9, 0.37)
+    moved = Trace(trace.time, trace.human + shift, trace.robot, name="moved")
+    kern = LinearExtrapolation(WindowSpec("robot"), fit_window=2).fit(trace.split()[0]).kernel(lo, hi)
+    a, b = _conceal(kern, trace, 880, 900), _conceal(kern, moved, 880, 900)
+    assert np.abs(a - rem[880 % RING]).max() > 0.5e-4  # it moved, up to the guard
+    np.testing.assert_allclose(b - a, shift, atol=1e-12)
 
 
 def test_own_rows_after_o_are_not_read():

@@ -226,26 +226,27 @@ def test_prepared_concealment_equals_the_unprepared_one(lean):
     assert a.n_resynced > 10
 
 
-def test_the_envelope_guard_clips_a_runaway_rollout_and_nothing_else():
+def test_the_guard_clips_a_runaway_rollouts_change_and_nothing_else():
     n = 300
     t = np.arange(n) / 1000.0
     ramp = np.outer(np.arange(n), np.ones(9)) * 1e-3  # a line: extrapolation runs on forever
     tr = Trace(t, ramp, ramp, name="ramp")
     pred = LinearExtrapolation(WindowSpec("robot")).fit(tr)
     arrived = np.ones(n, bool)
-    arrived[100:] = False  # one long burst
-    lo, hi = np.full(9, -1.0), np.full(9, 0.15)
+    arrived[100:] = False  # one long burst, from the newest real row 99 (0.099)
+    lo, hi = np.full(9, -1.0), np.full(9, 0.05)
     free = StreamingPredictor.from_predictor(pred).run(tr.robot, tr.human, arrived)
+    top = ramp[99] + hi
     for make in (lambda b: StreamingPredictor.from_predictor(pred, bounds=b),
                  lambda b: StreamingPredictor.from_lean(LeanModel.from_predictor(lefo_predictor("robot")), bounds=b)):
         guarded = make((lo, hi)).run(tr.robot, tr.human, arrived)
-        assert (guarded[100:] <= hi).all() and (guarded[100:] >= lo).all()
+        assert (guarded[100:] <= top + 1e-12).all() and (guarded[100:] >= ramp[99] + lo - 1e-12).all()
     guarded = StreamingPredictor.from_predictor(pred, bounds=(lo, hi)).run(tr.robot, tr.human, arrived)
-    inside = free <= hi
+    inside = free <= top
     assert np.array_equal(guarded[inside], free[inside])  # exact on a line, untouched inside
-    assert np.allclose(guarded[~inside], 0.15)
+    assert (~inside).any() and np.allclose(guarded[~inside], 0.149)
     with pytest.raises(ConfigError, match="bounds"):
-        StreamingPredictor.from_predictor(pred, bounds=(hi, lo))
+        StreamingPredictor.from_predictor(pred, bounds=(np.full(9, 0.1), np.full(9, 0.2)))
 
 
 def smooth_trace(n: int = 1200, seed: int = 0):

@@ -11,8 +11,9 @@ on a loss-free closed-loop run (:class:`~lefo.conceal.run.LoopRun`, a seed no sc
   view of the remote rows and the remote truth (:func:`lefo.predictors.receiver.loop_parts`);
 - the one-step baselines learn from a trace of the receiver's own rows and the rows it held.
 
-Every kernel is clipped to the training range of the remote truth widened by ``guard`` × its
-width (None: unguarded), the same envelope :func:`lefo.realtime.methods.envelope` uses.
+Every kernel's change from the newest real remote row is clipped to the changes the remote truth
+made in training from what the receiver held, widened by ``guard`` × their width (None:
+unguarded; :func:`lefo.conceal.guard.guard_bounds`).
 """
 
 from __future__ import annotations
@@ -24,24 +25,14 @@ from ..errors import ConfigError
 from ..predictors.receiver import loop_parts
 from ..trace import Trace
 from ..windows import WindowSpec
+from .guard import guard_bounds
 from .kernel import ConcealKernel, hold_kernel
 from .run import LoopRun
 
-__all__ = ["fit_on_loop", "guard_envelope", "HOLD_NAME"]
+__all__ = ["fit_on_loop", "HOLD_NAME"]
 
 #: The baseline every concealment is compared with.
 HOLD_NAME = "hold"
-
-
-def guard_envelope(signal: np.ndarray, guard: float | None) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """(lo, hi) (9,) each: the range of ``signal`` (n, 9) widened by ``guard`` × its width."""
-    if guard is None:
-        return None, None
-    if guard < 0:
-        raise ConfigError(f"the envelope margin (--guard) must be >= 0; got {guard!r}")
-    lo, hi = signal.min(axis=0), signal.max(axis=0)
-    width = hi - lo
-    return lo - guard * width, hi + guard * width
 
 
 def fit_on_loop(name: str, side: str, ref: LoopRun, guard: float | None = 0.5,
@@ -51,7 +42,7 @@ def fit_on_loop(name: str, side: str, ref: LoopRun, guard: float | None = 0.5,
     if ref.mode != "closed-loop":
         raise ConfigError(f"fit_on_loop needs a closed-loop run; got a {ref.mode} run")
     train, val = loop_parts(ref, side)
-    lo, hi = guard_envelope(train.true, guard)
+    lo, hi = guard_bounds(train.view, train.true, guard)
     if name == HOLD_NAME:
         return hold_kernel(side, lo, hi)
     pred = registry.build(name, side, spec)

@@ -6,10 +6,10 @@ q−w+s … q−1+s, robot rows q−w … q−1; s = 1 when the leader sees its 
 after ``j`` are the kernel's own earlier outputs, own rows after ``o`` (not known yet) are held at
 row ``o``. The step is :func:`lefo.realtime.lean.predict_ring` on two small scratch rings (w + 1
 rows) filled from the receiver's rings, so the arithmetic is the lean kernel's, operation for
-operation. Each rolled row is clipped to the envelope; rolled rows are cached as in
+operation. Each rolled row's change from row ``j`` is clipped to the guard; rolled rows are cached as in
 :mod:`lefo.conceal.k_linear`, so tick-by-tick concealment costs one forward pass per tick.
 
-Layout: ip = [w, w + 1, own is human, s, residual, n dims, dims…, offsets…]; fp = [envelope (18),
+Layout: ip = [w, w + 1, own is human, s, residual, n dims, dims…, offsets…]; fp = [guard (18),
 norm]; wp = the packed float32 weights; st = [cached j, cached last row, rolled rows (RING × 9),
 own scratch ring ((w+1) × 9), remote scratch ring ((w+1) × 9), xbuf (D + 9)]; sw = the float32
 work buffer; si = the int64 index buffer.
@@ -22,7 +22,7 @@ import numpy as np
 
 from ..features import N_FEATURES
 from ..realtime.lean import LeanModel, predict_ring
-from .kernel import ENVELOPE, LEAN, RING, ConcealKernel, envelope_prefix
+from .kernel import ENVELOPE, guard_clip, LEAN, RING, ConcealKernel, envelope_prefix
 
 __all__ = ["lean_kernel", "lean_reset", "lean_predict"]
 
@@ -74,8 +74,7 @@ def _step(ip, fp, wp, st, sw, si, own, rem, j, o, q, out):  # pragma: no cover -
                 rem_s[ri % ring, f] = st[_ROLLED + (ri % RING) * 9 + f]
     predict_ring(own_s, rem_s, q, ip[0:5], fp[ENVELOPE:], wp, ip[6:6 + nd], ip[6 + nd:6 + 2 * nd],
                  xbuf, sw, si, out)
-    for f in range(9):
-        out[f] = min(max(out[f], fp[f]), fp[9 + f])
+    guard_clip(fp, rem, j, out)
 
 
 @nb.njit(cache=True, nogil=True)

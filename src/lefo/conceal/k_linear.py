@@ -11,12 +11,12 @@ and the VAR (with its conditioning on the leader's own next sample): every predi
 predictor by probing ``predict_batch`` with unit impulses (exact for an affine map).
 
 Over a burst (remote rows after ``j`` lost) the step is rolled forward on its own outputs; own
-rows after ``o`` are not known yet and are held at row ``o``. Each rolled row is clipped to the
-envelope. The rolled rows are cached in the state, so a receiver that conceals r = j+1, j+2, …
+rows after ``o`` are not known yet and are held at row ``o``. Each rolled row's change from row ``j``
+is clipped to the guard. The rolled rows are cached in the state, so a receiver that conceals r = j+1, j+2, …
 tick by tick does one step per tick (row r itself is always recomputed from the rows before it, so
 a changed own row r counts); a call with another j rolls from j + 1.
 
-Layout: ip = [w, s]; fp = [envelope (18), c (9), W_own (w·9·9), W_rem (w·9·9)], W[l, g, f] the
+Layout: ip = [w, s]; fp = [guard (18), c (9), W_own (w·9·9), W_rem (w·9·9)], W[l, g, f] the
 weight of input feature g at lag slot l on output f; st = [cached j, cached last row, the rolled
 rows (RING × 9)].
 """
@@ -27,7 +27,7 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
-from .kernel import ENVELOPE, LINEAR, RING, ConcealKernel, envelope_prefix
+from .kernel import ENVELOPE, guard_clip, LINEAR, RING, ConcealKernel, envelope_prefix
 
 __all__ = ["linear_kernel", "linear_kernel_from_weights", "probe_affine", "lin_reset", "lin_predict"]
 
@@ -109,8 +109,7 @@ def _step(ip, fp, st, own, rem, j, o, q, out):  # pragma: no cover - compiled
             br = wr + (l * 9 + g) * 9
             for f in range(9):
                 out[f] += fp[bo + f] * xo + fp[br + f] * xr
-    for f in range(9):
-        out[f] = min(max(out[f], fp[f]), fp[9 + f])
+    guard_clip(fp, rem, j, out)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -24,7 +24,10 @@ module):
 Callers guarantee ``r − j < RING − window`` (a longer outage is concealed by holding the
 receiver's previous concealment; see :data:`MAX_HORIZON`). Kinds are the integer constants
 below; :data:`KIND_NAMES` names them. ``fp`` of every kind starts with the 18 values of the
-envelope (lo (9,), hi (9,)) the concealment is clipped to (−inf/inf where unguarded).
+guard (lo (9,) ≤ 0 ≤ hi (9,)): the concealment's change from the newest real remote row ``j`` is
+clipped into [lo, hi] (−inf/inf where unguarded; :mod:`lefo.conceal.guard` sets them from the
+changes the receiver met in training). The guard is relative to ``rem[j]``, so hold is never
+changed by it and a concealment does not depend on where in the workspace the motion happens.
 """
 
 from __future__ import annotations
@@ -34,16 +37,17 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
+from ..errors import ConfigError
 from ..features import N_FEATURES
 
 __all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
-           "hold_kernel", "ENVELOPE"]
+           "hold_kernel", "ENVELOPE", "guard_clip"]
 
 #: Rows each ring buffer keeps (a power of two).
 RING = 512
 #: The longest horizon a kernel is asked for; beyond it the receiver holds its last concealment.
 MAX_HORIZON = 256
-#: Length of the envelope prefix of every kernel's ``fp``: lo (9,), hi (9,).
+#: Length of the guard prefix of every kernel's ``fp``: lo (9,), hi (9,) of the change from rem[j].
 ENVELOPE = 2 * N_FEATURES
 
 # ---- kinds (one per compiled implementation) -----------------------------------------------
@@ -85,10 +89,15 @@ class ConcealKernel:
 
 
 def envelope_prefix(lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> np.ndarray:
-    """(18,) float64: the clip envelope (unguarded where None)."""
+    """(18,) float64: the guard, the lowest and highest change from the newest real remote row
+    a concealment may make (unguarded where None; lo ≤ 0 ≤ hi, so hold is always inside)."""
     out = np.empty(ENVELOPE)
     out[:N_FEATURES] = -np.inf if lo is None else np.asarray(lo, dtype=np.float64)
     out[N_FEATURES:] = np.inf if hi is None else np.asarray(hi, dtype=np.float64)
+    if not (out[:N_FEATURES] <= 0.0).all() or not (out[N_FEATURES:] >= 0.0).all():
+        raise ConfigError(f"a kernel's guard bounds the change from the newest real row: lo must be <= 0 <= hi "
+                          f"for every feature; got lo {out[:N_FEATURES]!r}, hi {out[N_FEATURES:]!r} "
+                          "(lefo.conceal.guard.guard_bounds gives them)")
     return out
 
 
@@ -106,9 +115,12 @@ def hold_kernel(side: str, lo: np.ndarray | None = None, hi: np.ndarray | None =
 
 
 @nb.njit(cache=True, nogil=True)
-def _clip(fp, out):  # pragma: no cover - compiled
+def guard_clip(fp, rem, j, out):  # pragma: no cover - compiled
+    """Clip the change of ``out`` from the newest real remote row ``j`` into the guard fp[0:18]."""
+    jj = j % rem.shape[0]
     for f in range(out.shape[0]):
-        out[f] = min(max(out[f], fp[f]), fp[N_FEATURES + f])
+        base = rem[jj, f]
+        out[f] = base + min(max(out[f] - base, fp[f]), fp[N_FEATURES + f])
 
 
 @nb.njit(cache=True, nogil=True)
@@ -150,28 +162,27 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
         return
     if kind == DIRECT:
         k_direct.direct_predict(ip, fp, own, rem, j, o, r, st, out)
-        _clip(fp, out)
+        guard_clip(fp, rem, j, out)
         return
     if kind == CONTACT:
         k_contact.contact_predict(ip, fp, st, own, rem, j, o, r, out)
-        _clip(fp, out)
+        guard_clip(fp, rem, j, out)
         return
     if kind == REACH:
         k_reach.reach_predict(ip, fp, st, own, rem, j, o, r, out)
-        _clip(fp, out)
+        guard_clip(fp, rem, j, out)
         return
     if kind == DIRECT_NET:
         k_dnet.dnet_predict(ip, fp, wp, st, sw, own, rem, j, o, r, out)
-        _clip(fp, out)
+        guard_clip(fp, rem, j, out)
         return
     if kind == MIRROR:
         k_mirror.mirror_predict(ip, fp, st, own, rem, j, o, r, out)
-        _clip(fp, out)
+        guard_clip(fp, rem, j, out)
         return
     jj = j % RING
-    for f in range(out.shape[0]):  # HOLD, and the fallback of every kind
+    for f in range(out.shape[0]):  # HOLD, and the fallback of every kind (no change: inside any guard)
         out[f] = rem[jj, f]
-    _clip(fp, out)
 
 
 from . import k_contact, k_direct, k_dnet, k_lean, k_linear, k_mirror, k_reach  # noqa: E402

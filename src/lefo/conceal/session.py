@@ -25,7 +25,8 @@ from ..network.transport import TransportConfig
 from .. import registry
 from ..trace import Trace
 from ..windows import WindowSpec
-from .fitting import HOLD_NAME, fit_on_loop, guard_envelope
+from .fitting import HOLD_NAME, fit_on_loop
+from .guard import guard_bounds
 from .kernel import ConcealKernel, hold_kernel
 from .loop import DEFAULT_TRANSPORT, closed_loop_run, reference_run
 from .replay import DEFAULT_BOUNDARY, Boundary, replay_run
@@ -145,7 +146,7 @@ def baseline_builder(name: str, guard: float | None = 0.5, window: int | None = 
 
     def build(side: str, train: Trace, val: Trace | None) -> ConcealKernel:
         sig = train.side(OTHER_SIDE[side])
-        lo, hi = guard_envelope(sig, guard)
+        lo, hi = guard_bounds(sig, sig, guard)
         if side not in registry.get(name).sides:
             return hold_kernel(side, lo, hi)
         return registry.fit(name, side, train, val, _spec(side, window)).kernel(lo, hi)

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..conceal.guard import guard_bounds
 from ..errors import CheckpointError, ConfigError
 from ..features import OTHER_SIDE, SIDES
 from ..runs import MANIFEST, read_manifest
@@ -87,18 +88,15 @@ def baseline_predictor(name: str, side: str, train: Trace | None, val: Trace | N
 
 
 def envelope(train: Trace, side: str, margin: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
-    """The guard of a receiver (``side``) of the other side's signal: (lo, hi) (9,) each.
-
-    The per-feature range that signal took in the training part, widened by ``margin`` ×
-    its width on each side (a feature constant in training stays at that constant). A
-    concealment outside it — a rollout running away over a long burst — is clipped into it.
+    """The guard of a receiver (``side``) of the other side's signal on a trace (replay: the view
+    is the signal itself): (lo, hi) (9,) each, the changes that signal made in the training part
+    within :data:`~lefo.conceal.kernel.MAX_HORIZON` rows, widened by ``margin`` × their width
+    (:func:`lefo.conceal.guard.guard_bounds`; a feature constant in training stays held). A
+    concealment that would move further from the newest real row — a rollout running away over
+    a long burst — is clipped to them.
     """
-    if margin < 0:
-        raise ConfigError(f"the envelope margin must be >= 0; got {margin!r}")
     sig = train.side(OTHER_SIDE[side])
-    lo, hi = sig.min(axis=0), sig.max(axis=0)
-    width = hi - lo
-    return lo - margin * width, hi + margin * width
+    return guard_bounds(sig, sig, margin)
 
 
 def lean_models(checkpoint: str | os.PathLike) -> dict[str, LeanModel]:

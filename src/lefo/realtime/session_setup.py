@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 
 from .. import registry
-from ..conceal.fitting import HOLD_NAME, fit_on_loop, guard_envelope
+from ..conceal.fitting import HOLD_NAME, fit_on_loop
+from ..conceal.guard import guard_bounds
 from ..conceal.k_lean import lean_kernel
 from ..conceal.kernel import ConcealKernel, hold_kernel
 from ..conceal.loop import closed_loop_run
@@ -63,8 +64,8 @@ def _checkpoint_kernel(method: str, side: str, models: dict[str, Any], lo: np.nd
 
 def _fit(method: str, side: str, fit_run: LoopRun, models: dict[str, Any], guard: float | None) -> ConcealKernel:
     if method in CHECKPOINT_METHODS:
-        train = fit_run.receivers[side].true[:fit_run.trace.split_indices()[0]]
-        return _checkpoint_kernel(method, side, models, *guard_envelope(train, guard))
+        rec, a = fit_run.receivers[side], fit_run.trace.split_indices()[0]
+        return _checkpoint_kernel(method, side, models, *guard_bounds(rec.used[:a], rec.true[:a], guard))
     if side not in registry.get(method).sides:
         return fit_on_loop(HOLD_NAME, side, fit_run, guard)
     return fit_on_loop(method, side, fit_run, guard)

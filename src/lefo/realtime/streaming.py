@@ -65,21 +65,30 @@ ACCEPTED, LATE, EARLY, DUPLICATE, STALE, TOO_EARLY, MISSING = range(7)
 
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
 def _kernel_row(own, rem, real, row_of, row, o, w, back, kind, ip, fp, wp, st, sw, si, env, out):  # pragma: no cover
-    """The concealment of one row (or the warm-up hold), kept inside the envelope env = [lo; hi] (2, 9):
-    the kernel's prediction from the newest real remote row before it (j) and own rows up to o."""
+    """The concealment of one row (or the warm-up hold): the kernel's prediction from the newest
+    real remote row before it (j) and own rows up to o, its change from rem[j] kept inside the
+    guard env = [lo; hi] (2, 9)."""
     ring = rem.shape[0]
     if row < w:
         for f in range(out.shape[0]):
             out[f] = rem[(row - 1) % ring, f] if row > 0 else 0.0
-    else:
-        j = row - 1
-        while j > row - 1 - back and j >= 0 and not (real[j % ring] and row_of[j % ring] == j):
-            j -= 1
-        if j <= row - 1 - back or j < 0:  # nothing real in reach: the newest row as it is held
-            j = row - 1
-        k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, row, out)
+        return
+    j = _anchor(real, row_of, row, back, ring)
+    k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, row, out)
+    jj = j % ring
     for f in range(out.shape[0]):
-        out[f] = min(max(out[f], env[0, f]), env[1, f])
+        out[f] = rem[jj, f] + min(max(out[f] - rem[jj, f], env[0, f]), env[1, f])
+
+
+@nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
+def _anchor(real, row_of, row, back, ring):  # pragma: no cover - compiled
+    """The newest real remote row before ``row`` within ``back`` rows (none: row − 1, as it is held)."""
+    j = row - 1
+    while j > row - 1 - back and j >= 0 and not (real[j % ring] and row_of[j % ring] == j):
+        j -= 1
+    if j <= row - 1 - back or j < 0:
+        j = row - 1
+    return j
 
 
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
@@ -193,10 +202,10 @@ class StreamingPredictor:
         name: the method's short name (``lefo``, ``hold`` …).
         max_lag: rows a late sample may trail the current row and still be used (≥ 1).
         max_early: rows an early sample may lead the current row and be kept (≥ 0).
-        bounds: optional (lo, hi) per-feature envelope (9,) each, physical units: every
-            concealed value is clipped into it (a guard against a rollout that runs away over
-            a long burst; :func:`lefo.realtime.methods.envelope` gives the training range).
-            Applied the same way to every engine; None: no guard.
+        bounds: optional (lo, hi) per-feature guard (9,) each, physical units, lo ≤ 0 ≤ hi: every
+            concealed value's change from the newest real remote row is clipped into it (a guard
+            against a rollout that runs away over a long burst; :func:`lefo.conceal.guard.guard_bounds`
+            gives the changes met in training). Applied the same way to every engine; None: no guard.
     """
 
     def __init__(self, spec: WindowSpec, make_engine: Any, name: str, max_lag: int = 32, max_early: int = 32,
@@ -220,8 +229,9 @@ class StreamingPredictor:
         self._lo, self._hi = self._env[0], self._env[1]
         if bounds is not None:
             lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
-            if lo.shape != (N_FEATURES,) or hi.shape != (N_FEATURES,) or not (lo <= hi).all():
-                raise ConfigError(f"bounds must be two ({N_FEATURES},) arrays with lo <= hi; got {lo!r}, {hi!r}")
+            if lo.shape != (N_FEATURES,) or hi.shape != (N_FEATURES,) or not ((lo <= 0) & (hi >= 0)).all():
+                raise ConfigError(f"bounds must be two ({N_FEATURES},) arrays of the change from the newest real "
+                                  f"row with lo <= 0 <= hi; got {lo!r}, {hi!r}")
             self._lo[:], self._hi[:] = lo, hi
         self.guarded = bounds is not None
         self._fast = self._engine if self._engine.compiled else None
@@ -406,7 +416,6 @@ class StreamingPredictor:
     def _predict(self, row: int, out: np.ndarray) -> None:
         if row < self.spec.window:  # warm-up: hold the newest remote value
             out[:] = self._rem[(row - 1) % self.ring] if row > 0 else 0.0
-            np.clip(out, self._lo, self._hi, out=out)
             return
         if self.spec.sees_own_next and self._own_row < row:
             raise ConfigError(
@@ -414,7 +423,10 @@ class StreamingPredictor:
                 f"call push_own(sample) for row {row} first"
             )
         self._engine.predict(self, row, out)
+        base = self._rem[_anchor(self._real, self._row_of, row, self.max_lag + self.spec.window, self.ring) % self.ring]
+        np.subtract(out, base, out=out)
         np.clip(out, self._lo, self._hi, out=out)
+        np.add(out, base, out=out)
 
     def _resync(self) -> None:
         """Recompute the predictions of the rows after a late real sample (resynchronisation)."""
