@@ -46,7 +46,7 @@ import numba as nb
 import numpy as np
 
 from ..conceal.k_lean import lean_kernel
-from ..conceal.kernel import RING, ConcealKernel, k_observe, k_predict, k_reset
+from ..conceal.kernel import MAX_HORIZON, RING, ConcealKernel, k_observe, k_predict, k_reset
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
 from ..windows import WindowSpec
@@ -74,6 +74,10 @@ def _kernel_row(own, rem, real, row_of, row, o, w, back, kind, ip, fp, wp, st, s
             out[f] = rem[(row - 1) % ring, f] if row > 0 else 0.0
         return
     j = _anchor(real, row_of, row, back, ring)
+    if j < 0:  # nothing real within reach: hold the previous concealment
+        for f in range(out.shape[0]):
+            out[f] = rem[(row - 1) % ring, f]
+        return
     k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, row, out)
     jj = j % ring
     for f in range(out.shape[0]):
@@ -82,12 +86,12 @@ def _kernel_row(own, rem, real, row_of, row, o, w, back, kind, ip, fp, wp, st, s
 
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
 def _anchor(real, row_of, row, back, ring):  # pragma: no cover - compiled
-    """The newest real remote row before ``row`` within ``back`` rows (none: row − 1, as it is held)."""
+    """The newest real remote row before ``row`` within ``back`` rows (none: −1)."""
     j = row - 1
     while j > row - 1 - back and j >= 0 and not (real[j % ring] and row_of[j % ring] == j):
         j -= 1
     if j <= row - 1 - back or j < 0:
-        j = row - 1
+        return -1
     return j
 
 
@@ -153,12 +157,12 @@ class _KernelEngine:
     def predict(self, sp: "StreamingPredictor", row: int, out: np.ndarray) -> None:
         k = self.kernel
         _kernel_row(sp._own, sp._rem, sp._real, sp._row_of, row, sp._own_row, sp.spec.window,
-                    sp.max_lag + sp.spec.window, k.kind, k.ip, k.fp, k.wp, self.st, self.sw, self.si, sp._env, out)
+                    sp._reach, k.kind, k.ip, k.fp, k.wp, self.st, self.sw, self.si, sp._env, out)
 
     def commit(self, sp: "StreamingPredictor", t: int) -> tuple[int, int]:
         k, sc = self.kernel, self.sc
         sc[0], sc[1], sc[2], sc[3] = t, sp._own_row, sp._dirty, sp.max_lag
-        sc[4], sc[5], sc[6] = sp.spec.window, sp.max_lag + sp.spec.window, sp._prepared == t
+        sc[4], sc[5], sc[6] = sp.spec.window, sp._reach, sp._prepared == t
         _kernel_commit(sp._own, sp._rem, sp._real, sp._row_of, sc, k.kind, k.ip, k.fp, k.wp, self.st, self.sw,
                        self.si, sp._env, sp._pred, sp._used)
         return int(sc[2]), int(sc[7])
@@ -223,6 +227,9 @@ class StreamingPredictor:
             raise ConfigError(f"window + max_lag + max_early + 2 = {needed} rows exceed the kernel ring of "
                               f"{RING}; lower max_lag / max_early")
         self._engine = make_engine(self.ring)
+        #: rows back a concealment looks for the newest real remote row (its anchor and the guard's);
+        #: beyond them the previous concealment is held
+        self._reach = min(MAX_HORIZON, self.ring - spec.window - 1)
         # lo and hi travel as one (2, 9) array: with them apart, the 20-argument commit kernel
         # leaked ~400 B per call under numba 0.68 (seen with tracemalloc)
         self._env = np.vstack([np.full(N_FEATURES, -np.inf), np.full(N_FEATURES, np.inf)])
@@ -422,8 +429,12 @@ class StreamingPredictor:
                 f"the {self.side} side sees its own sample of row {row} when predicting it: "
                 f"call push_own(sample) for row {row} first"
             )
+        j = _anchor(self._real, self._row_of, row, self._reach, self.ring)
+        if j < 0:  # nothing real within reach: hold the previous concealment
+            out[:] = self._rem[(row - 1) % self.ring]
+            return
         self._engine.predict(self, row, out)
-        base = self._rem[_anchor(self._real, self._row_of, row, self.max_lag + self.spec.window, self.ring) % self.ring]
+        base = self._rem[j % self.ring]
         np.subtract(out, base, out=out)
         np.clip(out, self._lo, self._hi, out=out)
         np.add(out, base, out=out)
