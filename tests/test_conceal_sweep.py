@@ -152,3 +152,20 @@ def test_report_section_from_merged_cells():
     good = [r for r in csv_rows if r["method"] == "good" and r["metric"] == "ratio_force"]
     assert len(good) == 2 * 2 * 2 and all(r["mean"] == pytest.approx(0.3) for r in good)
     assert conceal_items(None) == [] and merge_conceal([]) is None
+
+
+def test_a_goal_line_also_gives_the_mean_where_the_signal_varies():
+    """Where hold is exact on a group for every seed (the force in free air: 0 throughout), its
+    ratio is 0 / 0 = 1; the goal line also gives the mean over the other sources."""
+    from lefo.conceal.sweep_tables import _where_varying
+
+    def row(src, method, rmse, ratio):
+        return {"source": src, "method": method, "side": "human", "rate": 0.1, "burst": 5.0, "transport": "x",
+                "rmse_force": rmse, "ratio_force": ratio}
+
+    rows = [row("air", "hold", 0.0, 1.0), row("air", "m", 0.0, 1.0), row("tap", "hold", 0.2, 1.0),
+            row("tap", "m", 0.06, 0.3), row("drag", "hold", 0.1, 1.0), row("drag", "m", 0.05, 0.5)]
+    where = dict(side="human", transport="x", rate=0.1, burst=5.0)
+    assert _where_varying(rows, "force", "m", **where) == "; 0.400 over the 2 where it varies"
+    assert mean_over_sources(rows, "ratio_force", method="m", **where) == (pytest.approx(0.6), 3)
+    assert _where_varying(rows[2:], "force", "m", **where) == ""  # every source varies: nothing added

@@ -6,7 +6,7 @@ import pytest
 
 from lefo import registry
 from lefo.conceal import k_mirror
-from lefo.conceal.kernel import MIRROR, RING, k_observe, k_predict, k_reset
+from lefo.conceal.kernel import MIRROR, RING, k_link, k_observe, k_predict, k_reset
 from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run
 from lefo.errors import ConfigError
 from lefo.network.channel import ChannelConfig
@@ -154,3 +154,38 @@ def test_robot_side_and_unknown_parameters_are_refused():
     with pytest.raises(ConfigError, match="unknown parameters"):
         MirrorModel(WindowSpec("human", 20), stiffness=3)
     assert registry.get("mirror").sides == ("human",)
+
+
+def test_while_the_robot_is_behind_it_leans_to_hold_by_the_chance_it_still_is(fitted):
+    """k_link's word: the concealed force is hold + (1 − p)(blend − hold), p = exp(−(r − s)/m), m
+    the mean length of the behind episodes seen, from a prior of 10 slots (weight 2); position and
+    velocity stay the blend's."""
+    res = run(get_scenario("tapping_max_stiffness_z"), 5, 3.0, transport=DEFAULT_TRANSPORT)
+    own_rows, rem_rows = res.trace.human, res.used_human
+    kern = fitted.kernel()
+    j = 900 + int(np.argmax(np.linalg.norm(rem_rows[900:2500, 6:9], axis=1) > 1.0))  # in contact
+    st0, own, rem = run_to(kern, own_rows, rem_rows, j)
+    hold = rem_rows[j]
+
+    def conceal(st, r):
+        out = np.zeros(9)
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], own, rem, j, r - 1, r, out)
+        return out
+
+    for r in (j + 3, j + 12):
+        free = conceal(st0.copy(), r)
+        assert np.abs(free - hold).max() > 1e-6
+        st = st0.copy()
+        k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], 1, j - 2)  # behind since slot j − 2
+        keep = np.r_[np.ones(6), np.full(3, 1.0 - np.exp(-(r - (j - 2)) / k_mirror.BEHIND_PRIOR))]
+        assert np.abs(free[6:9] - hold[6:9]).max() > 1e-6
+        np.testing.assert_allclose(conceal(st, r), hold + keep * (free - hold), rtol=0, atol=1e-12)
+        st = st0.copy()  # one episode of 40 slots seen: m = (10 · 2 + 40) / 3 = 20
+        for behind, slot in ((1, j - 100), (0, j - 60), (1, j - 2)):
+            k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], behind, slot)
+        keep = np.r_[np.ones(6), np.full(3, 1.0 - np.exp(-(r - (j - 2)) / 20.0))]
+        np.testing.assert_allclose(conceal(st, r), hold + keep * (free - hold), rtol=0, atol=1e-12)
+        st = st0.copy()  # caught up: the blend again
+        for behind, slot in ((1, j - 30), (0, j - 1)):
+            k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], behind, slot)
+        np.testing.assert_array_equal(conceal(st, r), free)

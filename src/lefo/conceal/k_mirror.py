@@ -26,9 +26,17 @@ friction state is path-dependent: a proxy that first stuck elsewhere would stay 
 goal G = P − F / k, when the sender's copy held no such goal lately (the transport re-sent after
 a forward loss), re-synchronises the copy to the newest own row at that goal.
 
-What it does not replicate (approximations): forward packets lost or re-sent by the transport
-(the robot then follows its own concealment or a re-sent row; a re-send is caught up with at the
-next fresh contact row), the forward jitter (one fixed
+Forward losses: while the transport's acknowledgements say the robot's receiver is behind on the
+operator's stream (:func:`mirror_link`, from the closed loop's ``k_link``), the robot follows its
+own concealment, not the replica's goals, until it catches up: the concealed force is
+hold + (1 − p)(blend − hold), p = exp(−(r − s)/m) the chance that it is still behind at row r
+(s the robot slot the acknowledgement is from, m the mean length of the episodes seen so far,
+from a prior of 10 slots). Without it, in the closed loop at 10 % loss, burst 20, 86–96 % of the
+replica's squared force error on tapping and drag came from the rows where the robot was behind,
+where the replica was 1.5–9 × worse than hold.
+
+What it does not replicate (approximations): the robot's own concealment while it is behind, a
+re-send by the transport (caught up with at the next fresh contact row), the forward jitter (one fixed
 lag_f, the goal mixed with the one a row older by a fitted weight: an expectation, not the
 arrival), faces that are not axis-aligned.
 
@@ -74,7 +82,12 @@ _NF = 18                        # faces seen
 _CMIN, _CMAX = 19, 22           # extent of the contact points seen (3,) each
 _AXF = 25                       # per axis (3,): 1 where a face normal to it was seen
 _RS = 28                        # the replica tick of the last re-synchronisation
-ST_HEAD = 29
+_BEHIND = 29                    # the robot's receiver is behind on the operator's stream (k_link)
+_BHEARD, _BSTART = 30, 31        # the robot slot it was last told at; the slot the episode began
+_BSUM, _BN = 32, 33              # behind episodes seen: total length (slots), count
+ST_HEAD = 34
+#: Prior of the mean length of a behind episode (slots) and its weight (episodes).
+BEHIND_PRIOR, BEHIND_PRIOR_N = 10.0, 2.0
 #: Ticks between a real robot row j that shows no contact and the replica tick it vouches for
 #: (the backward link's delay and jitter: a contact at that tick would have been sent by j).
 FREE_LAG = 3
@@ -332,6 +345,21 @@ def mirror_observe(ip, fp, st, own, rem, j, o):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
+def mirror_link(st, behind, heard):  # pragma: no cover - compiled
+    """The transport's acknowledgements: ``behind`` = 1 while the robot's receiver is behind on the
+    operator's stream, as of robot slot ``heard``; the lengths of the episodes (in slots) are
+    averaged online, from a prior of :data:`BEHIND_PRIOR`."""
+    was = st[_BEHIND] != 0.0
+    if behind != 0 and not was:
+        st[_BSTART] = heard
+    elif behind == 0 and was:
+        st[_BSUM] += heard - st[_BSTART]
+        st[_BN] += 1.0
+    st[_BEHIND] = 1.0 if behind != 0 else 0.0
+    st[_BHEARD] = heard
+
+
+@nb.njit(cache=True, nogil=True)
 def mirror_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - compiled
     """Concealment of robot row r into out (9,)."""
     mirror_advance(ip, fp, st, own, o)
@@ -353,9 +381,21 @@ def mirror_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - co
         # catching up would read as a velocity; the velocity comes from the direct block and hold
         for f in range(3, 6):
             c[f] = rem[jj, f]
+    # the robot's receiver behind on this stream: the robot follows its own concealment of the
+    # operator, not the replica's goals, until its stream catches up; its force then stays what it
+    # was (the goal stays where the robot's concealment keeps it), so the expected force is hold
+    # with the chance p that it is still behind at r (episodes memoryless, of the mean length seen).
+    # Its position and velocity keep the replica's: the robot's concealment still follows the
+    # operator's motion, and the newest real robot row may be an old one (the backward deadband
+    # sends nothing in free air)
+    keep = 1.0
+    if st[_BEHIND] != 0.0:
+        mean = (BEHIND_PRIOR * BEHIND_PRIOR_N + st[_BSUM]) / (BEHIND_PRIOR_N + st[_BN])
+        keep = 1.0 - math.exp(-max(r - st[_BHEARD], 0.0) / mean)
     for f in range(9):
         hold = rem[jj, f]
-        out[f] = hold + fp[bm + f] * (c[f] - hold) + fp[bd + f] * (out[f] - hold)
+        d = fp[bm + f] * (c[f] - hold) + fp[bd + f] * (out[f] - hold)
+        out[f] = hold + (keep * d if f >= 6 else d)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -19,7 +19,12 @@ module):
   ``o`` are stored (online models update here; stateless kinds do nothing);
 - :func:`k_predict` — write into ``out`` (9,) the concealment of remote row ``r`` (> ``j``),
   given real remote rows up to ``j`` (the newest real one is ``j``) and own rows up to ``o``.
-  The horizon is ``r − j``. Nothing here allocates.
+  The horizon is ``r − j``. Nothing here allocates;
+- :func:`k_link` — what the transport's acknowledgements say at this tick: ``behind`` = 1 when
+  the remote receiver, as of ``heard`` (the newest slot heard from it), did not hold an update of
+  this side's stream that it should have had by then (a loss in the other direction: the remote
+  side is concealing this side's stream). Called by the closed loop's receivers before each
+  ``k_observe`` / ``k_predict``; a replay has no transport and never calls it (0).
 
 Callers guarantee ``r − j < RING − window`` (a longer outage is concealed by holding the
 receiver's previous concealment; see :data:`MAX_HORIZON`). Kinds are the integer constants
@@ -40,7 +45,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..features import N_FEATURES
 
-__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict",
+__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict", "k_link",
            "hold_kernel", "ENVELOPE", "guard_clip"]
 
 #: Rows each ring buffer keeps (a power of two).
@@ -149,6 +154,14 @@ def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover
         k_dnet.dnet_observe(st)
     elif kind == MIRROR:
         k_mirror.mirror_observe(ip, fp, st, own, rem, j, o)
+
+
+@nb.njit(cache=True, nogil=True)
+def k_link(kind, ip, fp, wp, st, sw, si, behind, heard):  # pragma: no cover - compiled
+    """The transport's word on the other direction (see the module docstring); kinds that do not
+    use it do nothing."""
+    if kind == MIRROR:
+        k_mirror.mirror_link(st, behind, heard)
 
 
 @nb.njit(cache=True, nogil=True)

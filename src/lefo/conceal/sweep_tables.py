@@ -116,14 +116,28 @@ def best_method(result: SweepResult, side: str, transport: str) -> str | None:
     return best
 
 
+def _where_varying(rows: list[dict[str, Any]], group: str, method: str, **where: Any) -> str:
+    """", X over the K sources where it varies" when some sources' hold is exact on ``group``
+    (RMSE 0 on every seed: the signal is constant there, e.g. the force in free air, and every
+    ratio is 0 / 0, counted 1); else ""."""
+    hold = source_means(rows, f"rmse_{group}", method=BASELINE, **where)
+    varying = [src for src, v in hold.items() if v > 0.0]
+    if len(varying) == len(hold) or not varying:
+        return ""
+    ratios = source_means(rows, f"ratio_{group}", method=method, **where)
+    vals = [ratios[s] for s in varying if s in ratios and math.isfinite(ratios[s])]
+    return f"; {np.mean(vals):.3f} over the {len(vals)} where it varies" if vals else ""
+
+
 def _side_goals(result: SweepResult, side: str, m: str, transport: str) -> list[Goal]:
     rows, out = result.rows, []
     sel = dict(method=m, side=side, transport=transport)
     for burst in GOAL_BURSTS:
         for g, goal in GOALS.items():
             v, n = mean_over_sources(rows, f"ratio_{g}", rate=GOAL_RATE, burst=burst, **sel)
+            also = _where_varying(rows, g, m, side=side, transport=transport, rate=GOAL_RATE, burst=burst)
             out.append(Goal(f"{side} side, {m}, {GOAL_RATE:.0%} loss, burst {burst:g}, {g} RMSE / hold "
-                            f"(mean of {n}) <= {goal:g}", v, v <= goal))
+                            f"(mean of {n}{also}) <= {goal:g}", v, v <= goal))
     for g in _GROUPS:
         v, n = mean_over_sources(rows, f"ratio_{g}", rate=GOAL_RATE, burst=1.0, **sel)
         if n:

@@ -50,7 +50,7 @@ from scipy import stats
 from lefo.errors import ConfigError
 
 __all__ = ["SCHEMES", "NONE", "DATA", "RESEND", "KEEPALIVE", "ACK", "CURRENT", "STALE", "SUPERSEDED",
-           "TransportConfig", "tx_decide", "tx_header", "rx_packet", "rx_state", "TP_SIZE",
+           "TransportConfig", "tx_decide", "tx_header", "rx_packet", "rx_state", "TP_SIZE", "S_ACKED", "R_HEARD",
            "slack_ticks", "SLACK_TAIL", "direction_stats", "phantom_ticks"]
 
 SCHEMES: tuple[str, ...] = ("plain", "refresh", "model", "ack")

@@ -243,7 +243,7 @@ def _side(cfg: EndpointConfig, tp_spec: TransportConfig) -> Side:
     arrays = read_inputs(cfg.inputs, cfg.mode, cfg.side)
     tp = tp_spec.vector()
     if cfg.mode == "closed-loop":
-        return ClosedSide(cfg.side, kernel, arrays, tp, cfg.slack)
+        return ClosedSide(cfg.side, kernel, arrays, tp, cfg.slack, cfg.lag_tx)
     own = arrays["own"]
     if own.ndim != 2 or own.shape[1] != 9:
         raise ConfigError(f"{cfg.inputs}: own samples must have shape (n, 9); got {own.shape}")

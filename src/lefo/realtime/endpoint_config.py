@@ -58,6 +58,8 @@ class EndpointConfig:
     transport: str = "ack:keepalive_ms=1"  # TransportConfig.spec of both directions
     slack: int = 1              # ticks of silence beyond the keep-alive interval before the value is stale
                                 # (lefo.sim.runner.receiver_slacks of the link; 1 for the simulator's)
+    lag_tx: int = 2             # the outgoing direction's largest delay (ticks): the peer should hold an
+                                # update this long after it was sent (the concealer's k_link)
     offset_us: int = 0          # this endpoint's tick offset within the period, µs
     period_us: int = 1000       # tick period, µs (1 kHz; the simulated step stays 1 ms)
     spin_us: int = 250          # busy-wait before each deadline, µs
@@ -74,7 +76,7 @@ class EndpointConfig:
             raise ConfigError(f"endpoint side must be one of {SIDES}; got {self.side!r}")
         if self.mode not in MODES:
             raise ConfigError(f"endpoint mode must be one of {MODES}; got {self.mode!r}")
-        for name in ("drain_ticks", "port", "spin_us", "offset_us", "slack"):
+        for name in ("drain_ticks", "port", "spin_us", "offset_us", "slack", "lag_tx"):
             if int(getattr(self, name)) < 0:
                 raise ConfigError(f"endpoint {name} must be >= 0; got {getattr(self, name)!r}")
         if self.period_us < 100:

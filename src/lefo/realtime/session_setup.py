@@ -127,7 +127,7 @@ def closed_sides(inputs: LoopInputs, init: np.ndarray, kernels: dict[str, Concea
                  transport: TransportConfig) -> dict[str, Side]:
     sl, tp = slacks(inputs.link), transport.vector()
     arrays = closed_inputs(inputs, init)
-    return {s: ClosedSide(s, kernels[s], arrays[s], tp, sl[s]) for s in SIDES}
+    return {s: ClosedSide(s, kernels[s], arrays[s], tp, sl[s], sl[OTHER_SIDE[s]] + 1) for s in SIDES}
 
 
 def in_process(sides: dict[str, Side], arrival: dict[str, np.ndarray]) -> dict[str, Side]:

@@ -112,9 +112,10 @@ class ClosedSide(Side):
     arrays, as the session ships them: see :meth:`lefo.realtime.teleop.TeleopSession`)."""
 
     def __init__(self, side: str, kernel: ConcealKernel, inputs: dict[str, np.ndarray], tp: np.ndarray,
-                 slack: int) -> None:
+                 slack: int, lag_tx: int) -> None:
         n = int(inputs["rows"][0])
         super().__init__(side, kernel, n, tp, slack)
+        self.lag_tx = int(lag_tx)  # the outgoing direction's largest delay (ticks)
         self.inputs = inputs
         self.own_rows = np.zeros((n, 9))
         self.hand_or_goal = np.zeros((n, 3))
@@ -130,14 +131,14 @@ class ClosedSide(Side):
         i, s = self.inputs, self.s
         if self.side == "human":
             operator_tick(t, i["intent"], i["intent_v"], i["grip"], i["operator"], i["device"], int(i["window"][0]),
-                          i["forward"], float(i["dt"][0]), self.tp, self.slack, *self.kernel_args(),
+                          i["forward"], float(i["dt"][0]), self.tp, self.slack, self.lag_tx, *self.kernel_args(),
                           self.starts, self.packets, self.kind_rx, self.upd_rx, self.ack_rx, self.rows_rx,
                           s["f"], s["sf"], s["rb"], s["hold"], s["own"], s["rem"], s["out"], s["ib"],
                           self.own_rows, self.hand_or_goal, self.used, self.state, self.held, self.heard,
                           self.kind_tx, self.upd_tx, self.ack_tx)
         else:
             remote_tick(t, i["init"], i["planes"], i["boxes"], i["contact"], i["device"], int(i["window"][0]),
-                        i["backward"], float(i["dt"][0]), self.tp, self.slack, *self.kernel_args(),
+                        i["backward"], float(i["dt"][0]), self.tp, self.slack, self.lag_tx, *self.kernel_args(),
                         self.starts, self.packets, self.kind_rx, self.upd_rx, self.ack_rx, self.rows_rx,
                         s["f"], s["sb"], s["rf"], s["hold"], s["own"], s["rem"], s["out"], s["ib"],
                         self.own_rows, self.hand_or_goal, self.constraints, self.slipping, self.used,

@@ -283,7 +283,8 @@ class TeleopSession:
         return EndpointConfig(
             role=ROLE[side], side=side, mode=cfg.mode, inputs=str(inputs), out=str(self.workdir), method=kernel.name,
             kernel=str(kernel_path), channel=channels[OTHER_SIDE[side]], peer_channel=channels[side],
-            transport=cfg.transport, slack=slacks(cfg.link())[side], offset_us=0 if side == "human" else half,
+            transport=cfg.transport, slack=slacks(cfg.link())[side], lag_tx=slacks(cfg.link())[OTHER_SIDE[side]] + 1,
+            offset_us=0 if side == "human" else half,
             period_us=cfg.period_us, bind=cfg.bind,
             drain_ticks=int(2 * cfg.delay[1] + cfg.delay[0]) + 3, ready_timeout_s=cfg.startup_timeout_s,
             session_id=self.session_id, key_file=None if self.key_path is None else str(self.key_path))

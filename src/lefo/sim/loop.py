@@ -39,9 +39,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..conceal.kernel import MAX_HORIZON, RING, k_observe, k_predict, k_reset
+from ..conceal.kernel import MAX_HORIZON, RING, k_link, k_observe, k_predict, k_reset
 from ..network.deadband import deadband_step, weber_should_send
-from ..network.transport import CURRENT, rx_packet, rx_state, tx_decide, tx_header
+from ..network.transport import CURRENT, R_HEARD, S_ACKED, rx_packet, rx_state, tx_decide, tx_header
 from .device import clamp_norm, quantise
 from .proxy import proxy_step
 
@@ -83,10 +83,25 @@ def _arrivals(t, starts, packets, kinds, upd, ack, rx, tx, rows, hold, heard):  
 
 
 @njit(cache=True, nogil=True)
+def _remote_behind(rx, tx, upd_tx, lag_tx):  # pragma: no cover - compiled
+    """1 when the remote receiver, as of the newest slot ``s`` heard from it, held an older update
+    of this side's stream than the newest one sent by slot s − ``lag_tx`` (``lag_tx``: the largest
+    delay of this side's direction, ticks), which it should have had by then; else 0."""
+    s = rx[R_HEARD]
+    q = s - lag_tx
+    if s < 0 or q < 0:
+        return 0
+    return 1 if tx[S_ACKED] < upd_tx[q] else 0
+
+
+@njit(cache=True, nogil=True)
 def _receiver_tick(t, tp, slack, rx, hold, kind, ip, fp, wp, st, sw, si, own, rem, real, out,
-                   state_out, held_out, used):  # pragma: no cover - compiled
+                   state_out, held_out, used, tx, upd_tx, lag_tx):  # pragma: no cover - compiled
     """One receiver at t: its state (current, stale, superseded), the update it holds, its remote
-    row for t (held or concealed) into ``used``; returns the newest real row."""
+    row for t (held or concealed) into ``used``; returns the newest real row. ``tx``/``upd_tx``/
+    ``lag_tx``: the co-located sender, its header updates and its direction's largest delay, from
+    which the concealer learns whether the remote side is behind on this side's stream (``k_link``)."""
+    k_link(kind, ip, fp, wp, st, sw, si, _remote_behind(rx, tx, upd_tx, lag_tx), rx[R_HEARD])
     state_out[t] = rx_state(t, tp, slack, rx)
     held_out[t] = rx[0]
     real = _receive_row(t, state_out[t], hold, kind, ip, fp, wp, st, sw, si, own, rem, real, out)
@@ -243,7 +258,7 @@ def closed_loop(x_int, v_int, grip, operator, device, window, planes, boxes, con
             for i in range(3):
                 hold_h[i] = human[0, i]
         real_h = _receiver_tick(t, tp, slack_b, rb, hold_h, hk, h_ip, h_fp, h_wp, h_st, h_sw, h_si,
-                                own_h, rem_h, real_h, out_h, state_b, held_b, used_h)
+                                own_h, rem_h, real_h, out_h, state_b, held_b, used_h, sf, upd_f, slack_f + 1)
         # the driver's clamp; the remote already saturated what it sent, so this only acts
         # beyond round-off (a looser limit keeps the held force bit-identical to the sent one)
         fx, fy, fz = clamp_norm(used_h[t, 6], used_h[t, 7], used_h[t, 8], fmax * (1.0 + 1e-9))
@@ -267,7 +282,7 @@ def closed_loop(x_int, v_int, grip, operator, device, window, planes, boxes, con
                 proxy[i] = human[0, i]
         _arrivals(t, f_starts, f_packets, kind_f, upd_f, ack_f, rf, sb, human, hold_r, heard_f)
         real_r = _receiver_tick(t, tp, slack_f, rf, hold_r, rk, r_ip, r_fp, r_wp, r_st, r_sw, r_si,
-                                own_r, rem_r, real_r, out_r, state_f, held_f, used_r)
+                                own_r, rem_r, real_r, out_r, state_f, held_f, used_r, sb, upd_b, slack_b + 1)
         for i in range(3):
             goal_out[t, i] = used_r[t, i]
         nc, slipping = proxy_step(proxy, goal_out[t], planes, boxes, mus, mud, hyst, eps, slipping)

@@ -51,7 +51,7 @@ def remote_state() -> dict[str, np.ndarray]:
 
 
 @njit(cache=True, nogil=True)
-def operator_tick(t, x_int, v_int, grip, operator, device, window, forward, dt, tp, slack_b,
+def operator_tick(t, x_int, v_int, grip, operator, device, window, forward, dt, tp, slack_b, lag_f,
                   hk, h_ip, h_fp, h_wp, h_st, h_sw, h_si,
                   b_starts, b_packets, kind_b, upd_b, ack_b, robot_rx,
                   f, sf, rb, hold_h, own_h, rem_h, out_h, ib,
@@ -60,6 +60,7 @@ def operator_tick(t, x_int, v_int, grip, operator, device, window, forward, dt, 
 
     ``robot_rx`` / ``kind_b`` / ``upd_b`` / ``ack_b``: the backward slots as received (row, kind,
     update index, acknowledgement); ``b_starts``/``b_packets``: the slots that arrived at each tick.
+    ``lag_f``: the forward direction's largest delay (ticks), for the concealer's ``k_link``.
     Writes human row t, the receiver's state and used row at t, and forward slot t's header."""
     half, res, fmax = device[0], device[1], device[2]
     window_s = window * dt
@@ -71,7 +72,7 @@ def operator_tick(t, x_int, v_int, grip, operator, device, window, forward, dt, 
         for i in range(3):
             hold_h[i] = human[0, i]
     ib[0] = _receiver_tick(t, tp, slack_b, rb, hold_h, hk, h_ip, h_fp, h_wp, h_st, h_sw, h_si,
-                           own_h, rem_h, ib[0], out_h, state_b, held_b, used_h)
+                           own_h, rem_h, ib[0], out_h, state_b, held_b, used_h, sf, upd_f, lag_f)
     fx, fy, fz = clamp_norm(used_h[t, 6], used_h[t, 7], used_h[t, 8], fmax * (1.0 + 1e-9))
     human[t, 6], human[t, 7], human[t, 8] = fx, fy, fz
     for k in range(9):
@@ -87,7 +88,7 @@ def operator_tick(t, x_int, v_int, grip, operator, device, window, forward, dt, 
 
 
 @njit(cache=True, nogil=True)
-def remote_tick(t, init, planes, boxes, contact, device, window, backward, dt, tp, slack_f,
+def remote_tick(t, init, planes, boxes, contact, device, window, backward, dt, tp, slack_f, lag_b,
                 rk, r_ip, r_fp, r_wp, r_st, r_sw, r_si,
                 f_starts, f_packets, kind_f, upd_f, ack_f, human_rx,
                 f, sb, rf, hold_r, own_r, rem_r, out_r, ib,
@@ -96,7 +97,7 @@ def remote_tick(t, init, planes, boxes, contact, device, window, backward, dt, t
     """Tick t of the remote side (steps 3 and 4 of :func:`lefo.sim.loop.closed_loop`).
 
     ``init``: the human row 0 the remote starts from (the device's first position; the goal and
-    the proxy start there). Writes robot row t, the goal, the proxy's constraints and slip state,
+    the proxy start there); ``lag_b``: the backward direction's largest delay (ticks). Writes robot row t, the goal, the proxy's constraints and slip state,
     the receiver's state and used row, and backward slot t's header."""
     fmax = device[2]
     mus, mud, hyst, eps = contact[1], contact[2], contact[3], contact[4]
@@ -109,7 +110,7 @@ def remote_tick(t, init, planes, boxes, contact, device, window, backward, dt, t
             proxy[i] = init[i]
     _arrivals(t, f_starts, f_packets, kind_f, upd_f, ack_f, rf, sb, human_rx, hold_r, heard_f)
     ib[0] = _receiver_tick(t, tp, slack_f, rf, hold_r, rk, r_ip, r_fp, r_wp, r_st, r_sw, r_si,
-                           own_r, rem_r, ib[0], out_r, state_f, held_f, used_r)
+                           own_r, rem_r, ib[0], out_r, state_f, held_f, used_r, sb, upd_b, lag_b)
     for i in range(3):
         goal_out[t, i] = used_r[t, i]
     back = t - window if t >= window else 0
