@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lefo import registry
-from lefo.conceal import k_mirror
+from lefo.conceal import k_mirror, k_mirror_fit
 from lefo.conceal.kernel import MIRROR, RING, k_link, k_observe, k_predict, k_reset
 from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run
 from lefo.errors import ConfigError
@@ -34,7 +34,7 @@ def replica(model, dataset, lag=1, duration=4.0):
     ip, fp = model._pack(lag, 1200.0, 8.0, 1.0, 0.7)  # no jitter weight: the link has none
     rows = np.zeros_like(res.trace.robot)
     regime = np.zeros(len(rows), dtype=np.int64)
-    k_mirror.mirror_trace(ip, fp, model._state(), res.trace.human, res.used_human, rows, regime)
+    k_mirror_fit.mirror_trace(ip, fp, model._state(), res.trace.human, res.used_human, rows, regime)
     return rows, regime, res
 
 

@@ -15,7 +15,7 @@ from lefo.predictors.direct import DirectRidge
 from lefo.predictors.gating import consistent_gain
 from lefo.predictors.receiver import ReceiverPart, loop_parts
 from lefo.predictors.replica import LAGS, ReplicaParams, fit_lag, replica_features
-from lefo.sim.loop import _arm_step
+from lefo.sim.step import _arm_step
 from lefo.sim.operator import OperatorParams
 from lefo.trace import Trace
 from lefo.windows import WindowSpec

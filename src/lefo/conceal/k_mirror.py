@@ -63,7 +63,7 @@ from ..sim.proxy import proxy_step
 from .k_direct import direct_predict
 
 __all__ = ["IP_HEAD", "FP_HEAD", "RING_ROWS", "N_REGIMES", "state_size", "mirror_reset", "mirror_advance",
-           "mirror_render", "mirror_observe", "mirror_predict", "mirror_trace", "mirror_sweep"]
+           "mirror_render", "mirror_observe", "mirror_link", "mirror_predict", "REPLICA_STATE"]
 
 IP_HEAD = 5
 FP_HEAD = 18 + 15
@@ -97,6 +97,8 @@ _G = _P + 3 * RING_ROWS
 _NC = _G + 3 * RING_ROWS
 _ROW = _NC + RING_ROWS
 _DX = _ROW + 9
+#: The state a copy of the replica needs: everything before its row scratch (:mod:`lefo.conceal.k_mirror_fit`).
+REPLICA_STATE = _ROW
 
 
 def state_size(direct_scratch: int) -> int:
@@ -396,39 +398,3 @@ def mirror_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - co
         hold = rem[jj, f]
         d = fp[bm + f] * (c[f] - hold) + fp[bd + f] * (out[f] - hold)
         out[f] = hold + (keep * d if f >= 6 else d)
-
-
-@nb.njit(cache=True, nogil=True)
-def mirror_trace(ip, fp, st, own, rem, rows, regime):  # pragma: no cover - compiled
-    """Fitting helper: a loss-free receiver over full arrays own, rem (n, 9): observe every row j
-    (own rows ≤ j − 1, the closed loop's), the replica's row j into rows[j], its regime."""
-    mirror_reset(fp, st)
-    c = st[_ROW:_ROW + 9]
-    for j in range(rem.shape[0]):
-        mirror_observe(ip, fp, st, own, rem, j, j - 1 if j > 0 else 0)
-        regime[j] = mirror_render(ip, fp, st, j, c)
-        for f in range(9):
-            rows[j, f] = c[f]
-
-
-@nb.njit(cache=True, nogil=True)
-def mirror_sweep(ip, fp, st, st2, own, rem, first, H, pred, regime):  # pragma: no cover - compiled
-    """Fitting helper: observe every row of full arrays own, rem (n, 9) (own rows ≤ j − 1); at
-    each anchor j = first + m, a copy of the state runs a loss from j + 1 on as the closed loop
-    does (own rows ≤ r − 1 for row r): replica rows j + 1 … j + H into pred[m] (H, 9), their
-    regimes into regime[m] (H,)."""
-    mirror_reset(fp, st)
-    n = rem.shape[0]
-    c = st2[_ROW:_ROW + 9]
-    for j in range(n - H):
-        mirror_observe(ip, fp, st, own, rem, j, j - 1 if j > 0 else 0)
-        m = j - first
-        if m < 0:
-            continue
-        for i in range(_ROW):
-            st2[i] = st[i]
-        for h in range(1, H + 1):
-            mirror_advance(ip, fp, st2, own, j + h - 1)
-            regime[m, h - 1] = mirror_render(ip, fp, st2, j + h, c)
-            for f in range(9):
-                pred[m, h - 1, f] = c[f]

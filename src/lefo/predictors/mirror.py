@@ -25,7 +25,7 @@ import logging
 
 import numpy as np
 
-from ..conceal import k_mirror
+from ..conceal import k_mirror, k_mirror_fit
 from ..conceal.pydriver import windows_one_step
 from ..conceal.kernel import MIRROR, RING, ConcealKernel, envelope_prefix
 from ..errors import ConfigError, DataError
@@ -108,7 +108,7 @@ class MirrorModel(Predictor):
     def _trace(self, part: ReceiverPart, ip, fp) -> tuple[np.ndarray, np.ndarray]:
         rows = np.zeros((len(part), N_FEATURES))
         regime = np.zeros(len(part), dtype=np.int64)
-        k_mirror.mirror_trace(ip, fp, self._state(), part.own, part.view, rows, regime)
+        k_mirror_fit.mirror_trace(ip, fp, self._state(), part.own, part.view, rows, regime)
         return rows, regime
 
     # --- fitting ------------------------------------------------------------------------
@@ -162,7 +162,7 @@ class MirrorModel(Predictor):
         ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_, jitter=self.jitter_)
         pred = np.zeros((m, H, N_FEATURES))
         regime = np.zeros((m, H), dtype=np.int64)
-        k_mirror.mirror_sweep(ip, fp, self._state(), self._state(), own, view, first, H, pred, regime)
+        k_mirror_fit.mirror_sweep(ip, fp, self._state(), self._state(), own, view, first, H, pred, regime)
         self.beta_ = self._blend(own, view, true, first + np.arange(m), pred, regime)
         logger.info("%s: lag %d (+1 at %.2f), mu %.2f/%.2f, k %.0f N/m, f_max %.2f N, beta_m mean per regime %s",
                     self.name, self.lag_, self.jitter_, self.mu_s_, self.mu_d_, self.k_, self.fmax_,

@@ -3,7 +3,7 @@
 Every mode runs the deadband transport of :mod:`lefo.network.transport` (slots, keep-alives, the
 newest-update index, acknowledgements) and one receiver that holds the newest update and conceals
 through its kernel (``k_reset`` / ``k_observe`` / ``k_predict``) exactly when the transport says its
-value is stale or superseded — the simulator's rule (:func:`lefo.sim.loop._receiver_tick`).
+value is stale or superseded — the simulator's rule (:func:`lefo.sim.step._receiver_tick`).
 
 - ``closed-loop``: :class:`ClosedSide` runs the simulator's own half of the loop
   (:func:`lefo.sim.step.operator_tick` — intent, arm impedance, device quantisation and velocity
@@ -32,7 +32,7 @@ import numpy as np
 
 from ..conceal.kernel import MAX_HORIZON, RING, ConcealKernel, k_observe, k_predict, k_reset
 from ..network.transport import CURRENT, rx_state, tx_decide
-from ..sim.loop import _arrivals, _header
+from ..sim.step import _arrivals, _header
 from ..sim.step import operator_state, operator_tick, remote_state, remote_tick
 
 __all__ = ["Side", "ClosedSide", "ReplaySide", "replay_tick"]
