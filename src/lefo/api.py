@@ -257,7 +257,8 @@ def conceal(source: Trace | str, methods: Any = ("extrapolation", "kalman"), *, 
     --trace``: fitted on its training part, concealed on its test part). ``loss``: fraction of
     packets lost; ``burst``: mean loss-run length (1: Bernoulli, > 1: Gilbert–Elliott);
     ``transport``: closed loop's deadband transport (``"ack"``, ``"refresh:refresh_ms=10"`` …);
-    ``guard``: concealments clipped to the training range widened by that fraction of its width.
+    ``guard``: each concealment's change from the newest real row clipped to the changes met in
+    training, widened by that fraction of their range (:mod:`lefo.conceal.guard`).
     A fitted estimator is used as it is (replay: it must have been fitted on ``source``'s
     training part unless ``allow_fitted``); names and unfitted estimators are fitted here, every
     named method with ``window`` rows of history (None: the window of the estimators given — e.g. a

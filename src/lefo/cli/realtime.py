@@ -37,9 +37,9 @@ def _add_loss(p: argparse.ArgumentParser, loss_default: float) -> None:
 
 def _add_guard(p: argparse.ArgumentParser) -> None:
     p.add_argument("--guard", type=float, default=0.5,
-                   help="clip every method's concealment to the training range widened by this fraction of its "
-                        "width (default 0.5)")
-    p.add_argument("--no-guard", dest="guard", action="store_const", const=None, help="no envelope guard")
+                   help="clip every method's change from the newest real row to the changes met in training, "
+                        "widened by this fraction of their range (default 0.5; hold is never changed)")
+    p.add_argument("--no-guard", dest="guard", action="store_const", const=None, help="no guard")
 
 
 def _trace(args: argparse.Namespace, checkpoint: str | None) -> Any:

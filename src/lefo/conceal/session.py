@@ -134,7 +134,7 @@ Builder = Callable[[str, Trace, Trace | None], ConcealKernel]
 
 def baseline_builder(name: str, guard: float | None = 0.5, window: int | None = None) -> Builder:
     """A builder of the registered method ``name``'s kernel for one side from (train, val), guarded
-    by the training range of the remote signal widened by ``guard`` × its width (None: unguarded),
+    by the changes the remote signal made in training, widened by ``guard`` × their range (None: unguarded),
     built with ``window`` rows (the run's, e.g. a checkpoint's; None: the method's own).
     A one-sided method (``contact``, ``reach``) holds on the other side. In closed loop
     :func:`conceal_session` fits it instead on what the receiver held in a loss-free loop

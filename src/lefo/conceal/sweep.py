@@ -75,7 +75,7 @@ class SweepCell:
     transport: str         # the deadband transport scheme (issue 15)
     methods: tuple[str, ...]
     duration_s: float | None = None  # simulated seconds (None: the dataset's own length)
-    guard: float | None = 0.5  # concealments clipped to the training range widened by this × its width
+    guard: float | None = 0.5  # concealments' changes clipped to the training changes widened by this × their range
     mapping: str | None = None  # replay: the mapping file the recording is read through (lefo.io.mapping)
 
 
@@ -116,7 +116,7 @@ class SweepConfig:
         if BASELINE not in self.methods:
             object.__setattr__(self, "methods", (BASELINE, *self.methods))
         if self.guard is not None and not (self.guard >= 0):
-            raise ConfigError(f"SweepConfig.guard must be >= 0 (a fraction of the training range) or None; "
+            raise ConfigError(f"SweepConfig.guard must be >= 0 (a fraction of the training changes' range) or None; "
                               f"got {self.guard!r}")
         if self.duration_s is not None and not (self.duration_s > 0):
             raise ConfigError(f"SweepConfig.duration_s must be > 0 s or None; got {self.duration_s!r}")

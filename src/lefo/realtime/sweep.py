@@ -15,8 +15,9 @@
 
 A method with no streaming form (its predictor's ``kernel()`` raises) cannot conceal in a running
 system and is left out with a note; so is a method that needs a trained checkpoint (``lefo train``):
-the sweep does not train networks per dataset. Every concealment is clipped to the
-training range widened by ``guard`` × its width (:func:`lefo.realtime.methods.envelope`).
+the sweep does not train networks per dataset. Every concealment's change from the newest real
+row is clipped to the changes met in training, widened by ``guard`` × their range
+(:func:`lefo.conceal.guard.guard_bounds`).
 
 Sizes: :func:`quick_config` (``make run``: 10 % loss, bursts 5 and 20, four datasets of four kinds,
 4 s runs, one seed) and :func:`full_config` (issue 10's grid: 4 rates × 3 bursts × 9 datasets × 10 seeds).
