@@ -32,7 +32,7 @@ from ..windows import WindowSpec
 from .base import Predictor
 from .direct import DirectRidge
 from .gating import blend
-from .receiver import ReceiverPart
+from .receiver import ReceiverPart, validation_sweep
 
 __all__ = ["ContactModel", "register_methods"]
 
@@ -115,14 +115,7 @@ class ContactModel(Predictor):
         self.fmax_ = float(max(np.linalg.norm(train.true[:, 6:9], axis=1).max(), self.params["f_on"]))
         self.beta_c_ = np.zeros((H, N_FEATURES))
         self.beta_d_ = np.ones((H, N_FEATURES))
-        own = np.concatenate([train.own, val.own])
-        view = np.concatenate([train.view, val.view])
-        true = np.concatenate([train.true, val.true])
-        first = len(train) + self.spec.window
-        m = len(own) - H - first
-        if m <= 0:
-            raise DataError(f"{self.name}: the validation part ({len(val)} rows) is too short for "
-                            f"{H} horizons and a window of {self.spec.window}")
+        own, view, true, first, m = validation_sweep(self.name, train, val, H, self.spec.window)
         ip, fp = self._pack()
         pred = np.zeros((m, H, N_FEATURES))
         conf = np.zeros(m, dtype=np.bool_)

@@ -37,7 +37,7 @@ from .gating import Envelope, shrinkage
 from .receiver import ReceiverPart
 from .replica import ReplicaParams, fit_lag, replica_features
 
-__all__ = ["DirectRidge", "direct_features", "features_at", "register_methods"]
+__all__ = ["DirectRidge", "direct_features", "features_at", "horizon_groups", "register_methods"]
 
 logger = logging.getLogger(__name__)
 
@@ -85,6 +85,15 @@ def features_at(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray, 
         return x
     own_force = (own[q][:, :, 6:9] - own[b][:, None, 6:9]).reshape(j.size, -1) if offsets else np.zeros((j.size, 0))
     return np.concatenate([x, own_force, replica_features(own, rem, j, o, r, replica)], axis=1)
+
+
+def horizon_groups(j: np.ndarray, o: np.ndarray, r: np.ndarray, horizons: int, window: int):
+    """(k, sel) for each model index k = min(r − j, H) − 1 in use: sel the indices of the rows
+    concealed with it, among those with a full window behind j and min(j, o) (the others hold)."""
+    hh = np.minimum(r - j, horizons) - 1
+    ok = (j >= window) & (np.minimum(j, o) >= window)
+    for k in np.unique(hh[ok]):
+        yield int(k), np.flatnonzero(ok & (hh == k))
 
 
 class DirectRidge(Predictor):
@@ -249,10 +258,7 @@ class DirectRidge(Predictor):
         """(m, 9) concealments of rows r (numpy path of the kernel; rem rows after j unused)."""
         j, o, r = (np.atleast_1d(np.asarray(a, dtype=np.int64)) for a in (j, o, r))
         out = rem[j].astype(np.float64)
-        hh = np.minimum(r - j, self.horizons) - 1
-        ok = (j >= self.spec.window) & (np.minimum(j, o) >= self.spec.window)
-        for k in np.unique(hh[ok]):
-            sel = np.flatnonzero(ok & (hh == k))
+        for k, sel in horizon_groups(j, o, r, self.horizons, self.spec.window):
             x = features_at(own, rem, j[sel], o[sel], r[sel], self.spec.window, self.offsets, self.replica_)
             inside = self.envelope_.inside(x)
             delta = self.alpha_[k] * (x @ self.weights_[k] + self.bias_[k])

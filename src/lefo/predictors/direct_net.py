@@ -44,7 +44,7 @@ from ..model.trainer import SideTrainer
 from ..trace import Trace
 from ..windows import WindowSpec
 from .base import Predictor
-from .direct import DirectRidge, features_at
+from .direct import DirectRidge, features_at, horizon_groups
 from .gating import shrinkage
 from .receiver import ReceiverPart
 
@@ -200,10 +200,7 @@ class DirectNet(Predictor):
         self._require_fitted()
         j, o, r = (np.atleast_1d(np.asarray(a, dtype=np.int64)) for a in (j, o, r))
         out = rem[j].astype(np.float64)
-        hh = np.minimum(r - j, self.horizons) - 1
-        ok = (j >= self.spec.window) & (np.minimum(j, o) >= self.spec.window)
-        for k in np.unique(hh[ok]):
-            sel = np.flatnonzero(ok & (hh == k))
+        for k, sel in horizon_groups(j, o, r, self.horizons, self.spec.window):
             x = features_at(own, rem, j[sel], o[sel], r[sel], self.spec.window, self.offsets, self.ridge.replica_)
             inside = self.ridge.envelope_.inside(x)
             delta = x @ self.ridge.weights_[k] + self.ridge.bias_[k] + self._mlp(x[:, :self.d0])[:, k]

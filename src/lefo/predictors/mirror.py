@@ -38,7 +38,7 @@ from ..windows import WindowSpec
 from .base import Predictor
 from .direct import DirectRidge
 from .gating import shrinkage
-from .receiver import ReceiverPart
+from .receiver import ReceiverPart, validation_sweep
 
 __all__ = ["MirrorModel"]
 
@@ -151,14 +151,7 @@ class MirrorModel(Predictor):
         H = self.horizons
         self.direct_ = DirectRidge(self.spec, horizons=H, own_delay=1).fit_parts(train, val)
         self._fit_replica(train)
-        own = np.concatenate([train.own, val.own])
-        view = np.concatenate([train.view, val.view])
-        true = np.concatenate([train.true, val.true])
-        first = len(train) + self.spec.window
-        m = len(own) - H - first
-        if m <= 0:
-            raise DataError(f"{self.name}: the validation part ({len(val)} rows) is too short for "
-                            f"{H} horizons and a window of {self.spec.window}")
+        own, view, true, first, m = validation_sweep(self.name, train, val, H, self.spec.window)
         ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_, jitter=self.jitter_)
         pred = np.zeros((m, H, N_FEATURES))
         regime = np.zeros((m, H), dtype=np.int64)

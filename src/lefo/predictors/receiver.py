@@ -19,7 +19,7 @@ from ..errors import DataError
 from ..features import N_FEATURES, OTHER_SIDE
 from ..trace import SPLIT_FRACTIONS, Trace
 
-__all__ = ["ReceiverPart", "loop_parts"]
+__all__ = ["ReceiverPart", "loop_parts", "validation_sweep"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,3 +60,20 @@ def loop_parts(run, side: str, fractions: tuple[float, float, float] = SPLIT_FRA
     """The chronological training and validation parts of one side of a loss-free closed-loop run."""
     a, b = run.trace.split_indices(fractions)
     return ReceiverPart.from_loop(run, side, 0, a), ReceiverPart.from_loop(run, side, a, b)
+
+
+def validation_sweep(name: str, train: ReceiverPart, val: ReceiverPart, horizons: int,
+                     window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """The training and validation parts joined, for a receiver run over both that is scored on the
+    validation anchors: (own, view, true (n, 9), the first anchor, the number of anchors m) —
+    anchors first … first + m − 1, each with ``horizons`` rows after it and ``window`` rows of
+    validation history; a validation part too short for them is refused, naming ``name``."""
+    own = np.concatenate([train.own, val.own])
+    view = np.concatenate([train.view, val.view])
+    true = np.concatenate([train.true, val.true])
+    first = len(train) + window
+    m = len(own) - horizons - first
+    if m <= 0:
+        raise DataError(f"{name}: the validation part ({len(val)} rows) is too short for "
+                        f"{horizons} horizons and a window of {window}")
+    return own, view, true, first, m

@@ -46,7 +46,8 @@ import numba as nb
 import numpy as np
 
 from ..conceal.k_lean import lean_kernel
-from ..conceal.kernel import MAX_HORIZON, RING, ConcealKernel, k_observe, k_predict, k_reset
+from ..conceal.kernel import (MAX_HORIZON, RING, ConcealKernel, envelope_prefix, guard_clip, k_observe, k_predict,
+                              k_reset)
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
 from ..windows import WindowSpec
@@ -67,7 +68,7 @@ ACCEPTED, LATE, EARLY, DUPLICATE, STALE, TOO_EARLY, MISSING = range(7)
 def _kernel_row(own, rem, real, row_of, row, o, w, back, kind, ip, fp, wp, st, sw, si, env, out):  # pragma: no cover
     """The concealment of one row (or the warm-up hold): the kernel's prediction from the newest
     real remote row before it (j) and own rows up to o, its change from rem[j] kept inside the
-    guard env = [lo; hi] (2, 9)."""
+    guard env = [lo, hi] (18,)."""
     ring = rem.shape[0]
     if row < w:
         for f in range(out.shape[0]):
@@ -79,9 +80,7 @@ def _kernel_row(own, rem, real, row_of, row, o, w, back, kind, ip, fp, wp, st, s
             out[f] = rem[(row - 1) % ring, f]
         return
     k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, row, out)
-    jj = j % ring
-    for f in range(out.shape[0]):
-        out[f] = rem[jj, f] + min(max(out[f] - rem[jj, f], env[0, f]), env[1, f])
+    guard_clip(env, rem, j, out)
 
 
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
@@ -230,10 +229,11 @@ class StreamingPredictor:
         #: rows back a concealment looks for the newest real remote row (its anchor and the guard's);
         #: beyond them the previous concealment is held
         self._reach = min(MAX_HORIZON, self.ring - spec.window - 1)
-        # lo and hi travel as one (2, 9) array: with them apart, the 20-argument commit kernel
-        # leaked ~400 B per call under numba 0.68 (seen with tracemalloc)
-        self._env = np.vstack([np.full(N_FEATURES, -np.inf), np.full(N_FEATURES, np.inf)])
-        self._lo, self._hi = self._env[0], self._env[1]
+        # lo and hi travel as one (18,) array, the layout of a kernel's guard prefix: with them
+        # apart, the 20-argument commit kernel leaked ~400 B per call under numba 0.68 (seen with
+        # tracemalloc)
+        self._env = envelope_prefix()
+        self._lo, self._hi = self._env[:N_FEATURES], self._env[N_FEATURES:]
         if bounds is not None:
             lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
             if lo.shape != (N_FEATURES,) or hi.shape != (N_FEATURES,) or not ((lo <= 0) & (hi >= 0)).all():
