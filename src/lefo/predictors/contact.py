@@ -76,6 +76,7 @@ class ContactModel(Predictor):
         f = rem[:, 6:9]
         on = np.linalg.norm(f, axis=1) > self.params["f_on"]
         m = max(self.lags) + 1
+        on &= train.within(np.arange(len(train)), m, 0)  # no lag reaching into another trial
         on[:m] = False
         if on.sum() < 10:
             return self.lags[0]
@@ -115,12 +116,14 @@ class ContactModel(Predictor):
         self.fmax_ = float(max(np.linalg.norm(train.true[:, 6:9], axis=1).max(), self.params["f_on"]))
         self.beta_c_ = np.zeros((H, N_FEATURES))
         self.beta_d_ = np.ones((H, N_FEATURES))
-        own, view, true, first, m = validation_sweep(self.name, train, val, H, self.spec.window)
+        both, first, m, keep = validation_sweep(self.name, train, val, H, self.spec.window)
+        own, view, true = both.own, both.view, both.true
         ip, fp = self._pack()
         pred = np.zeros((m, H, N_FEATURES))
         conf = np.zeros(m, dtype=np.bool_)
         k_contact.contact_sweep(ip, fp, self._state(), own, view, first, H, self.own_delay, pred, conf)
-        self.val_confident_ = float(conf.mean())
+        self.val_confident_ = float(conf[keep].mean())
+        conf &= keep  # anchors whose window and horizons lie in one trial
         if conf.sum() >= 10:
             j = first + np.flatnonzero(conf)
             hold = view[j]

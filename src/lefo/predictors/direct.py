@@ -157,10 +157,12 @@ class DirectRidge(Predictor):
 
     def _anchors(self, part: ReceiverPart) -> np.ndarray:
         w, n = self.spec.window, len(part)
-        if n < w + self.horizons + 2:
+        j = part.anchors(w, self.horizons)
+        if n < w + self.horizons + 2 or j.size < 2:
             raise DataError(f"fitting {self.name} with a window of {w} and {self.horizons} horizons needs at "
-                            f"least {w + self.horizons + 2} rows per part; got {n}")
-        return np.arange(w, n - self.horizons)
+                            f"least {w + self.horizons + 2} rows per part within one trial; got {n} rows"
+                            + (f" in {len(part.starts)} trials" if part.starts else ""))
+        return j
 
     def _xy(self, part: ReceiverPart, j, h) -> tuple[np.ndarray, np.ndarray]:
         r = j + h

@@ -114,7 +114,7 @@ class DirectNet(Predictor):
         if n < w + H + 2:
             raise DataError(f"fitting {self.name} with a window of {w} and {H} horizons needs at least "
                             f"{w + H + 2} rows per part; got {n}")
-        j = np.arange(w, n - H)[::stride]
+        j = part.anchors(w, H)[::stride]  # windows and horizons within one trial
         skip, y = np.empty((j.size, H, N_FEATURES)), np.empty((j.size, H, N_FEATURES))
         inside = np.empty((j.size, H), dtype=bool)
         x0 = None

@@ -120,17 +120,19 @@ class MirrorModel(Predictor):
     def _fit_replica(self, train: ReceiverPart) -> None:
         """lag_f and (μs, μd) by the replica's position error on the training part; then k, f_max."""
         w = self.spec.window
+        ok = train.within(np.arange(len(train)), w, 0)  # rows with a window of their own trial behind
+        ok[:w] = False
         best = (np.inf, None)
         for lag, mus, frac in itertools.product(LAGS, MU_STATIC, MU_DYNAMIC_FRACTION):
             rows, _ = self._trace(train, *self._pack(lag, 0.0, np.inf, mus, frac * mus))
-            err = ((rows[w:, 0:3] - train.true[w:, 0:3]) ** 2).sum()
+            err = ((rows[ok, 0:3] - train.true[ok, 0:3]) ** 2).sum()
             if err < best[0]:
                 best = (err, (lag, mus, frac * mus))
         self.lag_, self.mu_s_, self.mu_d_ = best[1]
         best = (np.inf, 0.0)
         for wj in JITTER_WEIGHTS:
             rows, _ = self._trace(train, *self._pack(self.lag_, 0.0, np.inf, self.mu_s_, self.mu_d_, jitter=wj))
-            err = ((rows[w:, 0:3] - train.true[w:, 0:3]) ** 2).sum()
+            err = ((rows[ok, 0:3] - train.true[ok, 0:3]) ** 2).sum()
             if err < best[0]:
                 best = (err, wj)
         self.jitter_ = best[1]
@@ -139,8 +141,7 @@ class MirrorModel(Predictor):
         self.fmax_ = float(self.params["f_max"])
         rows, regime = self._trace(train, *self._pack(self.lag_, 1.0, np.inf, self.mu_s_, self.mu_d_, jitter=self.jitter_))
         d, f = rows[:, 6:9], train.true[:, 6:9]  # d = P − G (k = 1, unclamped)
-        on = (regime == 2) & (np.linalg.norm(f, axis=1) < 0.98 * self.fmax_)
-        on[:w] = False
+        on = (regime == 2) & (np.linalg.norm(f, axis=1) < 0.98 * self.fmax_) & ok
         den = (d[on] ** 2).sum()
         self.k_ = float((d[on] * f[on]).sum() / den) if on.sum() >= 10 and den > 0 else 0.0
 
@@ -151,12 +152,12 @@ class MirrorModel(Predictor):
         H = self.horizons
         self.direct_ = DirectRidge(self.spec, horizons=H, own_delay=1).fit_parts(train, val)
         self._fit_replica(train)
-        own, view, true, first, m = validation_sweep(self.name, train, val, H, self.spec.window)
+        both, first, m, keep = validation_sweep(self.name, train, val, H, self.spec.window)
         ip, fp = self._pack(self.lag_, self.k_, self.fmax_, self.mu_s_, self.mu_d_, jitter=self.jitter_)
         pred = np.zeros((m, H, N_FEATURES))
         regime = np.zeros((m, H), dtype=np.int64)
-        k_mirror_fit.mirror_sweep(ip, fp, self._state(), self._state(), own, view, first, H, pred, regime)
-        self.beta_ = self._blend(own, view, true, first + np.arange(m), pred, regime)
+        k_mirror_fit.mirror_sweep(ip, fp, self._state(), self._state(), both.own, both.view, first, H, pred, regime)
+        self.beta_ = self._blend(both.own, both.view, both.true, first + np.flatnonzero(keep), pred[keep], regime[keep])
         logger.info("%s: lag %d (+1 at %.2f), mu %.2f/%.2f, k %.0f N/m, f_max %.2f N, beta_m mean per regime %s",
                     self.name, self.lag_, self.jitter_, self.mu_s_, self.mu_d_, self.k_, self.fmax_,
                     np.round(self.beta_[0].mean(axis=(1, 2)), 2))

@@ -24,7 +24,7 @@ from ..windows import WindowSpec
 from .base import Predictor
 from .direct import DirectRidge
 from .gating import blend
-from .receiver import ReceiverPart
+from .receiver import ReceiverPart, joined
 
 __all__ = ["ReachModel", "register_methods"]
 
@@ -91,17 +91,20 @@ class ReachModel(Predictor):
         self.direct_ = DirectRidge(self.spec, horizons=H).fit_parts(train, val)
         self.beta_m_ = np.zeros((H, N_FEATURES))
         self.beta_d_ = np.ones((H, N_FEATURES))
-        own = np.concatenate([train.own, val.own])
-        view = np.concatenate([train.view, val.view])
-        true = np.concatenate([train.true, val.true])
-        first = max(len(train), self.fit_rows + self.velocity_window + self.spec.window)
+        both = joined(train, val)
+        own, view, true = both.own, both.view, both.true
+        back = max(self.fit_rows + self.velocity_window, self.spec.window)
+        first = max(len(train), back)
         m = len(view) - H - first
-        if m <= 10:
-            raise DataError(f"{self.name}: the validation part ({len(val)} rows) is too short for {H} horizons")
+        keep = both.within(first + np.arange(max(m, 0)), back, H)  # the segment fit and the horizons in one trial
+        if m <= 10 or keep.sum() <= 10:
+            raise DataError(f"{self.name}: the validation part ({len(val)} rows) is too short for {H} horizons "
+                            f"within one trial")
         ip, fp = self._pack()
         pred = np.zeros((m, H, 6))
         k_reach.reach_sweep(ip, fp, self._state(), view, first, H, pred)
-        j = first + np.arange(m)
+        j = first + np.flatnonzero(keep)
+        pred = pred[keep]
         hold = view[j]
         for h in range(1, H + 1):
             o = np.maximum(j + h - self.direct_.own_delay, j) if self.direct_.own_rows else j  # as the loop's receiver

@@ -19,7 +19,7 @@ from ..errors import DataError
 from ..features import N_FEATURES, OTHER_SIDE
 from ..trace import SPLIT_FRACTIONS, Trace
 
-__all__ = ["ReceiverPart", "loop_parts", "validation_sweep"]
+__all__ = ["ReceiverPart", "joined", "loop_parts", "segment_starts", "validation_sweep"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,12 +31,32 @@ class ReceiverPart:
     view: np.ndarray
     true: np.ndarray
     sample_rate_hz: float = 1000.0
+    #: rows where a new segment (a trial of a dataset joined from several) begins, ascending, in
+    #: 0 … n − 1: no window and no horizon may reach across one. 0 among them: the part is a
+    #: recording of its own, not the continuation of the part before it (see :func:`joined`).
+    starts: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         shapes = {a: np.shape(getattr(self, a)) for a in ("own", "view", "true")}
         n = shapes["own"][0] if len(shapes["own"]) == 2 else -1
         if any(s != (n, N_FEATURES) for s in shapes.values()):
             raise DataError(f"ReceiverPart arrays must all have shape (n, {N_FEATURES}); got {shapes}")
+        starts = tuple(int(s) for s in self.starts)
+        if any(not 0 <= a < n for a in starts) or list(starts) != sorted(set(starts)):
+            raise DataError(f"ReceiverPart segment starts must be distinct rows in 0 … {n - 1}, ascending; got {starts}")
+        object.__setattr__(self, "starts", starts)
+
+    def within(self, rows: np.ndarray, back: int, ahead: int) -> np.ndarray:
+        """(m,) bool: rows j whose rows j − back … j + ahead all lie in one segment."""
+        rows = np.asarray(rows, dtype=np.int64)
+        s = np.asarray(self.starts, dtype=np.int64)
+        return np.searchsorted(s, rows - back, side="right") == np.searchsorted(s, rows + ahead, side="right")
+
+    def anchors(self, back: int, ahead: int) -> np.ndarray:
+        """Rows j = back … n − ahead − 1 with rows j − back … j + ahead in one segment: the anchors
+        a fit may learn from (history and targets from one trial)."""
+        j = np.arange(back, len(self) - ahead)
+        return j[self.within(j, back, ahead)]
 
     def __len__(self) -> int:
         return self.own.shape[0]
@@ -45,7 +65,7 @@ class ReceiverPart:
     def from_trace(cls, trace: Trace, side: str) -> "ReceiverPart":
         """Replay semantics: the receiver's view of the remote side is the remote side's rows."""
         rem = trace.side(OTHER_SIDE[side])
-        return cls(side, trace.side(side), rem, rem, float(trace.sample_rate_hz))
+        return cls(side, trace.side(side), rem, rem, float(trace.sample_rate_hz), segment_starts(trace))
 
     @classmethod
     def from_loop(cls, run, side: str, start: int = 0, stop: int | None = None) -> "ReceiverPart":
@@ -56,24 +76,41 @@ class ReceiverPart:
         return cls(side, run.trace.side(side)[sl], rec.used[sl], rec.true[sl], float(run.trace.sample_rate_hz))
 
 
+def segment_starts(trace: Trace) -> tuple[int, ...]:
+    """The rows 0 … n − 1 where a segment of ``trace`` (``params["segments"]``) begins (none for a
+    trace of one piece)."""
+    n = len(trace)
+    return tuple(sorted({int(seg["start"]) for seg in trace.params.get("segments", []) if 0 <= int(seg["start"]) < n}))
+
+
 def loop_parts(run, side: str, fractions: tuple[float, float, float] = SPLIT_FRACTIONS) -> tuple[ReceiverPart, ReceiverPart]:
     """The chronological training and validation parts of one side of a loss-free closed-loop run."""
     a, b = run.trace.split_indices(fractions)
     return ReceiverPart.from_loop(run, side, 0, a), ReceiverPart.from_loop(run, side, a, b)
 
 
+def joined(train: ReceiverPart, val: ReceiverPart) -> ReceiverPart:
+    """The training and validation parts one after the other, the validation part's segment starts
+    shifted (its row 0 among them where it is a recording of its own, e.g. a split by trial; not
+    where the two are one run cut in two, as a closed-loop run's parts)."""
+    return ReceiverPart(train.side, np.concatenate([train.own, val.own]), np.concatenate([train.view, val.view]),
+                        np.concatenate([train.true, val.true]), train.sample_rate_hz,
+                        (*train.starts, *(len(train) + s for s in val.starts)))
+
+
 def validation_sweep(name: str, train: ReceiverPart, val: ReceiverPart, horizons: int,
-                     window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+                     window: int) -> tuple[ReceiverPart, int, int, np.ndarray]:
     """The training and validation parts joined, for a receiver run over both that is scored on the
-    validation anchors: (own, view, true (n, 9), the first anchor, the number of anchors m) —
-    anchors first … first + m − 1, each with ``horizons`` rows after it and ``window`` rows of
-    validation history; a validation part too short for them is refused, naming ``name``."""
-    own = np.concatenate([train.own, val.own])
-    view = np.concatenate([train.view, val.view])
-    true = np.concatenate([train.true, val.true])
+    validation anchors: (the joined part, the first anchor, the number of anchors m, keep (m,)
+    bool) — anchors first … first + m − 1, each with ``horizons`` rows after it and ``window``
+    rows of validation history; ``keep`` the anchors whose window and horizons lie in one segment
+    (the receiver runs through every row; only those are scored). A validation part too short for
+    them is refused, naming ``name``."""
+    both = joined(train, val)
     first = len(train) + window
-    m = len(own) - horizons - first
-    if m <= 0:
+    m = len(both) - horizons - first
+    keep = both.within(first + np.arange(max(m, 0)), window, horizons)
+    if m <= 0 or not keep.any():
         raise DataError(f"{name}: the validation part ({len(val)} rows) is too short for "
-                        f"{horizons} horizons and a window of {window}")
-    return own, view, true, first, m
+                        f"{horizons} horizons and a window of {window} within one trial")
+    return both, first, m, keep

@@ -31,6 +31,7 @@ from ..features import N_FEATURES, side_columns
 from ..trace import Trace
 from ..windows import WindowSpec
 from .base import Predictor
+from .receiver import segment_starts
 
 __all__ = ["VARPredictor", "select_order_aic"]
 
@@ -42,6 +43,18 @@ _RANK_TOL = 1e-9
 #: Eigenvalues of the innovation covariance below this fraction of the largest count as this fraction
 #: in AIC's log-determinant (see :func:`select_order_aic`).
 _LOGDET_FLOOR = 1e-12
+
+
+def _boundary_dummies(n: int, starts: list[int], order: int) -> np.ndarray | None:
+    """(n, m) indicators of the rows s … s + order − 1 after each segment start s (None if none):
+    each absorbs its row's residual, so the fit equals one that leaves out every row whose lags
+    reach into the trial before (Frisch–Waugh), with statsmodels' own VAR."""
+    rows = sorted({s + i for s in starts for i in range(order) if order <= s + i < n})
+    if not rows:
+        return None
+    out = np.zeros((n, len(rows)))
+    out[rows, np.arange(len(rows))] = 1.0
+    return out
 
 
 def select_order_aic(data: np.ndarray, max_order: int, trend: str = "c") -> int:
@@ -153,15 +166,18 @@ class VARPredictor(Predictor):
                         ", ".join(names[j] for j in dep))
 
         data = z[:, indep]
+        starts = [s for s in segment_starts(train) if s > 0]  # trials joined: no lag reaches across
         if self.order is not None:
             order = self.order
         else:
-            recent = data[-max(self.select_samples, n_min):]
+            bounds = [0, *starts, len(data)]
+            a, b = max(zip(bounds[:-1], bounds[1:]), key=lambda ab: (ab[1] - ab[0], ab[0]))  # the longest trial
+            recent = data[max(a, b - max(self.select_samples, n_min)):b]
             # A column can be constant on the recent stretch only (e.g. a contact axis held
             # still late in a drag): compare the orders on the columns that move there.
             moving = np.ptp(recent, axis=0) > 0
-            order = select_order_aic(recent[:, moving], p_max, self.trend) if moving.any() else 1
-        res = VAR(data).fit(order, trend=self.trend)
+            order = select_order_aic(recent[:, moving], p_max, self.trend) if moving.any() and len(recent) > 2 * p_max + 2 else 1
+        res = VAR(data, exog=_boundary_dummies(len(data), starts, order)).fit(order, trend=self.trend)
         p = int(res.k_ar)
         b = np.asarray(res.coefs, dtype=np.float64).reshape(p, indep.size, indep.size)  # (p, r, r)
         c_z = np.asarray(res.intercept, dtype=np.float64) if self.trend == "c" else np.zeros(indep.size)
