@@ -170,6 +170,9 @@ def _bad(tmp_path, text: str) -> Path:
     (('lever_arm_m = 0.1\n', ''), ["human.force_x.unit", "needs the lever arm", "lever_arm_m"]),
     (('[trials]', '[trials]\nregex = "x"'), ["trials.regex", "unknown key"]),
     (('sign = -1', 'sign = 2'), ["human.position_z.sign", "1 or -1"]),
+    (('[trials]', '[boundary]\nhuman_force = "sensor"\n[trials]'), ["boundary.human_force", "unknown kind 'sensor'",
+                                                                 "displayed, held"]),
+    (('[trials]', '[boundary]\nrobot_force = "held"\n[trials]'), ["boundary.robot_force", "unknown key"]),
 ])
 def test_bad_mappings_name_the_key_and_the_fix(tmp_path, change, words):
     old, new = change
@@ -251,3 +254,16 @@ def test_conceal_reads_a_recording_through_the_mapping(capsys):
                  "--methods", "hold", "--loss", "0.1", "--burst", "5"]) == 0
     out = capsys.readouterr().out
     assert "| human | hold |" in out and "| robot | hold |" in out and "m2_question1a_spring" in out
+
+
+def test_boundary_human_force_reaches_the_trace(tmp_path, second):
+    """``[boundary] human_force`` is read into the trace (default "displayed"), and a replay reads it."""
+    from lefo.conceal.replay import DEFAULT_BOUNDARY, Boundary
+
+    path = write_second(tmp_path, "soft_01", np.arange(0, 100, 1.0))
+    assert read_mapped(path, second).params["human_force"] == "displayed"
+    held = read_mapped(path, _bad(tmp_path, SECOND.replace("[trials]", '[boundary]\nhuman_force = "held"\n[trials]')))
+    assert held.params["human_force"] == "held"
+    assert not DEFAULT_BOUNDARY.displayed(held) and Boundary(human_force="displayed").displayed(held)
+    with pytest.raises(ConfigError, match="Boundary.human_force must be one of displayed, held"):
+        Boundary(human_force="sensor")

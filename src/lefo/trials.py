@@ -120,6 +120,7 @@ def join_trials(trials: list[Trace], mapping, *, name: str = "trials", window: i
     first = trials[0].params
     params = {
         "source": "mapped-folder", "mapping": first.get("mapping"), "present": present, "segments": segments,
+        "human_force": mapping.human_force,
         "split_rows": [a, b], "trials": len(trials),
         "split": {"mode": mapping.split_mode, "fractions": list(mapping.fractions), "seed": mapping.seed,
                   **{p: sorted({s["trial"] for s in segments if s["part"] == p}) for p in PARTS}},

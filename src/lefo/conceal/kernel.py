@@ -46,7 +46,7 @@ from ..errors import ConfigError
 from ..features import N_FEATURES
 
 __all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict", "k_link",
-           "hold_kernel", "ENVELOPE", "guard_clip"]
+           "hold_kernel", "ENVELOPE", "guard_clip", "fill_run"]
 
 #: Rows each ring buffer keeps (a power of two).
 RING = 512
@@ -117,6 +117,26 @@ def hold_kernel(side: str, lo: np.ndarray | None = None, hi: np.ndarray | None =
 # as modules at the end of this file (numba resolves ``module.function`` when it compiles the
 # dispatch, at first call; a kind module that imports the simulator, which imports this dispatch,
 # then finds it defined)
+
+
+@nb.njit(cache=True, nogil=True)
+def fill_run(rem, a, t):  # pragma: no cover - compiled
+    """A loss run ended: real row ``t`` is in the ring after real row ``a``. The rows a+1 … t−1,
+    its concealment, become the straight line from row a to row t in ``rem`` — what the windows of
+    later concealments read of the run, as a receiver that knows both ends would fill it (the
+    concealment shown at the time is not changed: it was used). Nothing when the run outlasted the
+    ring (row a is gone). Every receiver calls it when a run ends (the simulator's loop, the replay,
+    the reference driver, the streaming receiver)."""
+    ring = rem.shape[0]
+    n = t - a
+    if n < 2 or n >= ring:
+        return
+    ia, it = a % ring, t % ring
+    for q in range(a + 1, t):
+        w = (q - a) / n
+        iq = q % ring
+        for f in range(rem.shape[1]):
+            rem[iq, f] = (1.0 - w) * rem[ia, f] + w * rem[it, f]
 
 
 @nb.njit(cache=True, nogil=True)

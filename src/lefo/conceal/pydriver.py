@@ -4,8 +4,9 @@ and of the per-call benchmark (``benchmarks/bench_conceal_kernels.py``).
 Independent of the compiled drivers (:mod:`lefo.conceal.replay`, the simulator's loop): it stores
 rows in the two rings and calls ``k_reset`` / ``k_observe`` / ``k_predict`` one at a time, as a
 receiver does, with the replay's information boundary: the robot side sees none of its own rows
-during a loss run (``o = j``); the human side sees its own rows up to the concealed one, and as its
-own force what its device displays (the concealment). Beyond :data:`~lefo.conceal.kernel.MAX_HORIZON`
+during a loss run (``o = j``); the human side sees its own rows up to the one before the concealed
+one (``o = t − 1``, as in the closed loop), and as its own force what its device displays (the
+concealment). Beyond :data:`~lefo.conceal.kernel.MAX_HORIZON`
 rows of a run the last concealment is held, as every receiver does. The first row is received.
 """
 
@@ -15,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from .kernel import MAX_HORIZON, RING, ConcealKernel, k_observe, k_predict, k_reset
+from .kernel import MAX_HORIZON, RING, ConcealKernel, fill_run, k_observe, k_predict, k_reset
 
 __all__ = ["receive", "Timings", "windows_one_step"]
 
@@ -48,6 +49,8 @@ def receive(kern: ConcealKernel, own_true: np.ndarray, rem_true: np.ndarray, los
         own[t % RING] = own_true[t]
         if not lost[t] or j < 0:
             rem[t % RING] = rem_true[t]
+            if 0 <= j < t - 1:  # a run ended: later windows read it filled in
+                fill_run(rem, j, t)
             j = t
             t0 = clock() if clock else 0
             k_observe(*args, own, rem, j, t)
@@ -56,7 +59,7 @@ def receive(kern: ConcealKernel, own_true: np.ndarray, rem_true: np.ndarray, los
         else:
             if t - j < MAX_HORIZON:  # beyond it: the last concealment is held
                 t0 = clock() if clock else 0
-                k_predict(*args, own, rem, j, t if human else (t - 1 if robot_sees_own else j), t, out)
+                k_predict(*args, own, rem, j, t - 1 if human or robot_sees_own else j, t, out)
                 if clock:
                     timings.predict_ns.append(clock() - t0)
             rem[t % RING] = out

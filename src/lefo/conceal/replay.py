@@ -8,13 +8,16 @@ features that do not depend on the lost stream (:class:`Boundary`):
 
 - default, human side: it keeps its own position and velocity (the hand moves on its own), not its
   own force: in its place, the force its device would have shown — its own concealment of the
-  robot's force at the tick before;
+  robot's force at the tick before — where the force column is the rendered force (a mapping's
+  ``[boundary] human_force = "displayed"``, the default, and the simulator's traces), or its value
+  at the last row before the run where it is not (``"held"``: a hand-force sensor);
 - default, robot side: none of its own samples until the run ends (its own rows stay at the last
   one before the run: the kernels read own rows up to ``o`` only).
 
 Every row of the recording is one packet (no deadband), received at its own tick unless lost; a
 receiver knows at once that a row is missing (sequence numbers) and conceals it with its kernel
-through ``k_reset`` / ``k_observe`` / ``k_predict``. Losses are drawn per direction from the
+through ``k_reset`` / ``k_observe`` / ``k_predict``; a concealment at tick t reads its own rows up
+to t − 1 at most, as in the closed loop (and as the concealers are fitted). Losses are drawn per direction from the
 channel's seeded Bernoulli or Gilbert–Elliott process.
 
 A trace joined from several trials (``trace.params["segments"]``, e.g. a folder of recordings read
@@ -34,9 +37,10 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..features import FEATURES, GROUPS, SIDES
+from ..io.mapping import HUMAN_FORCE_KINDS
 from ..network.channel import LOSS_MODELS, Channel, ChannelConfig
 from ..trace import Trace
-from .kernel import MAX_HORIZON, RING, ConcealKernel, hold_kernel, k_observe, k_predict, k_reset
+from .kernel import MAX_HORIZON, RING, ConcealKernel, fill_run, hold_kernel, k_observe, k_predict, k_reset
 from .loop import WARMUP_S, _run_position
 from .run import LoopRun, ReceiverRun
 
@@ -56,8 +60,14 @@ class Boundary:
 
     human: tuple[str, ...] = ("force",)
     robot: tuple[str, ...] = ("position", "velocity", "force")
+    #: the human side's hidden force: "displayed" (its own concealment), "held" (its last value), or
+    #: None: as the trace says (``params["human_force"]``, from its mapping; "displayed" without one)
+    human_force: str | None = None
 
     def __post_init__(self) -> None:
+        if self.human_force not in (None, *HUMAN_FORCE_KINDS):
+            raise ConfigError(f"Boundary.human_force must be one of {', '.join(HUMAN_FORCE_KINDS)} or None; "
+                              f"got {self.human_force!r}")
         for side in SIDES:
             groups = tuple(getattr(self, side))
             bad = [g for g in groups if g not in GROUPS]
@@ -73,14 +83,23 @@ class Boundary:
             m[GROUPS[g]] = True
         return m
 
-    def describe(self) -> dict[str, Any]:
+    def displayed(self, trace: Trace) -> bool:
+        """Whether the human side's hidden force is replaced by its own concealment on ``trace``."""
+        kind = self.human_force or trace.params.get("human_force", "displayed")
+        if kind not in HUMAN_FORCE_KINDS:
+            raise ConfigError(f"trace {trace.name!r}: params['human_force'] must be one of "
+                              f"{', '.join(HUMAN_FORCE_KINDS)}; got {kind!r}")
+        return kind == "displayed"
+
+    def describe(self, trace: Trace | None = None) -> dict[str, Any]:
         out = {}
+        shown = "its own concealment" if trace is None or self.displayed(trace) else "held"
         for side in SIDES:
             m = self.mask(side)
             out[side] = {"hidden_own_features": [f for f, h in zip(FEATURES, m) if h],
                          "during_a_loss_run": ("none of its own rows" if m.all() else
                                                "its own rows, hidden features replaced"
-                                               + (" (force: its own concealment)" if side == "human" else ""))}
+                                               + (f" (force: {shown})" if side == "human" else ""))}
         return out
 
 
@@ -115,8 +134,9 @@ def replay_run(trace: Trace, kernels: dict[str, ConcealKernel] | None = None, *,
             raise ConfigError(f"kernels[{side!r}] is a {kern.side}-side concealer ({kern.name})")
         own = trace.human if side == "human" else trace.robot
         rem = trace.robot if side == "human" else trace.human
+        conc = side == "human" and boundary.displayed(trace)
         used = np.concatenate([replay_receiver(kern, own[a:b], rem[a:b], lost[direction][a:b], boundary.mask(side),
-                                               side == "human") for a, b in bounds])
+                                               conc) for a, b in bounds])
         receivers[side] = ReceiverRun(side=side, method=kern.name, used=used, true=rem, concealed=lost[direction],
                                       horizon=_run_position(lost[direction]), scored=scored)
         stats[direction] = {"scheme": "every row", "packets": int(n), "lost": int(lost[direction].sum()),
@@ -126,7 +146,7 @@ def replay_run(trace: Trace, kernels: dict[str, ConcealKernel] | None = None, *,
               "segments": len(bounds), "restart_rows_unscored": RESTART_ROWS,
               "methods": {s: r.method for s, r in receivers.items()}}
     return LoopRun(mode="replay", trace=trace, receivers=receivers, reference=None, transport=stats,
-                   boundary=boundary.describe(), config=config)
+                   boundary=boundary.describe(trace), config=config)
 
 
 def segment_bounds(trace: Trace) -> list[tuple[int, int]]:
@@ -164,7 +184,8 @@ def _replay(kind, ip, fp, wp, st, sw, si, own_rows, rem_rows, lost, hidden, hide
             for f in range(9):
                 own[tt, f] = own_rows[t, f]
                 rem[tt, f] = rem_rows[t, f]
-            if t > 0 and lost[t - 1]:  # the run ended: its own rows become visible
+            if t > 0 and lost[t - 1]:  # the run ended: its rows filled in, its own rows visible
+                fill_run(rem, j, t)
                 for q in range(j + 1, t):
                     for f in range(9):
                         if hide_all or not (force_conc and f >= 6 and hidden[f]):
@@ -183,7 +204,7 @@ def _replay(kind, ip, fp, wp, st, sw, si, own_rows, rem_rows, lost, hidden, hide
                     own[tt, f] = used[t - 1, f]  # the force its device showed
                 else:
                     own[tt, f] = own_rows[j, f]
-            o = t
+            o = t - 1  # a concealment at tick t reads own rows up to t − 1, as in the closed loop
         if t - j < MAX_HORIZON:  # beyond it: the last concealment is held
             k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, t, out)
         for f in range(9):

@@ -114,7 +114,7 @@ def read_mapped_file(path: str | os.PathLike, mapping: Mapping, *, rate_hz: floa
     name = trial_name(path)
     params = {
         "source": "mapped", "file": path.name, "mapping": Path(mapping.source).name, "trial": name,
-        "condition": mapping.condition_of(path.name),
+        "condition": mapping.condition_of(path.name), "human_force": mapping.human_force,
         "present": {side: list(mapping.sides[side].present) for side in SIDES},
         "resampling": {"source_rate_hz": round(res.source_rate_hz, 6), "rate_hz": rate, "source_rows": res.source_rows,
                        "irregular": res.irregular, "unchanged": res.unchanged, "start_s": float(time_s[0]),

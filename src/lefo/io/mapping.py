@@ -43,11 +43,21 @@ Example (shipped: ``src/lefo/data/tue_1dof/mapping.toml``, for the TU/e 1-DOF re
     [robot]
     ...
 
+    [boundary]                     # optional
+    human_force = "held"           # displayed (default) | held: what the operator's force column is
+
 A feature's value is ``sign × scale × unit_factor × column`` with ``sign`` ±1 (default 1),
 ``scale`` an extra factor (default 1) and ``unit_factor`` the factor of its unit into lefo's
 (m, m/s, N); angular units need ``lever_arm_m`` (top level, or per side). Every feature of a
 side is either mapped or listed in ``absent``; absent features are filled with 0 and marked
 absent on the trace (:attr:`lefo.trace.Trace.present`).
+
+``[boundary] human_force`` tells a replay what the operator side's force column is, so what it
+shows there while the robot's stream is lost (:class:`lefo.conceal.replay.Boundary`): the force
+the device rendered (``"displayed"``, the simulator's and Chai3D's log: the robot's force as
+received, so during a loss its own concealment of it), or a force that depends on the lost
+stream in a way the receiver cannot model (``"held"``, e.g. a hand-force sensor on a lever:
+its value at the last row before the loss run).
 """
 
 from __future__ import annotations
@@ -85,7 +95,13 @@ RESAMPLE_RULES: tuple[str, ...] = ("linear", "hold", "mean")
 _DEFAULT_RULES = {"position": "linear", "velocity": "linear", "force": "mean"}
 SPLIT_MODES: tuple[str, ...] = ("chronological", "trials")
 _TOP_KEYS = {"format", "version", "lever_arm_m", "time", "resample", "trials", "split", "human", "robot",
-             "description"}
+             "description", "boundary"}
+#: ``[boundary] human_force``: what the operator side's force column is, so what a replay shows in its
+#: place during a loss of the robot's stream (:class:`lefo.conceal.replay.Boundary`): ``"displayed"``
+#: — the force its device rendered (the robot's force as received), so its own concealment of it;
+#: ``"held"`` — a force that depends on the lost stream in a way the receiver cannot model (e.g. a
+#: hand-force sensor), so its value at the last row before the loss run.
+HUMAN_FORCE_KINDS: tuple[str, ...] = ("displayed", "held")
 
 
 @dataclass(frozen=True)
@@ -129,6 +145,7 @@ class Mapping:
     fractions: tuple[float, float, float]
     seed: int
     named: dict[str, tuple[str, ...]] | None  # split mode "trials": part -> trial names, or None
+    human_force: str = "displayed"  # [boundary] human_force, one of HUMAN_FORCE_KINDS
 
     @property
     def time_factor_s(self) -> float:
@@ -318,7 +335,14 @@ def parse_mapping(data: dict[str, Any], source: str = "mapping") -> Mapping:
                        "write a Python regex, e.g. '_(?P<condition>spring|foam)'") from None
     sides = {side: _side(data, side, lever, source) for side in SIDES}
     mode, fractions, seed, named = _split(data, source)
-    return Mapping(source, column, unit, rate, rules, sides, pattern, condition, mode, fractions, seed, named)
+    boundary = _table(data, "boundary", source)
+    _unknown(boundary, {"human_force"}, "boundary.", source)
+    human_force = boundary.get("human_force", "displayed")
+    if human_force not in HUMAN_FORCE_KINDS:
+        raise _err(source, "boundary.human_force", f"unknown kind {human_force!r}",
+                   f"use one of {', '.join(HUMAN_FORCE_KINDS)} (\"held\" for a hand-force sensor)")
+    return Mapping(source, column, unit, rate, rules, sides, pattern, condition, mode, fractions, seed, named,
+                   human_force)
 
 
 def read_mapping(path: str | os.PathLike) -> Mapping:

@@ -46,7 +46,7 @@ import numba as nb
 import numpy as np
 
 from ..conceal.k_lean import lean_kernel
-from ..conceal.kernel import (MAX_HORIZON, RING, ConcealKernel, envelope_prefix, guard_clip, k_observe, k_predict,
+from ..conceal.kernel import (MAX_HORIZON, RING, ConcealKernel, envelope_prefix, fill_run, guard_clip, k_observe, k_predict,
                               k_reset)
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
@@ -343,6 +343,11 @@ class StreamingPredictor:
         self._rem[s] = sample
         self._real[s] = True
         self._row_of[s] = seq
+        if 0 < seq <= t:  # the run before this row ended: later windows read it filled in, as every
+            # receiver does (a late row fills the gap before it; the rows after it are concealed again)
+            a = _anchor(self._real, self._row_of, seq, self._reach, self.ring)
+            if 0 <= a < seq - 1:
+                fill_run(self._rem, a, seq)
         self._engine.observe(self, seq)
         if seq < t:
             if self._dirty < 0 or seq + 1 < self._dirty:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..conceal.kernel import MAX_HORIZON, RING, k_link, k_observe, k_predict
+from ..conceal.kernel import MAX_HORIZON, RING, fill_run, k_link, k_observe, k_predict
 from ..network.deadband import deadband_step, weber_should_send
 from ..network.transport import CURRENT, R_HEARD, S_ACKED, rx_packet, rx_state, tx_decide, tx_header
 from .device import clamp_norm, quantise
@@ -39,6 +39,8 @@ def _receive_row(t, state, held, kind, ip, fp, wp, st, sw, si, own, rem, real, o
     if state == CURRENT:
         for f in range(9):
             rem[tt, f] = held[f]
+        if real < t - 1:  # a run ended: later windows read it filled in
+            fill_run(rem, real, t)
         k_observe(kind, ip, fp, wp, st, sw, si, own, rem, t, t - 1)
         return t
     if t - real < MAX_HORIZON:
