@@ -247,7 +247,10 @@ def _side(cfg: EndpointConfig, tp_spec: TransportConfig) -> Side:
     own = arrays["own"]
     if own.ndim != 2 or own.shape[1] != 9:
         raise ConfigError(f"{cfg.inputs}: own samples must have shape (n, 9); got {own.shape}")
-    return ReplaySide(cfg.side, kernel, own, arrays["init"], arrays["hidden"], tp, cfg.slack)
+    shown = np.asarray(arrays["displayed"]).ravel()
+    if shown.size != 1 or shown.dtype != np.bool_:
+        raise ConfigError(f"{cfg.inputs}: displayed must be one bool; got {shown.dtype} of shape {shown.shape}")
+    return ReplaySide(cfg.side, kernel, own, arrays["init"], arrays["hidden"], tp, cfg.slack, bool(shown[0]))
 
 
 def _write_outputs(cfg: EndpointConfig, side: Side, rows: int, report: dict[str, Any]) -> None:

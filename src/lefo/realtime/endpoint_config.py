@@ -27,7 +27,7 @@ MODES = ("closed-loop", "replay")
 _INPUTS = {"closed-loop": {"human": ("rows", "intent", "intent_v", "grip", "operator", "device", "window", "forward",
                                      "dt"),
                            "robot": ("rows", "init", "planes", "boxes", "contact", "device", "window", "backward", "dt")},
-           "replay": {"human": ("own", "init", "hidden"), "robot": ("own", "init", "hidden")}}
+           "replay": {"human": ("own", "init", "hidden", "displayed"), "robot": ("own", "init", "hidden", "displayed")}}
 
 
 def is_loopback(host: str) -> bool:
@@ -118,7 +118,8 @@ def read_inputs(path: str | os.PathLike, mode: str, side: str) -> dict[str, np.n
     """The arrays of an endpoint's inputs file (an .npz without pickles): closed loop, operator:
     rows (1,) = n, intent, intent_v (n, 3), grip (n,), operator (5,), device (3,), window (1,), forward (3,), dt (1,);
     remote: init (9,), planes, boxes, contact (6,), device, window, backward (2,), dt; replay: own
-    (n, 9), init (9,) (the remote row held before the first arrival), hidden bool (9,)."""
+    (n, 9), init (9,) (the remote row held before the first arrival), hidden bool (9,), displayed bool
+    (1,) (the hidden force is its own concealment, :meth:`lefo.conceal.replay.Boundary.displayed`)."""
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: np.ascontiguousarray(z[k]) for k in z.files}

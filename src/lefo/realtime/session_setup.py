@@ -111,16 +111,19 @@ def closed_inputs(inputs: LoopInputs, init: np.ndarray) -> dict[str, dict[str, n
 
 def replay_inputs(trace: Trace, boundary: Boundary) -> dict[str, dict[str, np.ndarray]]:
     """side → the arrays of its inputs file, replay: its recorded rows, the remote row it holds
-    before the first arrival (the recording's first), the own features hidden during a loss run."""
-    return {s: {"own": trace.side(s), "init": trace.side(OTHER_SIDE[s])[0], "hidden": boundary.mask(s)} for s in SIDES}
+    before the first arrival (the recording's first), the own features hidden during a loss run,
+    and whether the human side's hidden force is its own concealment (else held)."""
+    shown = boundary.displayed(trace)
+    return {s: {"own": trace.side(s), "init": trace.side(OTHER_SIDE[s])[0], "hidden": boundary.mask(s),
+                "displayed": np.array([s == "human" and shown])} for s in SIDES}
 
 
 def replay_sides(trace: Trace, kernels: dict[str, ConcealKernel], transport: TransportConfig, link: LinkParams,
                  boundary: Boundary) -> dict[str, Side]:
     sl, tp = slacks(link), transport.vector()
     arrays = replay_inputs(trace, boundary)
-    return {s: ReplaySide(s, kernels[s], arrays[s]["own"], arrays[s]["init"], arrays[s]["hidden"], tp, sl[s])
-            for s in SIDES}
+    return {s: ReplaySide(s, kernels[s], arrays[s]["own"], arrays[s]["init"], arrays[s]["hidden"], tp, sl[s],
+                          bool(arrays[s]["displayed"][0])) for s in SIDES}
 
 
 def closed_sides(inputs: LoopInputs, init: np.ndarray, kernels: dict[str, ConcealKernel],

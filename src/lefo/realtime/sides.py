@@ -13,7 +13,9 @@ value is stale or superseded — the simulator's rule (:func:`lefo.sim.step._rec
   sweep's replay) and conceals behind the information boundary of :mod:`lefo.conceal.replay`:
   while its value is not current, a receiver sees of its own recorded rows only the features that
   do not depend on the lost stream (the human side's hidden force is its own concealment of the
-  robot force, what its device showed; the robot side sees none of its own rows until the run ends).
+  robot force, what its device showed, or held where the trace's mapping says it is a hand-force
+  sensor; the robot side sees none of its own rows until the run ends), reads its own rows up to
+  t − 1 at tick t, and fills a finished run with :func:`~lefo.conceal.kernel.fill_run`.
 
 Packets come in through :meth:`Side.store` (the slot's header and row into the receiver's
 copies) and :meth:`Side.hand_over` (the slot into this tick's arrival list: at the tick the
@@ -30,7 +32,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from ..conceal.kernel import MAX_HORIZON, RING, ConcealKernel, k_observe, k_predict, k_reset
+from ..conceal.kernel import MAX_HORIZON, RING, ConcealKernel, fill_run, k_observe, k_predict, k_reset
 from ..network.transport import CURRENT, rx_state, tx_decide
 from ..sim.step import _arrivals, _header
 from ..sim.step import operator_state, operator_tick, remote_state, remote_tick
@@ -148,14 +150,16 @@ class ClosedSide(Side):
 class ReplaySide(Side):
     """Replays recorded ``own`` rows (n, 9); conceals behind ``hidden`` (bool (9,), the own
     features it may not see while its value is not current); ``init``: the remote row it holds
-    before the first arrival (the recording's first)."""
+    before the first arrival (the recording's first); ``displayed``: the human side's hidden force
+    is its own concealment (else its value before the run)."""
 
     def __init__(self, side: str, kernel: ConcealKernel, own: np.ndarray, init: np.ndarray, hidden: np.ndarray,
-                 tp: np.ndarray, slack: int) -> None:
+                 tp: np.ndarray, slack: int, displayed: bool = True) -> None:
         n = int(own.shape[0])
         super().__init__(side, kernel, n, tp, slack)
         self.own_rows = np.ascontiguousarray(own, dtype=np.float64)
         self.hidden = np.ascontiguousarray(hidden, dtype=np.bool_)
+        self.force_conc = side == "human" and bool(displayed)
         self.hold = np.ascontiguousarray(init, dtype=np.float64).copy()
         self.ss = np.array([-1, -1, -1, 0])
         self.rs = np.array([-1, -1, 0, 0])
@@ -169,7 +173,7 @@ class ReplaySide(Side):
         return self.own_rows
 
     def _tick(self, t: int) -> None:
-        replay_tick(t, self.own_rows, self.hidden, bool(self.hidden.all()), self.side == "human", self.tp,
+        replay_tick(t, self.own_rows, self.hidden, bool(self.hidden.all()), self.force_conc, self.tp,
                     self.slack, *self.kernel_args(), self.starts, self.packets, self.kind_rx, self.upd_rx,
                     self.ack_rx, self.rows_rx, self.ss, self.rs, self.hold, self.own, self.rem, self.out,
                     self.ib, self.used, self.state, self.held, self.heard, self.kind_tx, self.upd_tx, self.ack_tx)
@@ -197,13 +201,14 @@ def replay_tick(t, own_rows, hidden, hide_all, force_conc, tp, slack, kind, ip, 
     held_out[t] = rs[0]
     tt = t % RING
     if state == CURRENT:
-        if ib[2] != 0:
-            _reveal(own, own_rows, hidden, hide_all, force_conc, ib[0] + 1, t - 1)
-            ib[2] = 0
         for f in range(9):
             own[tt, f] = own_rows[t, f]
             rem[tt, f] = hold[f]
             used[t, f] = hold[f]
+        if ib[2] != 0:  # the run ended: its rows filled in, its own rows visible
+            fill_run(rem, ib[0], t)
+            _reveal(own, own_rows, hidden, hide_all, force_conc, ib[0] + 1, t - 1)
+            ib[2] = 0
         ib[0], ib[1] = t, t
         k_observe(kind, ip, fp, wp, st, sw, si, own, rem, t, t)
     else:
@@ -217,7 +222,7 @@ def replay_tick(t, own_rows, hidden, hide_all, force_conc, tp, slack, kind, ip, 
                     own[tt, f] = used[t - 1, f] if t > 0 else own_rows[0, f]  # the force its device showed
                 else:
                     own[tt, f] = own_rows[j, f]
-            ib[1] = t
+            ib[1] = t - 1  # a concealment at tick t reads own rows up to t − 1, as in the loop
         if t - j < MAX_HORIZON:
             k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, ib[1], t, out)
         for f in range(9):
