@@ -141,6 +141,13 @@ class Trace:
             return np.ones(N_FEATURES, dtype=bool)
         return np.array([f in names for f in FEATURES], dtype=bool)
 
+    def segment_starts(self) -> tuple[int, ...]:
+        """The rows 0 … n − 1 where a segment (``params["segments"]``) begins, ascending (none for a
+        trace of one piece)."""
+        n = len(self)
+        starts = {int(seg["start"]) for seg in self.params.get("segments", [])}
+        return tuple(sorted(s for s in starts if 0 <= s < n))
+
     def continuous_rows(self, lookback: int) -> np.ndarray:
         """(n,) bool: rows whose ``lookback`` previous rows lie in their own segment.
 

@@ -152,9 +152,8 @@ def replay_run(trace: Trace, kernels: dict[str, ConcealKernel] | None = None, *,
 def segment_bounds(trace: Trace) -> list[tuple[int, int]]:
     """[(start, stop)] rows of each trial the trace was joined from, in order, covering every row
     (one piece: [(0, n)]); a receiver restarts at each start."""
-    n = len(trace)
-    starts = sorted({0, *(int(seg["start"]) for seg in trace.params.get("segments", []) if 0 < seg["start"] < n)})
-    return list(zip(starts, [*starts[1:], n]))
+    starts = sorted({0, *trace.segment_starts()})
+    return list(zip(starts, [*starts[1:], len(trace)]))
 
 
 def replay_receiver(kern: ConcealKernel, own: np.ndarray, rem: np.ndarray, lost: np.ndarray,

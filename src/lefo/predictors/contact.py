@@ -76,8 +76,7 @@ class ContactModel(Predictor):
         f = rem[:, 6:9]
         on = np.linalg.norm(f, axis=1) > self.params["f_on"]
         m = max(self.lags) + 1
-        on &= train.within(np.arange(len(train)), m, 0)  # no lag reaching into another trial
-        on[:m] = False
+        on &= train.continuous_rows(m)  # no lag reaching back before the part or into another trial
         if on.sum() < 10:
             return self.lags[0]
         best, best_lag = np.inf, self.lags[0]

@@ -120,8 +120,7 @@ class MirrorModel(Predictor):
     def _fit_replica(self, train: ReceiverPart) -> None:
         """lag_f and (μs, μd) by the replica's position error on the training part; then k, f_max."""
         w = self.spec.window
-        ok = train.within(np.arange(len(train)), w, 0)  # rows with a window of their own trial behind
-        ok[:w] = False
+        ok = train.continuous_rows(w)  # rows with a window of their own trial behind
         best = (np.inf, None)
         for lag, mus, frac in itertools.product(LAGS, MU_STATIC, MU_DYNAMIC_FRACTION):
             rows, _ = self._trace(train, *self._pack(lag, 0.0, np.inf, mus, frac * mus))

@@ -19,7 +19,7 @@ from ..errors import DataError
 from ..features import N_FEATURES, OTHER_SIDE
 from ..trace import SPLIT_FRACTIONS, Trace
 
-__all__ = ["ReceiverPart", "joined", "loop_parts", "segment_starts", "validation_sweep"]
+__all__ = ["ReceiverPart", "joined", "loop_parts", "validation_sweep"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,7 +43,8 @@ class ReceiverPart:
             raise DataError(f"ReceiverPart arrays must all have shape (n, {N_FEATURES}); got {shapes}")
         starts = tuple(int(s) for s in self.starts)
         if any(not 0 <= a < n for a in starts) or list(starts) != sorted(set(starts)):
-            raise DataError(f"ReceiverPart segment starts must be distinct rows in 0 … {n - 1}, ascending; got {starts}")
+            raise DataError(f"ReceiverPart segment starts must be distinct rows in 0 … {n - 1}, ascending; "
+                            f"got {starts}")
         object.__setattr__(self, "starts", starts)
 
     def within(self, rows: np.ndarray, back: int, ahead: int) -> np.ndarray:
@@ -51,6 +52,12 @@ class ReceiverPart:
         rows = np.asarray(rows, dtype=np.int64)
         s = np.asarray(self.starts, dtype=np.int64)
         return np.searchsorted(s, rows - back, side="right") == np.searchsorted(s, rows + ahead, side="right")
+
+    def continuous_rows(self, lookback: int) -> np.ndarray:
+        """(n,) bool: rows with ``lookback`` rows of their own segment before them (as
+        :meth:`lefo.trace.Trace.continuous_rows`, and false for the first ``lookback`` rows)."""
+        rows = np.arange(len(self))
+        return self.within(rows, lookback, 0) & (rows >= lookback)
 
     def anchors(self, back: int, ahead: int) -> np.ndarray:
         """Rows j = back … n − ahead − 1 with rows j − back … j + ahead in one segment: the anchors
@@ -65,7 +72,7 @@ class ReceiverPart:
     def from_trace(cls, trace: Trace, side: str) -> "ReceiverPart":
         """Replay semantics: the receiver's view of the remote side is the remote side's rows."""
         rem = trace.side(OTHER_SIDE[side])
-        return cls(side, trace.side(side), rem, rem, float(trace.sample_rate_hz), segment_starts(trace))
+        return cls(side, trace.side(side), rem, rem, float(trace.sample_rate_hz), trace.segment_starts())
 
     @classmethod
     def from_loop(cls, run, side: str, start: int = 0, stop: int | None = None) -> "ReceiverPart":
@@ -74,13 +81,6 @@ class ReceiverPart:
         rec = run.receivers[side]
         sl = slice(start, stop)
         return cls(side, run.trace.side(side)[sl], rec.used[sl], rec.true[sl], float(run.trace.sample_rate_hz))
-
-
-def segment_starts(trace: Trace) -> tuple[int, ...]:
-    """The rows 0 … n − 1 where a segment of ``trace`` (``params["segments"]``) begins (none for a
-    trace of one piece)."""
-    n = len(trace)
-    return tuple(sorted({int(seg["start"]) for seg in trace.params.get("segments", []) if 0 <= int(seg["start"]) < n}))
 
 
 def loop_parts(run, side: str, fractions: tuple[float, float, float] = SPLIT_FRACTIONS) -> tuple[ReceiverPart, ReceiverPart]:

@@ -31,7 +31,6 @@ from ..features import N_FEATURES, side_columns
 from ..trace import Trace
 from ..windows import WindowSpec
 from .base import Predictor
-from .receiver import segment_starts
 
 __all__ = ["VARPredictor", "select_order_aic"]
 
@@ -166,7 +165,7 @@ class VARPredictor(Predictor):
                         ", ".join(names[j] for j in dep))
 
         data = z[:, indep]
-        starts = [s for s in segment_starts(train) if s > 0]  # trials joined: no lag reaches across
+        starts = [s for s in train.segment_starts() if s > 0]  # trials joined: no lag reaches across
         if self.order is not None:
             order = self.order
         else:
@@ -176,7 +175,8 @@ class VARPredictor(Predictor):
             # A column can be constant on the recent stretch only (e.g. a contact axis held
             # still late in a drag): compare the orders on the columns that move there.
             moving = np.ptp(recent, axis=0) > 0
-            order = select_order_aic(recent[:, moving], p_max, self.trend) if moving.any() and len(recent) > 2 * p_max + 2 else 1
+            enough = moving.any() and len(recent) > 2 * p_max + 2
+            order = select_order_aic(recent[:, moving], p_max, self.trend) if enough else 1
         res = VAR(data, exog=_boundary_dummies(len(data), starts, order)).fit(order, trend=self.trend)
         p = int(res.k_ar)
         b = np.asarray(res.coefs, dtype=np.float64).reshape(p, indep.size, indep.size)  # (p, r, r)

@@ -46,8 +46,8 @@ import numba as nb
 import numpy as np
 
 from ..conceal.k_lean import lean_kernel
-from ..conceal.kernel import (MAX_HORIZON, RING, ConcealKernel, envelope_prefix, fill_run, guard_clip, k_observe, k_predict,
-                              k_reset)
+from ..conceal.kernel import (MAX_HORIZON, RING, ConcealKernel, envelope_prefix, fill_run, guard_clip, k_observe,
+                              k_predict, k_reset)
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
 from ..windows import WindowSpec
@@ -343,8 +343,10 @@ class StreamingPredictor:
         self._rem[s] = sample
         self._real[s] = True
         self._row_of[s] = seq
-        if 0 < seq <= t:  # the run before this row ended: later windows read it filled in, as every
-            # receiver does (a late row fills the gap before it; the rows after it are concealed again)
+        p = (seq - 1) % self.ring
+        if 0 < seq <= t and not (self._real[p] and self._row_of[p] == seq - 1):
+            # the run before this row ended: later windows read it filled in, as every receiver does
+            # (a late row fills the gap before it; the rows after it are concealed again)
             a = _anchor(self._real, self._row_of, seq, self._reach, self.ring)
             if 0 <= a < seq - 1:
                 fill_run(self._rem, a, seq)
