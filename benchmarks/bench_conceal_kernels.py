@@ -5,7 +5,8 @@ Each method is fitted on a simulated dataset and its ConcealKernel runs as a rec
 Gilbert–Elliott loss (mean burst 20). Every tick is one compiled call timed alone from Python
 with ``perf_counter_ns`` (so the Python → numba dispatch is included: a compiled receiver loop
 pays less): ``observe`` on a received row, ``predict`` on a lost one.
-Printed: median and p99 in µs, and PyTorch eager's median (the paper's default-size network,
+Printed: median and p99 in µs, the median of a run's first concealed row alone (where a
+network or a segment fit runs once per run, the cost the p99 shows), and PyTorch eager's median (the paper's default-size network,
 batch 1, ``no_grad``) over each method's median predict tick, measured in the same run.
 
     PYTHONPATH=src OMP_NUM_THREADS=1 python benchmarks/bench_conceal_kernels.py
@@ -36,13 +37,13 @@ METHODS = {"human": {"ridge-direct": DirectRidge, "contact": ContactModel, "mirr
            "robot": {"ridge-direct": DirectRidge, "reach": ReachModel, "lefo-direct": DirectNet}}
 
 
-def tick_times(kern, own_true, rem_true, lost, passes: int) -> tuple[np.ndarray, np.ndarray]:
-    """(observe ns, predict ns) of every tick of ``passes`` runs over the rows (the reference
+def tick_times(kern, own_true, rem_true, lost, passes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(observe ns, predict ns, predict horizon) of every tick of ``passes`` runs over the rows (the reference
     Python receiver, :mod:`lefo.conceal.pydriver`, each compiled call timed alone)."""
     timings = Timings(time.perf_counter_ns)
     for _ in range(passes):
         receive(kern, own_true, rem_true, lost, timings, robot_sees_own=True)  # own rows as the closed loop has them
-    return np.array(timings.observe_ns), np.array(timings.predict_ns)
+    return np.array(timings.observe_ns), np.array(timings.predict_ns), np.array(timings.predict_h)
 
 
 def torch_eager_ns(side: str, repeats: int) -> float:
@@ -73,8 +74,8 @@ def main(argv=None) -> int:
     lost[:64] = False
     print(f"{args.dataset}, test part {len(test)} rows, 10 % GE loss mean burst 20, {args.passes} passes, "
           f"H = {args.horizons}; µs per tick (one compiled call timed from Python)\n")
-    print("| side | method | observe median | predict median | predict p99 | torch eager / predict |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| side | method | observe median | predict median | predict p99 | first row median | torch eager / predict |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for side, methods in METHODS.items():
         own, rem = test.side(side), test.side(OTHER_SIDE[side])
         spec = WindowSpec(side, 20)
@@ -84,10 +85,10 @@ def main(argv=None) -> int:
         eager = torch_eager_ns(side, 2000)
         for name, kern in kernels.items():
             tick_times(kern, own, rem, lost, 1)  # compile / warm up
-            obs, pre = tick_times(kern, own, rem, lost, args.passes)
+            obs, pre, h = tick_times(kern, own, rem, lost, args.passes)
             print(f"| {side} | {name} | {np.median(obs) / 1e3:.2f} | {np.median(pre) / 1e3:.2f} | "
-                  f"{np.percentile(pre, 99) / 1e3:.2f} | {eager / np.median(pre):.0f} × |")
-        print(f"| {side} | torch eager (paper's network, batch 1) | | {eager / 1e3:.1f} | | 1 × |")
+                  f"{np.percentile(pre, 99) / 1e3:.2f} | {np.median(pre[h == 1]) / 1e3:.2f} | {eager / np.median(pre):.0f} × |")
+        print(f"| {side} | torch eager (paper's network, batch 1) | | {eager / 1e3:.1f} | | | 1 × |")
     return 0
 
 

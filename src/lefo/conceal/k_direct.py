@@ -189,8 +189,10 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
     hi = lo + D
     if ip[3] == ROBOT_OWN:
         robot_own_into(ip, fp, hi + D, own, rem, j, o, r, x, k)
+    xlo = fp[lo:lo + D]
+    xhi = fp[hi:hi + D]
     for i in range(D):
-        if x[i] < fp[lo + i] or x[i] > fp[hi + i]:
+        if x[i] < xlo[i] or x[i] > xhi[i]:
             if ip[3] == ROBOT_OWN:  # the replica is no extrapolation: the force still follows it
                 replica_fallback(ip, fp, hi + D, r - j, x, out)
             return 1  # outside the training envelope: hold
@@ -201,13 +203,15 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
     base_b = e + h * 9
     base_a = e + H * 9 + h * 9
     base_w = e + 2 * H * 9 + h * D * 9
+    w = fp[base_w:base_w + D * 9]  # a view from 0: no wrap-around check on every index
+    acc = x[D:D + 9]
     for f in range(9):
-        x[D + f] = fp[base_b + f]
+        acc[f] = fp[base_b + f]
     for i in range(D):
         xi = x[i]
-        row = base_w + i * 9
+        row = i * 9
         for f in range(9):
-            x[D + f] += xi * fp[row + f]
+            acc[f] += xi * w[row + f]
     for f in range(9):
-        out[f] += fp[base_a + f] * x[D + f]
+        out[f] += fp[base_a + f] * acc[f]
     return 0

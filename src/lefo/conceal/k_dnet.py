@@ -9,19 +9,27 @@ The concealment of remote row r from real remote rows ≤ j and own rows ≤ o i
 and r) and ``skip`` its per-horizon linear model, computed by :func:`~lefo.conceal.k_direct.direct_predict`
 itself (this kind's ``ip``/``fp`` begin with a whole direct block, whose α is the shrinkage of the
 net). ``z = (x[:D₀] − mean) / std`` are the first D₀ features, the ones that depend on j and b only
-(not on r), so the MLP (depth × width ReLU, float32) runs once per (j, b) — at the first concealed
-row after a new real row — and its H · 9 outputs, already × scale (= out_std, 0 for constant
-targets), are cached in ``st``; every other tick is the skip path plus a lookup. A real row
-stored (``k_observe``) drops the cache.
+(not on r), so the MLP's hidden layers (depth × width ReLU, float32) run once per (j, b) — at
+the first concealed row after a new real row — and the last hidden layer's activations are
+cached in ``st``. Each tick then computes only the 9 outputs of its own horizon h from the
+cache (9 · width multiply-adds), × scale (= out_std, 0 for constant targets). A real row
+stored (``k_observe``) drops the cache. So the first concealed row pays the hidden layers and
+no tick pays the H · 9-output layer (for the leader at H = 64: 1.45 · 10⁵ of 2.1 · 10⁵
+multiply-adds).
 
 ``ip`` = [direct ip | D₀, depth, width, n = H · 9, f₀] (this block is the last five entries)
 ``fp`` = [direct fp | mean (D₀) | 1 / std (D₀) | scale (n)], f₀ = the length of the direct fp
-``wp`` = per layer W (n_out × n_in, row-major) then b (n_out); the output layer's mean rows only
-``st`` = [cached j, cached b, cache (n), x scratch (D + 9)];  ``sw`` = [z (D₀), h₀, h₁ (width each), y (n)]
+``wp`` = per layer W then b (n_out): W transposed (n_in × n_out) for the hidden layers after the
+first, row-major (n_out × n_in) for the first and the output layer; the output layer's mean
+rows only (n = H · 9, horizon-major)
+``st`` = [cached j, cached b, last hidden layer (width), x scratch (D + 9)];
+``sw`` = [z (D₀), h₀, h₁ (width each)]
 
-Each layer's dot products run in float32 with ``fastmath`` (reassociated, so SIMD): a strict
-left-to-right float sum is bound by the add latency (~4 cycles per term, ~80 µs for the
-leader's 2 · 10⁵ multiply-adds).
+Each layer runs in float32 with ``fastmath`` (reassociated, so SIMD): a strict left-to-right
+float sum is bound by the add latency (~4 cycles per term). Weights are indexed through views
+that start at 0: an index ``p + i·n + k`` with a run-time ``p`` may be negative for all the
+compiler knows, and the wrap-around check it then inserts kept the loops scalar (50 µs for the
+leader's whole MLP; 7 µs for its hidden layers now).
 """
 
 from __future__ import annotations
@@ -34,7 +42,7 @@ from .kernel import ENVELOPE
 
 __all__ = ["pack_dnet", "dnet_reset", "dnet_observe", "dnet_predict", "CACHE"]
 
-#: Offset of the cached outputs in ``st`` (after the cached j and b).
+#: Offset of the cached last hidden layer in ``st`` (after the cached j and b).
 CACHE = 2
 
 
@@ -50,10 +58,12 @@ def pack_dnet(ip_direct: np.ndarray, fp_direct: np.ndarray, scratch: int, mean: 
     assert fp_direct[ENVELOPE + n:ENVELOPE + 2 * n].shape == (n,) and scratch >= d + 9
     ip = np.concatenate([ip_direct, np.array([d0, len(weights) - 1, width, n, fp_direct.size])]).astype(np.int64)
     fp = np.concatenate([fp_direct, mean, 1.0 / std, scale]).astype(np.float64)
-    wp = np.concatenate([np.concatenate([w.ravel(), b.ravel()]) for w, b in zip(weights, biases)]).astype(np.float32)
-    st0 = np.full(CACHE + n + scratch, 0.0)
+    last = len(weights) - 1  # the hidden layers stored transposed (:func:`_layer_t`)
+    wp = np.concatenate([np.concatenate([(w.T if 0 < i < last else w).ravel(), b.ravel()])
+                         for i, (w, b) in enumerate(zip(weights, biases))]).astype(np.float32)
+    st0 = np.full(CACHE + width + scratch, 0.0)
     st0[0] = st0[1] = -1.0
-    return ip, fp, wp, st0, d0 + 2 * width + n
+    return ip, fp, wp, st0, d0 + 2 * width
 
 
 @nb.njit(cache=True, nogil=True)
@@ -64,59 +74,117 @@ def dnet_reset(st):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, nogil=True)
 def dnet_observe(st):  # pragma: no cover - compiled
-    """A real remote row was stored: the cached MLP outputs may be stale."""
+    """A real remote row was stored: the cached hidden layer may be stale."""
     st[0] = -1.0
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def _layer(wp, p, inp, n_in, outb, n_out, relu):  # pragma: no cover - compiled
-    """outb = W inp + b (ReLU if relu) with W, b at wp[p:]; returns the next layer's offset."""
+def _layer(wp, p, inp, n_in, outb, n_out):  # pragma: no cover - compiled
+    """outb = ReLU(W inp + b), W (n_out × n_in, row-major) and b at wp[p:]: dot products, four
+    outputs at a time (each input loaded once for four rows). For the first layer (D₀ dense
+    inputs). Returns the next layer's offset."""
     pb = p + n_out * n_in
-    for i in range(n_out):
-        acc = wp[pb + i]
-        row = p + i * n_in
+    w = wp[p:pb]  # views from 0: indices provably ≥ 0, so no wrap-around select and the loop is SIMD
+    bias = wp[pb:pb + n_out]
+    x = inp[:n_in]
+    zero = np.float32(0.0)
+    i = 0
+    while i + 4 <= n_out:
+        a0, a1, a2, a3 = bias[i], bias[i + 1], bias[i + 2], bias[i + 3]
+        r0 = i * n_in  # one by one: written as a tuple (r0 + n_in, r0 + 2·n_in, …) the loop ran 3 × slower
+        r1 = r0 + n_in
+        r2 = r1 + n_in
+        r3 = r2 + n_in
         for k in range(n_in):
-            acc += wp[row + k] * inp[k]
-        outb[i] = max(acc, np.float32(0.0)) if relu else acc
+            xk = x[k]
+            a0 += w[r0 + k] * xk
+            a1 += w[r1 + k] * xk
+            a2 += w[r2 + k] * xk
+            a3 += w[r3 + k] * xk
+        outb[i], outb[i + 1], outb[i + 2], outb[i + 3] = max(a0, zero), max(a1, zero), max(a2, zero), max(a3, zero)
+        i += 4
+    while i < n_out:
+        acc = bias[i]
+        row = i * n_in
+        for k in range(n_in):
+            acc += w[row + k] * x[k]
+        outb[i] = max(acc, zero)
+        i += 1
+    return pb + n_out
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _layer_t(wp, p, inp, n_in, outb, n_out):  # pragma: no cover - compiled
+    """As :func:`_layer` with W stored transposed (n_in × n_out): outb += W[k] · inp[k] per input,
+    skipping the inputs a ReLU set to 0. For the hidden layers, where it is 1.4 × the dot form."""
+    pb = p + n_out * n_in
+    w = wp[p:pb]
+    y = outb[:n_out]
+    for i in range(n_out):
+        y[i] = wp[pb + i]
+    for k in range(n_in):
+        v = inp[k]
+        if v != 0.0:
+            row = k * n_out
+            for i in range(n_out):
+                y[i] += w[row + i] * v
+    for i in range(n_out):
+        y[i] = max(y[i], np.float32(0.0))
     return pb + n_out
 
 
 @nb.njit(cache=True, nogil=True)
-def _mlp(ip, fp, wp, st, sw, x):  # pragma: no cover - compiled
-    """The cached outputs st[CACHE:CACHE + n] = scale · mlp((x[:D₀] − mean) / std)."""
+def _hidden(ip, fp, wp, st, sw, x):  # pragma: no cover - compiled
+    """The last hidden layer of the MLP at z = (x[:D₀] − mean) / std into st[CACHE:CACHE + width]."""
     base = ip.shape[0] - 5
-    d0, depth, width, n, fb = ip[base], ip[base + 1], ip[base + 2], ip[base + 3], ip[base + 4]
+    d0, depth, width, fb = ip[base], ip[base + 1], ip[base + 2], ip[base + 4]
     z = sw[0:d0]
     cur = sw[d0:d0 + width]
     nxt = sw[d0 + width:d0 + 2 * width]
+    mean = fp[fb:fb + d0]
+    inv_std = fp[fb + d0:fb + 2 * d0]
     for i in range(d0):
-        z[i] = np.float32((x[i] - fp[fb + i]) * fp[fb + d0 + i])
-    p = _layer(wp, 0, z, d0, cur, width, True)
+        z[i] = np.float32((x[i] - mean[i]) * inv_std[i])
+    p = _layer(wp, 0, z, d0, cur, width)
     for _ in range(depth - 1):
-        p = _layer(wp, p, cur, width, nxt, width, True)
+        p = _layer_t(wp, p, cur, width, nxt, width)
         cur, nxt = nxt, cur
-    y = sw[d0 + 2 * width:d0 + 2 * width + n]
-    _layer(wp, p, cur, width, y, n, False)
-    sc = fb + 2 * d0
-    for i in range(n):  # into the cache, × scale (float64 from here)
-        st[CACHE + i] = fp[sc + i] * y[i]
+    for i in range(width):
+        st[CACHE + i] = cur[i]
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _head(ip, fp, wp, st, h, out):  # pragma: no cover - compiled
+    """out[f] += scale[h, f] · (W_h · hidden + b_h)[f] for the 9 outputs of horizon h (1-based)."""
+    base = ip.shape[0] - 5
+    width, n, fb = ip[base + 2], ip[base + 3], ip[base + 4]
+    po = wp.shape[0] - n * (width + 1)  # the output layer is the last block of wp
+    w = wp[po:po + n * width]
+    bias = wp[po + n * width:]
+    hid = st[CACHE:CACHE + width]
+    sc = fb + 2 * ip[base] + (h - 1) * 9
+    for f in range(9):
+        o = (h - 1) * 9 + f
+        row = o * width
+        acc = np.float64(bias[o])
+        for k in range(width):
+            acc += w[row + k] * hid[k]
+        out[f] += fp[sc + f] * acc
 
 
 @nb.njit(cache=True, nogil=True)
 def dnet_predict(ip, fp, wp, st, sw, own, rem, j, o, r, out):  # pragma: no cover - compiled
     """Concealment of remote row r > j into out (9,) (see the module docstring)."""
-    n = ip[1] * 9
-    x = st[CACHE + n:]
+    base = ip.shape[0] - 5
+    x = st[CACHE + ip[base + 2]:]
     if direct_predict(ip, fp, own, rem, j, o, r, x, out) == 1:
         return  # hold: too little history, or a feature outside the training envelope
     b = j if j < o else o
     if st[0] != j or st[1] != b:
-        _mlp(ip, fp, wp, st, sw, x)
+        _hidden(ip, fp, wp, st, sw, x)
         st[0] = j
         st[1] = b
     h = r - j
     if h > ip[1]:
         h = ip[1]
-    c = CACHE + (h - 1) * 9
-    for f in range(9):
-        out[f] += st[c + f]
+    _head(ip, fp, wp, st, h, out)

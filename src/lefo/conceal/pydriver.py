@@ -23,12 +23,14 @@ __all__ = ["receive", "Timings", "windows_one_step"]
 
 class Timings:
     """Nanoseconds of every ``k_observe`` and ``k_predict`` call of :func:`receive` (``clock``:
-    e.g. :func:`time.perf_counter_ns`; the Python → compiled dispatch is included)."""
+    e.g. :func:`time.perf_counter_ns`; the Python → compiled dispatch is included), and each
+    predict call's horizon (rows since the last real one: 1 is a run's first row)."""
 
     def __init__(self, clock: Callable[[], int]) -> None:
         self.clock = clock
         self.observe_ns: list[int] = []
         self.predict_ns: list[int] = []
+        self.predict_h: list[int] = []
 
 
 def receive(kern: ConcealKernel, own_true: np.ndarray, rem_true: np.ndarray, lost: np.ndarray,
@@ -62,6 +64,7 @@ def receive(kern: ConcealKernel, own_true: np.ndarray, rem_true: np.ndarray, los
                 k_predict(*args, own, rem, j, t - 1 if human or robot_sees_own else j, t, out)
                 if clock:
                     timings.predict_ns.append(clock() - t0)
+                    timings.predict_h.append(t - j)
             rem[t % RING] = out
             if human:
                 own[t % RING, 6:9] = out[6:9]
