@@ -25,7 +25,7 @@ rows only (n = H · 9, horizon-major)
 ``st`` = [cached j, cached b, last hidden layer (width), x scratch (D + 9)];
 ``sw`` = [z (D₀), h₀, h₁ (width each)]
 
-Each layer runs in float32 with ``fastmath`` (reassociated, so SIMD): a strict left-to-right
+Each layer runs in float32 with reassociation allowed (:data:`~lefo.realtime.lean.SIMD_SUMS`, so SIMD): a strict left-to-right
 float sum is bound by the add latency (~4 cycles per term). Weights are indexed through views
 that start at 0: an index ``p + i·n + k`` with a run-time ``p`` may be negative for all the
 compiler knows, and the wrap-around check it then inserts kept the loops scalar (50 µs for the
@@ -37,6 +37,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ..realtime.lean import SIMD_SUMS
 from .k_direct import direct_predict
 from .kernel import ENVELOPE
 
@@ -78,7 +79,7 @@ def dnet_observe(st):  # pragma: no cover - compiled
     st[0] = -1.0
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=SIMD_SUMS)
 def _layer(wp, p, inp, n_in, outb, n_out):  # pragma: no cover - compiled
     """outb = ReLU(W inp + b), W (n_out × n_in, row-major) and b at wp[p:]: dot products, four
     outputs at a time (each input loaded once for four rows). For the first layer (D₀ dense
@@ -113,7 +114,7 @@ def _layer(wp, p, inp, n_in, outb, n_out):  # pragma: no cover - compiled
     return pb + n_out
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=SIMD_SUMS)
 def _layer_t(wp, p, inp, n_in, outb, n_out):  # pragma: no cover - compiled
     """As :func:`_layer` with W stored transposed (n_in × n_out): outb += W[k] · inp[k] per input,
     skipping the inputs a ReLU set to 0. For the hidden layers, where it is 1.4 × the dot form."""
@@ -153,7 +154,7 @@ def _hidden(ip, fp, wp, st, sw, x):  # pragma: no cover - compiled
         st[CACHE + i] = cur[i]
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=SIMD_SUMS)
 def _head(ip, fp, wp, st, h, out):  # pragma: no cover - compiled
     """out[f] += scale[h, f] · (W_h · hidden + b_h)[f] for the 9 outputs of horizon h (1-based)."""
     base = ip.shape[0] - 5

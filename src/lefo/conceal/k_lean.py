@@ -9,7 +9,11 @@ rows) filled from the receiver's rings, so the arithmetic is the lean kernel's, 
 operation. Each rolled row's change from row ``j`` is clipped to the guard; rolled rows are cached as in
 :mod:`lefo.conceal.k_linear`, so tick-by-tick concealment costs one forward pass per tick.
 
-Layout: ip = [w, w + 1, own is human, s, residual, n dims, dims…, offsets…]; fp = [guard (18),
+A run's first row (and any row whose whole window is real and in the receiver's rings) is
+predicted from the receiver's rings themselves, without the copy.
+
+Layout: ip = [w, w + 1, own is human, s, residual, n dims, dims…, offsets…, w, RING, own is
+human, s, residual] (the last five: the configuration for the receiver's rings); fp = [guard (18),
 norm]; wp = the packed float32 weights; st = [cached j, cached last row, rolled rows (RING × 9),
 own scratch ring ((w+1) × 9), remote scratch ring ((w+1) × 9), xbuf (D + 9)]; sw = the float32
 work buffer; si = the int64 index buffer.
@@ -36,8 +40,9 @@ def lean_kernel(model: LeanModel, lo: np.ndarray | None = None, hi: np.ndarray |
     w = int(model.window)
     shift = 1 if (model.side == "human" and model.leader_sees_next) else 0
     nd = int(model.dims.shape[0])
-    ip = np.concatenate([np.array([w, w + 1, int(model.side == "human"), shift, int(model.residual), nd]),
-                         model.dims, model.offsets]).astype(np.int64)
+    human = int(model.side == "human")
+    ip = np.concatenate([np.array([w, w + 1, human, shift, int(model.residual), nd]),
+                         model.dims, model.offsets, [w, RING, human, shift, int(model.residual)]]).astype(np.int64)
     fp = np.concatenate([envelope_prefix(lo, hi), model.norm]).astype(np.float64)
     xbuf, work, idx = model.scratch()
     st0 = np.zeros(_ROLLED + RING * _F + 2 * (w + 1) * _F + xbuf.size)
@@ -58,6 +63,13 @@ def _step(ip, fp, wp, st, sw, si, own, rem, j, o, q, out):  # pragma: no cover -
     w, ring, shift = ip[0], ip[1], ip[3]
     nd = ip[5]
     a = _ROLLED + RING * 9
+    if q - 1 <= j and q - 1 + shift <= o and q - w >= 0:
+        # every row of the window is in the receiver's rings as they stand (a run's first row):
+        # the network reads them there (the cfg at the end of ip has the receiver's ring)
+        predict_ring(own, rem, q, ip[ip.shape[0] - 5:], fp[ENVELOPE:], wp, ip[6:6 + nd], ip[6 + nd:6 + 2 * nd],
+                     st[a + 2 * ring * 9:], sw, si, out)
+        guard_clip(fp, rem, j, out)
+        return
     own_s = st[a:a + ring * 9].reshape((ring, 9))
     rem_s = st[a + ring * 9:a + 2 * ring * 9].reshape((ring, 9))
     xbuf = st[a + 2 * ring * 9:]

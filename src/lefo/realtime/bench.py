@@ -5,9 +5,14 @@ Paths timed per side (each call timed alone with ``perf_counter_ns``; median and
 
 * ``stream tick``: the full :class:`StreamingPredictor` row with a missing remote sample
   (``push_own`` + ``push_remote(None)`` + ``commit``: ring write, window gather,
-  normalisation, network, de-normalisation) — what a 1 kHz loop pays to conceal;
+  normalisation, network, de-normalisation) — what a 1 kHz loop pays to conceal. Each timed
+  row is the first missing one after a received (untimed) row, so the network runs on every
+  one: the rows of a longer run reuse the kernel's rolled rows, and beyond the stream's reach
+  it holds, which costs nothing (an earlier version of this bench timed a stream that never
+  received anything, and so mostly timed holds);
 * ``prepared commit``: the same row when the endpoint prepared the concealment before the
-  deadline (``push_own`` + ``prepare`` untimed; ``push_remote(None)`` + ``commit`` timed):
+  deadline (``push_own`` + ``prepare`` untimed; ``push_remote(None)`` + ``commit`` timed), also
+  after a received row:
   what the 1 kHz loop pays on its critical path;
 * ``lean predict``: :func:`~lefo.realtime.lean.predict_ring` (gather + pre/post + network);
 * ``lean forward``: the bare network kernel :func:`~lefo.realtime.lean.mlp_forward`;
@@ -254,7 +259,12 @@ def run_bench(checkpoint: str | None = None, repeats: int = 20000, seed: int = 0
 
 
 def _streaming_paths(lean: Any, side: str, hist: np.ndarray, w: int, repeats: int) -> tuple[Any, Any]:
-    """(one unprepared streaming row with a missing packet, the prepared commits timed in a loop)."""
+    """(the unprepared streaming rows with a missing packet, the prepared commits), each a function
+    that returns the nanoseconds of ``repeats`` timed rows.
+
+    Every timed row follows one untimed received row, so each is the first concealed row after a
+    real one and runs the network: in a longer run the kernel would reuse its rolled rows, and
+    beyond the stream's reach it holds without computing anything."""
     from .streaming import StreamingPredictor
 
     sp = StreamingPredictor.from_lean(lean)
@@ -263,29 +273,29 @@ def _streaming_paths(lean: Any, side: str, hist: np.ndarray, w: int, repeats: in
     for i in range(2 * w):
         sp.step(own_rows[i], rem_rows[i])
     state = {"i": 2 * w}
+    clock = time.perf_counter_ns
 
-    def tick() -> Any:
-        i = state["i"] % own_rows.shape[0]
-        state["i"] += 1
-        sp.push_own(own_rows[i])
-        sp.push_remote(None)
-        return sp.commit()
-
-    def prepared_commit() -> np.ndarray:
+    def rows(prepared: bool) -> np.ndarray:
         out = np.empty(repeats, dtype=np.int64)
-        clock = time.perf_counter_ns
-        for k in range(repeats):
+        for k in range(repeats + 200):  # the first 200 untimed (warm-up)
             i = state["i"] % own_rows.shape[0]
-            state["i"] += 1
-            sp.push_own(own_rows[i])
-            sp.prepare()
-            t0 = clock()
+            state["i"] += 2
+            sp.step(own_rows[i], rem_rows[i])  # a received row
+            nxt = (i + 1) % own_rows.shape[0]
+            if prepared:
+                sp.push_own(own_rows[nxt])
+                sp.prepare()
+                t0 = clock()
+            else:
+                t0 = clock()
+                sp.push_own(own_rows[nxt])
             sp.push_remote(None)
             sp.commit()
-            out[k] = clock() - t0
+            if k >= 200:
+                out[k - 200] = clock() - t0
         return out
 
-    return tick, prepared_commit
+    return (lambda: rows(False)), (lambda: rows(True))
 
 
 def _bench_side(side: str, net: Any, lean: Any, predictor: Any, repeats: int, rng: np.random.Generator,
@@ -333,7 +343,7 @@ def _bench_side(side: str, net: Any, lean: Any, predictor: Any, repeats: int, rn
     ort_call, ort_out = _onnx_path(weights, biases, z1)
     ort_call()
     timings = {
-        "stream tick": (time_calls(tick, repeats), np.nan),
+        "stream tick": (tick(), np.nan),
         "prepared commit": (prepared_commit(), np.nan),
         "lean predict": (time_calls(lean_predict, repeats), np.nan),
         "lean forward": (time_calls(lambda: mlp_forward(lean.params, lean.dims, lean.offsets, z1, wk, idx, y), repeats),

@@ -9,9 +9,12 @@ Why this kernel (measured by ``lefo bench``; candidates were NumPy with prealloc
 buffers and a bias-augmented matrix, onnxruntime with one thread and I/O binding, and numba
 kernels in several layouts):
 
-* weights stored transposed, (in, out) row-major, so a layer is a sum of rows
-  ``y += x_i · Wᵀ[i]`` — an axpy over contiguous memory that LLVM vectorises without
-  fast-math (no reassociation of a dot product is needed);
+* the first layer (dense input) as dot products, four rows at a time, over W₀ row-major
+  (0.35 µs less than a sum of rows for the leader);
+* the later layers' weights stored transposed, (in, out) row-major, so a layer is a sum of rows
+  ``y += x_i · Wᵀ[i]`` — an axpy over contiguous memory that LLVM vectorises; with
+  reassociation and fused multiply-adds allowed (:data:`SIMD_SUMS`, NaN kept) it runs 1.2 ×
+  faster still;
 * ReLU leaves about half of each hidden layer at exactly zero: the kernel first collects
   the non-zero inputs and skips the rows of the zero ones (exact: 0·w adds nothing), which
   halves both the multiply-adds and the weight bytes read;
@@ -45,7 +48,12 @@ __all__ = ["LeanModel", "pack_mlp", "mlp_forward", "LEAN_FORMAT", "LEAN_FILE"]
 log = logging.getLogger(__name__)
 
 #: Version tag of the lean export file (``lean.safetensors``).
-LEAN_FORMAT = "lefo-lean-1"
+LEAN_FORMAT = "lefo-lean-2"  # 2: the first layer row-major (lefo-lean-1 files: re-export)
+#: numba's fast-math flags for the float32 layer sums: reassociation (so a sum runs in SIMD
+#: lanes), fused multiply-adds and no signed zeros, but NaN and infinity keep their IEEE meaning
+#: (a NaN input still comes out NaN). Measured by ``lefo bench``: the human network's forward
+#: pass 6.8 → 5.7 µs.
+SIMD_SUMS = {"reassoc", "contract", "nsz"}
 LEAN_FILE = "lean.safetensors"
 
 
@@ -53,8 +61,9 @@ def pack_mlp(weights: list[np.ndarray], biases: list[np.ndarray],
              outputs: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pack (out, in) weights and (out,) biases into (params float32, dims int64, offsets int64).
 
-    Layer k occupies ``params[offsets[k] : offsets[k] + dims[k]·dims[k+1]]`` as Wₖᵀ (in, out)
-    row-major, followed by its ``dims[k+1]`` biases. ``outputs`` keeps only the first rows of
+    Layer k occupies ``params[offsets[k] : offsets[k] + dims[k]·dims[k+1]]``, row-major: the first
+    as W₀ (out, in) (dot products over the dense input), the others as Wₖᵀ (in, out) (sums of
+    rows over the non-zero inputs); each followed by its ``dims[k+1]`` biases. ``outputs`` keeps only the first rows of
     the last layer (the follower's mean, without its log-variance).
     """
     if len(weights) != len(biases) or not weights:
@@ -77,12 +86,52 @@ def pack_mlp(weights: list[np.ndarray], biases: list[np.ndarray],
     params = np.empty(int(offsets[-1]), dtype=np.float32)
     for k, (w, b) in enumerate(zip(ws, bs)):
         o = int(offsets[k])
-        params[o:o + w.size] = w.T.ravel()  # Wᵀ: (in, out) row-major
+        params[o:o + w.size] = (w if k == 0 else w.T).ravel()  # W₀ (out, in); then Wᵀ (in, out), row-major
         params[o + w.size:o + w.size + b.size] = b
     return params, np.asarray(dims, dtype=np.int64), offsets
 
 
-@nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
+@nb.njit(cache=True, fastmath=SIMD_SUMS, boundscheck=False, nogil=True)
+def _first_layer(params, din, dout, relu, x, y):  # pragma: no cover - compiled
+    """y = W₀ x + b₀ (ReLU if relu), W₀ row-major (dout × din) at params[0:]: dot products over
+    the dense input, four outputs at a time (each input loaded once for four rows)."""
+    w = params[0:din * dout]
+    b = params[din * dout:din * dout + dout]
+    i = 0
+    while i + 4 <= dout:
+        a0 = b[i]
+        a1 = b[i + 1]
+        a2 = b[i + 2]
+        a3 = b[i + 3]
+        r0 = i * din  # row by row: written as one tuple the loop ran 3 × slower
+        r1 = r0 + din
+        r2 = r1 + din
+        r3 = r2 + din
+        for k in range(din):
+            xk = x[k]
+            a0 += w[r0 + k] * xk
+            a1 += w[r1 + k] * xk
+            a2 += w[r2 + k] * xk
+            a3 += w[r3 + k] * xk
+        y[i] = a0
+        y[i + 1] = a1
+        y[i + 2] = a2
+        y[i + 3] = a3
+        i += 4
+    while i < dout:
+        acc = b[i]
+        row = i * din
+        for k in range(din):
+            acc += w[row + k] * x[k]
+        y[i] = acc
+        i += 1
+    if relu:
+        for j in range(dout):
+            if y[j] < 0.0:  # a NaN stays NaN
+                y[j] = 0.0
+
+
+@nb.njit(cache=True, fastmath=SIMD_SUMS, boundscheck=False, nogil=True)
 def mlp_forward(params, dims, offsets, x, work, idx, out):  # pragma: no cover - compiled
     """ReLU MLP on one float32 input ``x`` (dims[0],) into ``out`` (dims[-1],) float32.
 
@@ -93,9 +142,8 @@ def mlp_forward(params, dims, offsets, x, work, idx, out):  # pragma: no cover -
     width = work.shape[0] // 2
     cur = work[:width]
     nxt = work[width:]
-    for i in range(dims[0]):
-        cur[i] = x[i]
-    for k in range(n_layers):
+    _first_layer(params, dims[0], dims[1], n_layers > 1, x, cur)
+    for k in range(1, n_layers):
         din = dims[k]
         dout = dims[k + 1]
         o = offsets[k]

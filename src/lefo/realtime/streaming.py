@@ -158,12 +158,18 @@ class _KernelEngine:
         _kernel_row(sp._own, sp._rem, sp._real, sp._row_of, row, sp._own_row, sp.spec.window,
                     sp._reach, k.kind, k.ip, k.fp, k.wp, self.st, self.sw, self.si, sp._env, out)
 
-    def commit(self, sp: "StreamingPredictor", t: int) -> tuple[int, int]:
+    def bind(self, sp: "StreamingPredictor") -> None:
+        """The predictor's constants in ``sc`` (max_lag, window, reach: fixed with its ring) and
+        the compiled commit's arguments (the same arrays for the predictor's life), once."""
         k, sc = self.kernel, self.sc
-        sc[0], sc[1], sc[2], sc[3] = t, sp._own_row, sp._dirty, sp.max_lag
-        sc[4], sc[5], sc[6] = sp.spec.window, sp._reach, sp._prepared == t
-        _kernel_commit(sp._own, sp._rem, sp._real, sp._row_of, sc, k.kind, k.ip, k.fp, k.wp, self.st, self.sw,
-                       self.si, sp._env, sp._pred, sp._used)
+        sc[3], sc[4], sc[5] = sp.max_lag, sp.spec.window, sp._reach
+        self._args = (sp._own, sp._rem, sp._real, sp._row_of, sc, k.kind, k.ip, k.fp, k.wp, self.st, self.sw,
+                      self.si, sp._env, sp._pred, sp._used)
+
+    def commit(self, sp: "StreamingPredictor", t: int) -> tuple[int, int]:
+        sc = self.sc
+        sc[0], sc[1], sc[2], sc[6] = t, sp._own_row, sp._dirty, sp._prepared == t
+        _kernel_commit(*self._args)
         return int(sc[2]), int(sc[7])
 
 
@@ -253,6 +259,8 @@ class StreamingPredictor:
         self._used_view.flags.writeable = False
         self._pred_view = self._pred.view()
         self._pred_view.flags.writeable = False
+        if self._fast is not None:
+            self._fast.bind(self)
         self.reset()
 
     # --- constructors ------------------------------------------------------------------
