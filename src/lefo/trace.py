@@ -148,6 +148,17 @@ class Trace:
         starts = {int(seg["start"]) for seg in self.params.get("segments", [])}
         return tuple(sorted(s for s in starts if 0 <= s < n))
 
+    def trials(self) -> tuple[tuple[str, int, int], ...]:
+        """(name, start, stop) of each trial a dataset was joined from (``params["segments"]``),
+        in row order, clipped to the rows 0 … n; none for a trace of one piece."""
+        n = len(self)
+        out = []
+        for seg in self.params.get("segments", []):
+            start, stop = max(0, int(seg["start"])), min(n, int(seg["stop"]))
+            if start < stop:
+                out.append((str(seg.get("trial", f"rows {start}-{stop}")), start, stop))
+        return tuple(sorted(out, key=lambda t: t[1]))
+
     def continuous_rows(self, lookback: int) -> np.ndarray:
         """(n,) bool: rows whose ``lookback`` previous rows lie in their own segment.
 

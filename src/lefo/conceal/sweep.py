@@ -13,6 +13,8 @@ of every run become rows:
 - ``loops`` (closed loop only): one per (cell, method): the force the operator felt against
   the loss-free run, the robot's tracking error, the passivity observer at each port, and the
   transport's counters;
+- ``trials`` (a recording joined from trials): one per (cell, method, receiving side, trial):
+  RMSE per group on that trial's concealed rows and its ratio to hold's on the same trial;
 - ``horizon``: the error-against-horizon curves, pooled per (side, method, rate, burst,
   transport) over sources and seeds: Σ squared error and rows at each k = 1 … 200.
 
@@ -162,6 +164,22 @@ def _side_rows(cell: SweepCell, ys: dict[str, LoopYardsticks]) -> list[dict[str,
     return rows
 
 
+def _trial_rows(cell: SweepCell, ys: dict[str, LoopYardsticks]) -> list[dict[str, Any]]:
+    rows = []
+    for method, y in ys.items():
+        for rec in y.receivers:
+            hold = ys[BASELINE].receiver(rec.side)
+            for t, h in zip(rec.trials, hold.trials):
+                row: dict[str, Any] = {**_key(cell), "method": method, "side": rec.side, "trial": t.trial,
+                                       "trial_start": t.start, "trial_rows": t.stop - t.start,
+                                       "rows_concealed": t.rows_concealed}
+                for g in _GROUPS:
+                    row[f"rmse_{g}"] = t.rmse[g]
+                    row[f"ratio_{g}"] = ratio_to_hold(t.rmse[g], h.rmse[g])
+                rows.append(row)
+    return rows
+
+
 def _flat(prefix: str, d: Any, out: dict[str, Any]) -> None:
     """Numbers and flags of a nested transport dict as ``prefix.key`` columns."""
     if isinstance(d, dict):
@@ -209,7 +227,7 @@ def _horizon(cell: SweepCell, ys: dict[str, LoopYardsticks]) -> dict[tuple, tupl
 
 
 def run_cell(cell: SweepCell, runner: Runner, jnd: JndConfig = JndConfig()) -> dict[str, Any]:
-    """Every method on one cell: side rows, loop rows and the horizon sums."""
+    """Every method on one cell: side rows, loop rows, trial rows and the horizon sums."""
     runs: dict[str, LoopRun] = {}
     ys: dict[str, LoopYardsticks] = {}
     for method in cell.methods:
@@ -218,7 +236,8 @@ def run_cell(cell: SweepCell, runner: Runner, jnd: JndConfig = JndConfig()) -> d
             raise ConfigError(f"the runner returned a {run.mode!r} run for a {cell.mode!r} sweep cell")
         runs[method] = run
         ys[method] = yardsticks(run, jnd)
-    return {"rows": _side_rows(cell, ys), "loops": _loop_rows(cell, ys, runs), "horizon": _horizon(cell, ys)}
+    return {"rows": _side_rows(cell, ys), "loops": _loop_rows(cell, ys, runs), "trials": _trial_rows(cell, ys),
+            "horizon": _horizon(cell, ys)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -232,6 +251,7 @@ class SweepResult:
     horizon_count: dict[tuple, np.ndarray] = field(repr=False)
     wall_s: float = math.nan
     jobs: int = 1
+    trials: list[dict[str, Any]] = field(default_factory=list)
 
     def horizon_rmse(self, side: str, method: str, rate: float, burst: float, transport: str) -> tuple[np.ndarray, np.ndarray]:
         """Pooled RMSE (MAX_K, 3) per group at each k (NaN where no row), and the rows (MAX_K,)."""
@@ -251,18 +271,19 @@ def _source_task(args: tuple[list[SweepCell], Runner, JndConfig]) -> list[dict[s
         return [run_cell(c, runner, jnd) for c in cells]
 
 
-def _merge(results: Iterable[dict[str, Any]]) -> tuple[list, list, dict, dict]:
-    rows, loops, hsq, hcount = [], [], {}, {}
+def _merge(results: Iterable[dict[str, Any]]) -> tuple[list, list, list, dict, dict]:
+    rows, loops, trials, hsq, hcount = [], [], [], {}, {}
     for res in results:
         rows += res["rows"]
         loops += res["loops"]
+        trials += res.get("trials", [])
         for key, (sq, count) in res["horizon"].items():
             if key in hsq:
                 hsq[key] = hsq[key] + sq
                 hcount[key] = hcount[key] + count
             else:
                 hsq[key], hcount[key] = sq, count
-    return rows, loops, hsq, hcount
+    return rows, loops, trials, hsq, hcount
 
 
 def run_sweep(config: SweepConfig, runner: Runner, jobs: int = 1,
@@ -298,11 +319,11 @@ def run_sweep(config: SweepConfig, runner: Runner, jobs: int = 1,
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
             for t, part in zip(tasks, pool.map(_source_task, tasks, chunksize=1)):
                 collect(part, t[0])
-    rows, loops, hsq, hcount = _merge(results)
+    rows, loops, trials, hsq, hcount = _merge(results)
     wall = time.perf_counter() - start
     log.info("concealment sweep: %d cells × %d methods in %.1f s (%d jobs)", len(cells), len(config.methods), wall, jobs)
     return SweepResult(config=config, rows=rows, loops=loops, horizon_sq=hsq, horizon_count=hcount,
-                       wall_s=wall, jobs=jobs)
+                       wall_s=wall, jobs=jobs, trials=trials)
 
 
 def merge(results: Sequence[SweepResult]) -> SweepResult:
@@ -319,8 +340,8 @@ def merge(results: Sequence[SweepResult]) -> SweepResult:
     sources = tuple(dict.fromkeys(s for r in results for s in r.config.sources))
     methods = tuple(dict.fromkeys(m for r in results for m in r.config.methods))
     config = dataclasses.replace(first, sources=sources, methods=methods)
-    parts = [{"rows": r.rows, "loops": r.loops,
+    parts = [{"rows": r.rows, "loops": r.loops, "trials": r.trials,
               "horizon": {k: (r.horizon_sq[k], r.horizon_count[k]) for k in r.horizon_sq}} for r in results]
-    rows, loops, hsq, hcount = _merge(parts)
+    rows, loops, trials, hsq, hcount = _merge(parts)
     return SweepResult(config=config, rows=rows, loops=loops, horizon_sq=hsq, horizon_count=hcount,
-                       wall_s=float(sum(r.wall_s for r in results)), jobs=max(r.jobs for r in results))
+                       wall_s=float(sum(r.wall_s for r in results)), jobs=max(r.jobs for r in results), trials=trials)

@@ -2,7 +2,8 @@
 by name) and the files of a sweep folder, each naming the mode (closed-loop / replay).
 
 :func:`write_sweep` writes ``sweep.json`` (everything), ``sweep.csv`` (one row per cell ×
-method × side), ``loops.csv`` (closed loop: one row per cell × method), ``sweep.md`` and the
+method × side), ``loops.csv`` (closed loop: one row per cell × method), ``trials.csv`` (a
+recording joined from trials: one row per cell × method × side × trial), ``sweep.md`` and the
 figures of :mod:`lefo.conceal.sweep_figures`, each file atomically.
 """
 
@@ -16,8 +17,8 @@ from ..features import OTHER_SIDE, SIDES
 from ..realtime._files import write_bytes
 from .sweep import SweepResult
 from .sweep_figures import figures
-from .sweep_tables import (GOAL_RATE, csv_text, dataset_table, goal_lines, headline_table, jnd_table, loop_table, md,
-                           ratio_table, to_json)
+from .sweep_tables import (GOAL_RATE, best_method, csv_text, dataset_table, goal_lines, headline_table, jnd_table,
+                           loop_table, md, ratio_table, to_json, trial_lines, trial_table)
 from .sweep_transport import TRANSPORT_NOTE, tradeoff_table, transport_goal_lines, transport_table
 
 __all__ = ["markdown", "write_sweep"]
@@ -61,6 +62,18 @@ def markdown(result: SweepResult, note: str = "", default_transport: str | None 
                                       max(cfg.bursts))), ""]
         if result.loops:
             lines += [f"## Closed loop, transport {tr}", "", *md(loop_table(result, tr)), ""]
+        if result.trials:
+            rate = GOAL_RATE if GOAL_RATE in cfg.rates else cfg.rates[-1]
+            lines += [f"## Per trial, transport {tr}", "",
+                      "The recording was joined from trials: each side's best method (as in the goals above), RMSE "
+                      f"of its concealed rows / hold's on each trial, p / v / f, mean over seeds, at {rate:.0%} loss "
+                      "(columns: loss / mean burst; `trials.csv` has every method and setting).", ""]
+            for side in SIDES:
+                m = best_method(result, side, tr)
+                if m is None:
+                    continue
+                lines += [f"{side} side, {m}:", "", *md(trial_table(result, side, tr, m, rate)), "", "```",
+                          *trial_lines(result, side, tr, m, rate), "```", ""]
     if len(cfg.transports) > 1 or transport_table(result) is not None:
         grid, trade = transport_table(result), tradeoff_table(result)
         lines += ["## Transports (issue 15)", "", f"At 10 % loss ({TRANSPORT_NOTE}):", "",
@@ -87,6 +100,8 @@ def write_sweep(result: SweepResult, folder: str | os.PathLike, note: str = "",
            "sweep.csv": write_bytes(folder / "sweep.csv", csv_text(result.rows).encode())}
     if result.loops:
         out["loops.csv"] = write_bytes(folder / "loops.csv", csv_text(result.loops).encode())
+    if result.trials:
+        out["trials.csv"] = write_bytes(folder / "trials.csv", csv_text(result.trials).encode())
     for name, png in figures(result, default_transport).items():
         out[name] = write_bytes(folder / name, png)
     out["sweep.md"] = write_bytes(folder / "sweep.md", markdown(result, note, default_transport).encode())

@@ -25,7 +25,7 @@ from .yardsticks import MAX_K, JndConfig
 
 __all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "csv_text",
            "to_json", "from_json", "merge_json", "md", "Grid", "goals", "headline_table", "ratio_table", "jnd_table", "loop_table", "dataset_table",
-           "GOALS", "GOAL_RATE", "CONTACT", "TAPPING"]
+           "trial_table", "trial_lines", "GOALS", "GOAL_RATE", "CONTACT", "TAPPING"]
 
 _GROUPS = tuple(GROUPS)
 _SHORT = {"position": "p", "velocity": "v", "force": "f"}
@@ -300,6 +300,52 @@ def dataset_table(result: SweepResult, side: str, transport: str, rate: float, b
     return ["source", *result.config.methods], body
 
 
+def _trial_ratios(result: SweepResult, column: str, **where: Any) -> dict[tuple[str, str], float]:
+    """(source, trial) → mean over seeds of ``column`` on the trial rows matching ``where`` (NaN
+    dropped; an infinite ratio, hold exact on that trial and the method not, makes the mean ∞)."""
+    out: dict[tuple[str, str], list[float]] = {}
+    for r in _select(result.trials, **where):
+        v = r.get(column)
+        out.setdefault((r["source"], r["trial"]), [])
+        if v is not None and not math.isnan(float(v)):
+            out[(r["source"], r["trial"])].append(float(v))
+    return {k: (float(np.mean(v)) if v else math.nan) for k, v in out.items()}
+
+
+def trial_table(result: SweepResult, side: str, transport: str, method: str, rate: float) -> Grid:
+    """Rows: the trials of a recording; columns: mean bursts; cells: ``method``'s RMSE of the
+    concealed rows / hold's on that trial, p / v / f, mean over seeds."""
+    bursts = result.config.bursts
+    cells = {(b, g): _trial_ratios(result, f"ratio_{g}", method=method, side=side, rate=rate, burst=b,
+                                   transport=transport) for b in bursts for g in _GROUPS}
+    keys = list(dict.fromkeys(k for d in cells.values() for k in d))
+    multi = len({src for src, _ in keys}) > 1
+    body = [[(f"{src}: {trial}" if multi else trial),
+             *(" / ".join(_fmt(cells[(b, g)].get((src, trial), math.nan)) for g in _GROUPS) for b in bursts)]
+            for src, trial in keys]
+    return ["trial", *(f"{rate:.0%} / {b:g}" for b in bursts)], body
+
+
+def trial_lines(result: SweepResult, side: str, transport: str, method: str, rate: float) -> list[str]:
+    """Per mean burst and group: on how many trials ``method`` is below hold, above 1.05 × hold,
+    and its worst trial (the real-recording goal: well below hold on most trials, never far above)."""
+    lines = []
+    for b in result.config.bursts:
+        parts = []
+        for g in _GROUPS:
+            vals = list(_trial_ratios(result, f"ratio_{g}", method=method, side=side, rate=rate, burst=b,
+                                      transport=transport).values())
+            vals = [v for v in vals if not math.isnan(v)]
+            if not vals:
+                continue
+            worst = max(vals)
+            parts.append(f"{g} below hold on {sum(v < 1.0 for v in vals)} of {len(vals)} trials, above "
+                         f"{NEVER_WORSE:g} × on {sum(v > NEVER_WORSE for v in vals)} (worst {_fmt(worst)})")
+        if parts:
+            lines.append(f"{side} side, {method}, {rate:.0%} loss, burst {b:g}: " + "; ".join(parts))
+    return lines
+
+
 def csv_text(rows: list[dict[str, Any]]) -> str:
     """The rows as CSV (columns: the union of the rows' keys, in first-seen order)."""
     cols = list(dict.fromkeys(k for r in rows for k in r))
@@ -329,7 +375,8 @@ def to_json(result: SweepResult) -> dict[str, Any]:
                         **{g: [_clean(float(x)) for x in rmse[:last, i]] for i, g in enumerate(_GROUPS)}})
     return {"mode": result.config.mode, "config": result.config.to_json(), "wall_s": result.wall_s, "jobs": result.jobs,
             "rows": [{k: _clean(v) for k, v in r.items()} for r in result.rows],
-            "loops": [{k: _clean(v) for k, v in r.items()} for r in result.loops], "horizon": horizon}
+            "loops": [{k: _clean(v) for k, v in r.items()} for r in result.loops],
+            "trials": [{k: _clean(v) for k, v in r.items()} for r in result.trials], "horizon": horizon}
 
 
 def _unclean(v: Any) -> Any:
@@ -353,6 +400,7 @@ def from_json(d: dict[str, Any]) -> SweepResult:
     keep = {"source", "method", "side", "kernel", "transport", "constant_features"}
     rows = [{k: (v if k in keep else _unclean(v)) for k, v in r.items()} for r in d["rows"]]
     loops = [{k: (v if k in keep or k.endswith(".scheme") else _unclean(v)) for k, v in r.items()} for r in d["loops"]]
+    trials = [{k: (v if k in keep or k == "trial" else _unclean(v)) for k, v in r.items()} for r in d.get("trials", [])]
     hsq, hcount = {}, {}
     for h in d["horizon"]:
         key = (h["side"], h["method"], float(h["rate"]), float(h["burst"]), h["transport"])
@@ -364,7 +412,7 @@ def from_json(d: dict[str, Any]) -> SweepResult:
             sq[:len(vals), i] = np.where(count[:len(vals)] > 0, vals ** 2 * count[:len(vals)], 0.0)
         hsq[key], hcount[key] = sq, count
     return SweepResult(config=config, rows=rows, loops=loops, horizon_sq=hsq, horizon_count=hcount,
-                       wall_s=float(d.get("wall_s", math.nan)), jobs=int(d.get("jobs", 1)))
+                       wall_s=float(d.get("wall_s", math.nan)), jobs=int(d.get("jobs", 1)), trials=trials)
 
 
 def merge_json(results: list[dict[str, Any]]) -> dict[str, Any]:

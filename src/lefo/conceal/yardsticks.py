@@ -12,6 +12,9 @@ For every receiver (one side, one method) of a run, on its scored rows (after wa
   threshold, ‖used − true‖₂ ≤ ``position_m`` (1 mm by default).
 - **Error against horizon**: the RMSE at the k-th concealed row of a loss run, k = 1 … 200,
   per group, with the number of rows behind each value.
+- **Per trial** (a recording joined from trials, :meth:`lefo.trace.Trace.trials`): the RMSE per
+  group on each trial's concealed rows, so a table can say on how many trials a method beats
+  hold, and how far above it the worst one is.
 - **The paper's accuracy** (:func:`lefo.metrics.accuracy`) over the features that vary in the
   scored rows of the true remote signal (and that the recording has); any other feature is listed
   in ``constant_features`` and left out of the mean (never scored 0 % or 100 %).
@@ -45,7 +48,7 @@ from ..network.deadband import DeadbandConfig
 from ..sim.link import LinkParams
 from .run import LoopRun, ReceiverRun
 
-__all__ = ["JndConfig", "ReceiverYardsticks", "PortEnergy", "LoopYardsticks", "ClosedLoopYardsticks",
+__all__ = ["JndConfig", "TrialError", "ReceiverYardsticks", "PortEnergy", "LoopYardsticks", "ClosedLoopYardsticks",
            "MAX_K", "yardsticks", "receiver_yardsticks", "ratio_to_hold", "port_energy", "EXACT_RMSE"]
 
 #: Horizons of the error-against-horizon curve: k = 1 … MAX_K (ms at 1 kHz).
@@ -90,6 +93,21 @@ def _nan_to_none(x: float) -> float | None:
     return None if not math.isfinite(x) else float(x)
 
 
+@dataclass(frozen=True)
+class TrialError:
+    """One trial's concealed rows (scored ones) and their RMSE per group (NaN if none)."""
+
+    trial: str
+    start: int   # first row of the trial in the run
+    stop: int
+    rows_concealed: int
+    rmse: dict[str, float]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"trial": self.trial, "start": self.start, "stop": self.stop, "rows_concealed": self.rows_concealed,
+                "rmse": {g: _nan_to_none(v) for g, v in self.rmse.items()}}
+
+
 @dataclass(frozen=True, eq=False)
 class ReceiverYardsticks:
     """The yardsticks of one receiver (see the module docstring); NaN where no row counts."""
@@ -107,6 +125,7 @@ class ReceiverYardsticks:
     accuracy_all: float = math.nan
     accuracy_features: dict[str, dict[str, float]] = field(default_factory=dict)
     constant_features: tuple[str, ...] = ()
+    trials: tuple[TrialError, ...] = ()  # a run over a recording joined from trials: one per trial
 
     def to_json(self) -> dict[str, Any]:
         last = int(np.flatnonzero(self.horizon_count)[-1]) + 1 if self.horizon_count.any() else 0
@@ -120,6 +139,7 @@ class ReceiverYardsticks:
             "accuracy_all": _nan_to_none(self.accuracy_all),
             "accuracy_features": {f: {k: _nan_to_none(v) for k, v in d.items()} for f, d in self.accuracy_features.items()},
             "constant_features": list(self.constant_features),
+            "trials": [t.to_json() for t in self.trials],
             "horizon": {"count": self.horizon_count[:last].tolist(),
                         **{g: [_nan_to_none(v) for v in self.horizon_rmse[:last, i]] for i, g in enumerate(_GROUPS)}},
         }
@@ -262,10 +282,24 @@ def _check_receiver(rr: ReceiverRun) -> None:
                         "(the concealer produced NaN or inf)")
 
 
+def _trial_errors(err: np.ndarray, mask: np.ndarray, trials: tuple[tuple[str, int, int], ...]) -> tuple[TrialError, ...]:
+    """Each trial's RMSE per group over its rows in ``mask`` (none for fewer than two trials)."""
+    if len(trials) < 2:
+        return ()
+    out = []
+    for name, start, stop in trials:
+        m = mask[start:stop]
+        out.append(TrialError(trial=name, start=start, stop=stop, rows_concealed=int(m.sum()),
+                              rmse=_rmse_groups(err[start:stop][m])))
+    return tuple(out)
+
+
 def receiver_yardsticks(rr: ReceiverRun, jnd: JndConfig = JndConfig(),
-                        present: np.ndarray | None = None) -> ReceiverYardsticks:
+                        present: np.ndarray | None = None,
+                        trials: tuple[tuple[str, int, int], ...] = ()) -> ReceiverYardsticks:
     """The yardsticks of one receiver (see the module docstring); ``present`` (9,) bool: the remote
-    features the recording has (all by default)."""
+    features the recording has (all by default); ``trials``: (name, start, stop) of the trials the
+    run's rows were joined from (:meth:`lefo.trace.Trace.trials`), scored one by one when two or more."""
     _check_receiver(rr)
     used = np.asarray(rr.used, dtype=np.float64)
     true = np.asarray(rr.true, dtype=np.float64)
@@ -281,7 +315,7 @@ def receiver_yardsticks(rr: ReceiverRun, jnd: JndConfig = JndConfig(),
         rmse_concealed=_rmse_groups(err[mask]), rmse_all=_rmse_groups(err[scored]),
         jnd_fraction=_jnd(used[mask], true[mask], jnd), horizon_rmse=h_rmse, horizon_count=h_count,
         accuracy_concealed=means["concealed"], accuracy_all=means["all"], accuracy_features=per,
-        constant_features=constant)
+        constant_features=constant, trials=_trial_errors(err, mask, trials))
 
 
 def port_energy(force: np.ndarray, velocity: np.ndarray, dt_s: float) -> np.ndarray:
@@ -325,7 +359,9 @@ def yardsticks(run: LoopRun, jnd: JndConfig = JndConfig()) -> LoopYardsticks:
         raise DataError(f"LoopRun.mode must be 'closed-loop' or 'replay'; got {run.mode!r}")
     if not run.receivers:
         raise DataError("the run has no receiver to measure")
-    recs = tuple(receiver_yardsticks(rr, jnd, run.trace.present_mask(rr.remote)) for rr in run.receivers.values())
+    trials = run.trace.trials()
+    recs = tuple(receiver_yardsticks(rr, jnd, run.trace.present_mask(rr.remote), trials)
+                 for rr in run.receivers.values())
     loop = None
     if run.mode == "closed-loop":
         if run.reference is None:
