@@ -131,3 +131,18 @@ def test_closed_loop_has_no_trial_rows():
     true, concealed, err = _two_trials(0.1, 0.1)
     run = loop_run(true, true, {"human": receiver("human", "m", true, err, concealed)})
     assert yardsticks(run).receivers[0].trials == ()
+
+
+def test_a_trial_pools_its_seeds_before_the_ratio():
+    """Seed 1's loss runs fell where the signal stood still (hold's error 1e-3): the trial's ratio is
+    the pooled RMSE over hold's, √((1 + 1) / (4 + 1e-6)), not the mean of 0.5 and 1000."""
+    from lefo.conceal.sweep import SweepResult
+
+    cfg = SweepConfig(mode="replay", sources=("s",), methods=("m",), rates=(0.10,), bursts=(5.0,), seeds=(0, 1))
+    key = {"source": "s", "transport": "default", "rate": 0.10, "burst": 5.0, "side": "human", "trial": "t",
+           "trial_start": 0, "trial_rows": 100, "rows_concealed": 10}
+    rmse = {("hold", 0): 2.0, ("hold", 1): 1e-3, ("m", 0): 1.0, ("m", 1): 1.0}
+    trials = [{**key, "seed": seed, "method": m, **{f"rmse_{g}": rmse[(m, seed)] for g in ("position", "velocity", "force")}}
+              for m in ("hold", "m") for seed in (0, 1)]
+    res = SweepResult(config=cfg, rows=[], loops=[], horizon_sq={}, horizon_count={}, trials=trials)
+    assert trial_table(res, "human", "default", "m", 0.10)[1] == [["t", "0.71 / 0.71 / 0.71"]]

@@ -66,8 +66,9 @@ def markdown(result: SweepResult, note: str = "", default_transport: str | None 
             rate = GOAL_RATE if GOAL_RATE in cfg.rates else cfg.rates[-1]
             lines += [f"## Per trial, transport {tr}", "",
                       "The recording was joined from trials: each side's best method (as in the goals above), RMSE "
-                      f"of its concealed rows / hold's on each trial, p / v / f, mean over seeds, at {rate:.0%} loss "
-                      "(columns: loss / mean burst; `trials.csv` has every method and setting).", ""]
+                      f"of its concealed rows / hold's on each trial, p / v / f, both pooled over the seeds, at "
+                      f"{rate:.0%} loss (columns: loss / mean burst; ∞: hold exact there and the method not; "
+                      "`trials.csv` has every method, setting and seed).", ""]
             for side in SIDES:
                 m = best_method(result, side, tr)
                 if m is None:

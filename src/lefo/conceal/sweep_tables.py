@@ -21,7 +21,7 @@ import numpy as np
 from ..features import GROUPS, OTHER_SIDE, SIDES
 from ..network.deadband import DeadbandConfig
 from .sweep import BASELINE, SweepConfig, SweepResult, merge, method_parts
-from .yardsticks import MAX_K, JndConfig
+from .yardsticks import MAX_K, JndConfig, ratio_to_hold
 
 __all__ = ["source_means", "mean_over_sources", "Goal", "goal_lines", "best_method", "csv_text",
            "to_json", "from_json", "merge_json", "md", "Grid", "goals", "headline_table", "ratio_table", "jnd_table", "loop_table", "dataset_table",
@@ -300,23 +300,33 @@ def dataset_table(result: SweepResult, side: str, transport: str, rate: float, b
     return ["source", *result.config.methods], body
 
 
-def _trial_ratios(result: SweepResult, column: str, **where: Any) -> dict[tuple[str, str], float]:
-    """(source, trial) → mean over seeds of ``column`` on the trial rows matching ``where`` (NaN
-    dropped; an infinite ratio, hold exact on that trial and the method not, makes the mean ∞)."""
-    out: dict[tuple[str, str], list[float]] = {}
+def _trial_ratios(result: SweepResult, group: str, **where: Any) -> dict[tuple[str, str], float]:
+    """(source, trial) → the RMSE of the concealed rows of ``group`` pooled over the seeds, over
+    hold's pooled the same way (:func:`ratio_to_hold`), on the trial rows matching ``where``.
+
+    Pooled, not a mean of per-seed ratios: a trial of a few seconds holds only a few loss runs
+    per seed, and a seed whose runs fall where the signal stands still has a hold error near 0,
+    whose ratio says nothing (the same rows are concealed for every method of a cell)."""
+    sums: dict[tuple[str, str], list[float]] = {}
+    hold = {(r["source"], r["trial"], r["seed"]): r for r in _select(result.trials, **{**where, "method": BASELINE})}
     for r in _select(result.trials, **where):
-        v = r.get(column)
-        out.setdefault((r["source"], r["trial"]), [])
-        if v is not None and not math.isnan(float(v)):
-            out[(r["source"], r["trial"])].append(float(v))
-    return {k: (float(np.mean(v)) if v else math.nan) for k, v in out.items()}
+        h = hold.get((r["source"], r["trial"], r["seed"]))
+        n = r.get("rows_concealed") or 0
+        v, hv = r.get(f"rmse_{group}"), (h or {}).get(f"rmse_{group}")
+        acc = sums.setdefault((r["source"], r["trial"]), [0.0, 0.0, 0])
+        if h is None or not n or v is None or hv is None or math.isnan(float(v)) or math.isnan(float(hv)):
+            continue
+        acc[0] += float(v) ** 2 * n
+        acc[1] += float(hv) ** 2 * n
+        acc[2] += n
+    return {k: (ratio_to_hold(math.sqrt(a / c), math.sqrt(b / c)) if c else math.nan) for k, (a, b, c) in sums.items()}
 
 
 def trial_table(result: SweepResult, side: str, transport: str, method: str, rate: float) -> Grid:
     """Rows: the trials of a recording; columns: mean bursts; cells: ``method``'s RMSE of the
-    concealed rows / hold's on that trial, p / v / f, mean over seeds."""
+    concealed rows / hold's on that trial, p / v / f, both pooled over the seeds."""
     bursts = result.config.bursts
-    cells = {(b, g): _trial_ratios(result, f"ratio_{g}", method=method, side=side, rate=rate, burst=b,
+    cells = {(b, g): _trial_ratios(result, g, method=method, side=side, rate=rate, burst=b,
                                    transport=transport) for b in bursts for g in _GROUPS}
     keys = list(dict.fromkeys(k for d in cells.values() for k in d))
     multi = len({src for src, _ in keys}) > 1
@@ -333,7 +343,7 @@ def trial_lines(result: SweepResult, side: str, transport: str, method: str, rat
     for b in result.config.bursts:
         parts = []
         for g in _GROUPS:
-            vals = list(_trial_ratios(result, f"ratio_{g}", method=method, side=side, rate=rate, burst=b,
+            vals = list(_trial_ratios(result, g, method=method, side=side, rate=rate, burst=b,
                                       transport=transport).values())
             vals = [v for v in vals if not math.isnan(v)]
             if not vals:
