@@ -146,3 +146,83 @@ def test_fitted_on_the_receivers_view_it_runs_in_the_closed_loop():
     assert rows[0].sum() > 50
     err, hold = (((rec.used - rec.true)[m, 0:3] ** 2).sum() for rec, m in zip(recs, rows))
     assert err < hold
+
+
+def test_online_gate_scales_the_force_change_by_its_least_squares_factor():
+    from lefo.conceal.k_direct import GATE_STATE, direct_gate
+
+    st = np.zeros(5 + GATE_STATE)
+    g0 = 5
+    rem = np.zeros((RING, 9))
+    rem[3] = np.arange(9.0)
+    out = rem[3] + 2.0
+    st[g0:g0 + 9] = [1, 1, 1, 0, 0, 0, 0.5, -1.0, 3.0]      # Σ Δ̂Δ
+    st[g0 + 9:g0 + 18] = [2, 2, 2, 2, 2, 2, 1.0, 1.0, 1.0]  # Σ Δ̂²
+    direct_gate(st, rem, 3, out)
+    # position and velocity untouched; force × 0.5, × 0 (anti-correlated), × 1 (clipped)
+    np.testing.assert_allclose(out - rem[3], [2, 2, 2, 2, 2, 2, 1.0, 0.0, 2.0])
+    st[g0 + 9:g0 + 18] = 0.0  # no data yet: unchanged
+    out = rem[3] + 2.0
+    direct_gate(st, rem, 3, out)
+    np.testing.assert_allclose(out - rem[3], 2.0)
+
+
+def test_online_gate_sums_equal_the_numpy_shadow_predictions(fitted, parts):
+    """The kernel's gate sums after observing a stream equal Σ_t keep^(T−t) Δ̂_t Δ_t (and Δ̂²) of
+    the numpy path's prediction of each row t from row t − h_s, own rows ≤ t − 1, for the force on
+    the human side (an independent implementation of the shadow and of the forgetting); the
+    robot side keeps none."""
+    from lefo.conceal.k_direct import GATE_H, GATE_STATE, GATE_TAU
+    from lefo.conceal.kernel import k_observe
+
+    import copy
+
+    fitted = copy.deepcopy(fitted)
+    fitted.alpha_[:] = 1.0  # no shrinkage: every force change is predicted (this short fit holds some)
+    test = parts[2]
+    own, rem = test.side(fitted.side), test.side(fitted.spec.target_side)
+    n = min(len(rem), RING, 600)
+    kern = fitted.kernel()
+    st, sw, si = kern.buffers()
+    own_r, rem_r = np.zeros((RING, 9)), np.zeros((RING, 9))
+    keep = 1.0 - 1.0 / GATE_TAU
+    hs = min(GATE_H, H)
+    spd, spp = np.zeros(9), np.zeros(9)
+    used = 0
+    for t in range(n):
+        own_r[t], rem_r[t] = own[t], rem[t]
+        k_observe(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own_r, rem_r, t, t)
+        j = t - hs
+        if fitted.side != "human" or j < fitted.spec.window or np.array_equal(rem[t], rem[t - 1]):
+            continue
+        pred = fitted.predict_at(own, rem, j, t - 1, t)[0]
+        dp, d = pred - rem[j], rem[t] - rem[j]
+        if np.all(dp == 0.0):
+            continue  # outside the envelope: hold, the kernel learns nothing there
+        spd[6:9], spp[6:9] = keep * spd[6:9] + (dp * d)[6:9], keep * spp[6:9] + (dp * dp)[6:9]
+        used += 1
+    g0 = st.size - GATE_STATE
+    assert (used > n // 4) if fitted.side == "human" else (used == 0)
+    np.testing.assert_allclose(st[g0:g0 + 9], spd, rtol=1e-9, atol=1e-18)
+    np.testing.assert_allclose(st[g0 + 9:g0 + 18], spp, rtol=1e-9, atol=1e-18)
+    assert (spp[6:9] > 0).all() == (fitted.side == "human")
+
+
+def test_online_gate_learns_nothing_from_a_held_row(parts):
+    from lefo.conceal.k_direct import GATE_STATE
+    from lefo.conceal.kernel import k_observe
+
+    train, val, test = parts
+    fitted = DirectRidge(WindowSpec("human", 20), horizons=H).fit(train, val)
+    fitted.alpha_[:] = 1.0  # no shrinkage, so the shadow predicts force changes
+    own, rem = test.human, test.robot
+    kern = fitted.kernel()
+    st, sw, si = kern.buffers()
+    own_r, rem_r = np.zeros((RING, 9)), np.zeros((RING, 9))
+    g0 = st.size - GATE_STATE
+    for t in range(201):
+        own_r[t], rem_r[t] = own[t], (rem[t] if t < 200 else rem[199])  # row 200: row 199 again
+        before = st[g0:g0 + 18].copy()
+        k_observe(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own_r, rem_r, t, t)
+    np.testing.assert_array_equal(st[g0:g0 + 18], before)
+    assert np.any(before != 0.0)

@@ -23,6 +23,21 @@ When any feature leaves its training envelope [xlo, xhi], the concealment is hol
 with own rows: its force is hold + α_rep[h] · (F̂(r) − hold), the replica's own shrinkage, since
 the replica extrapolates nothing). Beyond H the H-th model is used.
 
+**Online gate of the operator side's force** (kind ``DIRECT``, human side; :func:`direct_observe`
+/ :func:`direct_gate`): on every real row t that is a new sample (not the same row again, as a
+deadband transport holds its last update) the receiver also predicts it from row t − h_s
+(h_s = :data:`GATE_H`), as if that had been the last real one, and keeps, per force feature,
+exponentially forgotten sums (time constant :data:`GATE_TAU` rows) of Δ̂·Δ and Δ̂² of that shadow
+prediction's change Δ̂ and the true one Δ. A concealment's force change from hold is then
+× g = clip(ΣΔ̂Δ / ΣΔ̂², 0, 1), the least-squares scale on the signal as it is now (1 until
+there is data). Where the model's force changes stopped meaning anything (a recording's
+free-motion trial, whose force stands still about an offset while the fit was made on contact),
+g falls toward 0 and the force toward hold; where they track it, g ≈ 1. The shadow reads what the
+receiver has: its remote rows ≤ t − h_s and own rows ≤ t − 1 (the operator's own motion, and as
+its force what its device displayed). Position and velocity, and the robot side, are not gated
+(there a gate measured in the closed loop held what the model predicts well). The state is the
+last ``GATE_STATE`` entries of ``st``.
+
 ``ip`` = [w, H, D, human, n_off, off_0 … off_{n_off−1}] (+ the replica's ip when human = 2)
 ``fp`` = [envelope (18) | bias (H·9) | α (H·9) | W (H·D·9) | xlo (D) | xhi (D)] (+ the
 replica's fp and α_rep (H·3) when human = 2)
@@ -37,10 +52,18 @@ from ..features import N_FEATURES
 from .k_replica import REPLICA_IP, n_replica_features, replica_features_into, replica_fp_size
 
 __all__ = ["n_direct_features", "n_robot_own_features", "pack_direct", "pack_robot_own", "direct_predict", "direct_features_into",
-           "IP_HEAD", "ROBOT_OWN"]
+           "direct_observe", "direct_gate", "IP_HEAD", "ROBOT_OWN", "GATE_H", "GATE_TAU", "GATE_STATE"]
 
 #: Leading entries of ``ip`` before the offsets.
 IP_HEAD = 5
+#: The online gate's shadow horizon (rows) and its forgetting time constant (rows).
+GATE_H = 10
+GATE_TAU = 250.0
+#: The gate's entries at the end of a DIRECT kernel's ``st``: Σ Δ̂Δ (9), Σ Δ̂² (9), shadow row (9)
+#: (the force's 3 of each used).
+GATE_STATE = 27
+#: The features the gate scales: the force.
+_GATED = (6, 7, 8)
 #: ``ip[3]``: 0 robot side (own rows ≤ b only), 1 human side, 2 robot side reading own rows ≤ o.
 ROBOT_OWN = 2
 
@@ -215,3 +238,48 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
     for f in range(9):
         out[f] += fp[base_a + f] * acc[f]
     return 0
+
+
+@nb.njit(cache=True, nogil=True)
+def direct_observe(ip, fp, st, own, rem, t, o):  # pragma: no cover - compiled
+    """Real remote row t arrived (own rows ≤ o stored): on the human side, the online gate's shadow
+    prediction of it from row t − h_s updates the gate's sums (see the module docstring)."""
+    if ip[3] != 1:
+        return
+    hs = GATE_H if GATE_H < ip[1] else ip[1]
+    j = t - hs
+    if j < ip[0]:
+        return
+    ring = rem.shape[0]
+    tt, tp = t % ring, (t - 1) % ring
+    same = True
+    for f in range(9):
+        same = same and rem[tt, f] == rem[tp, f]
+    if same:
+        return  # the same row again (a deadband transport between updates): no new sample
+    g0 = st.shape[0] - GATE_STATE
+    shadow = st[g0 + 18:g0 + 27]
+    oo = o if o < t - 1 else t - 1
+    if direct_predict(ip, fp, own, rem, j, oo, t, st[:g0], shadow) == 1:
+        return  # gated to hold there: nothing to learn about the model
+    keep = 1.0 - 1.0 / GATE_TAU
+    jj = j % ring
+    for f in _GATED:
+        dp = shadow[f] - rem[jj, f]
+        d = rem[tt, f] - rem[jj, f]
+        st[g0 + f] = keep * st[g0 + f] + dp * d
+        st[g0 + 9 + f] = keep * st[g0 + 9 + f] + dp * dp
+
+
+@nb.njit(cache=True, nogil=True)
+def direct_gate(st, rem, j, out):  # pragma: no cover - compiled
+    """out's force change from rem[j] × the online gate's g (see the module docstring; 1 while
+    the gate has no data, always on the robot side, whose sums stay 0)."""
+    g0 = st.shape[0] - GATE_STATE
+    jj = j % rem.shape[0]
+    for f in _GATED:
+        spp = st[g0 + 9 + f]
+        if spp > 0.0:
+            g = st[g0 + f] / spp
+            g = 0.0 if g < 0.0 else (1.0 if g > 1.0 else g)
+            out[f] = rem[jj, f] + g * (out[f] - rem[jj, f])

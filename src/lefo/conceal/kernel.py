@@ -168,7 +168,9 @@ def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover - compiled
     """A real remote row ``j`` arrived (own rows ≤ ``o`` stored)."""
-    if kind == CONTACT:
+    if kind == DIRECT:
+        k_direct.direct_observe(ip, fp, st, own, rem, j, o)
+    elif kind == CONTACT:
         k_contact.contact_observe(ip, fp, st, own, rem, j, o)
     elif kind == DIRECT_NET:
         k_dnet.dnet_observe(st)
@@ -194,7 +196,8 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
         k_lean.lean_predict(ip, fp, wp, st, sw, si, own, rem, j, o, r, out)
         return
     if kind == DIRECT:
-        k_direct.direct_predict(ip, fp, own, rem, j, o, r, st, out)
+        if k_direct.direct_predict(ip, fp, own, rem, j, o, r, st, out) == 0:
+            k_direct.direct_gate(st, rem, j, out)
         guard_clip(fp, rem, j, out)
         return
     if kind == CONTACT:
