@@ -5,7 +5,8 @@ Each method is fitted on a simulated dataset and its ConcealKernel runs as a rec
 Gilbert–Elliott loss (mean burst 20). Every tick is one compiled call timed alone from Python
 with ``perf_counter_ns`` (so the Python → numba dispatch is included: a compiled receiver loop
 pays less): ``observe`` on a received row, ``predict`` on a lost one.
-Printed: median and p99 in µs, the median of a run's first concealed row alone (where a
+Printed: median and p99 in µs (an observe may run a shadow prediction: ridge-direct's online
+gate on the human side), the median of a run's first concealed row alone (where a
 network or a segment fit runs once per run, the cost the p99 shows), and PyTorch eager's median (the paper's default-size network,
 batch 1, ``no_grad``) over each method's median predict tick, measured in the same run.
 
@@ -74,8 +75,8 @@ def main(argv=None) -> int:
     lost[:64] = False
     print(f"{args.dataset}, test part {len(test)} rows, 10 % GE loss mean burst 20, {args.passes} passes, "
           f"H = {args.horizons}; µs per tick (one compiled call timed from Python)\n")
-    print("| side | method | observe median | predict median | predict p99 | first row median | torch eager / predict |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print("| side | method | observe median | observe p99 | predict median | predict p99 | first row median | torch eager / predict |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for side, methods in METHODS.items():
         own, rem = test.side(side), test.side(OTHER_SIDE[side])
         spec = WindowSpec(side, 20)
@@ -86,9 +87,9 @@ def main(argv=None) -> int:
         for name, kern in kernels.items():
             tick_times(kern, own, rem, lost, 1)  # compile / warm up
             obs, pre, h = tick_times(kern, own, rem, lost, args.passes)
-            print(f"| {side} | {name} | {np.median(obs) / 1e3:.2f} | {np.median(pre) / 1e3:.2f} | "
+            print(f"| {side} | {name} | {np.median(obs) / 1e3:.2f} | {np.percentile(obs, 99) / 1e3:.2f} | {np.median(pre) / 1e3:.2f} | "
                   f"{np.percentile(pre, 99) / 1e3:.2f} | {np.median(pre[h == 1]) / 1e3:.2f} | {eager / np.median(pre):.0f} × |")
-        print(f"| {side} | torch eager (paper's network, batch 1) | | {eager / 1e3:.1f} | | | 1 × |")
+        print(f"| {side} | torch eager (paper's network, batch 1) | | | {eager / 1e3:.1f} | | | 1 × |")
     return 0
 
 
