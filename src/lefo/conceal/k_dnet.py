@@ -37,7 +37,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..realtime.lean import SIMD_SUMS
+from ..realtime.lean import SIMD_SUMS, dot_layer
 from .k_direct import direct_predict
 from .kernel import ENVELOPE
 
@@ -80,44 +80,10 @@ def dnet_observe(st):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True, fastmath=SIMD_SUMS)
-def _layer(wp, p, inp, n_in, outb, n_out):  # pragma: no cover - compiled
-    """outb = ReLU(W inp + b), W (n_out × n_in, row-major) and b at wp[p:]: dot products, four
-    outputs at a time (each input loaded once for four rows). For the first layer (D₀ dense
-    inputs). Returns the next layer's offset."""
-    pb = p + n_out * n_in
-    w = wp[p:pb]  # views from 0: indices provably ≥ 0, so no wrap-around select and the loop is SIMD
-    bias = wp[pb:pb + n_out]
-    x = inp[:n_in]
-    zero = np.float32(0.0)
-    i = 0
-    while i + 4 <= n_out:
-        a0, a1, a2, a3 = bias[i], bias[i + 1], bias[i + 2], bias[i + 3]
-        r0 = i * n_in  # one by one: written as a tuple (r0 + n_in, r0 + 2·n_in, …) the loop ran 3 × slower
-        r1 = r0 + n_in
-        r2 = r1 + n_in
-        r3 = r2 + n_in
-        for k in range(n_in):
-            xk = x[k]
-            a0 += w[r0 + k] * xk
-            a1 += w[r1 + k] * xk
-            a2 += w[r2 + k] * xk
-            a3 += w[r3 + k] * xk
-        outb[i], outb[i + 1], outb[i + 2], outb[i + 3] = max(a0, zero), max(a1, zero), max(a2, zero), max(a3, zero)
-        i += 4
-    while i < n_out:
-        acc = bias[i]
-        row = i * n_in
-        for k in range(n_in):
-            acc += w[row + k] * x[k]
-        outb[i] = max(acc, zero)
-        i += 1
-    return pb + n_out
-
-
-@nb.njit(cache=True, nogil=True, fastmath=SIMD_SUMS)
 def _layer_t(wp, p, inp, n_in, outb, n_out):  # pragma: no cover - compiled
-    """As :func:`_layer` with W stored transposed (n_in × n_out): outb += W[k] · inp[k] per input,
-    skipping the inputs a ReLU set to 0. For the hidden layers, where it is 1.4 × the dot form."""
+    """outb = ReLU(W inp + b) with W stored transposed (n_in × n_out) and b at wp[p:]: outb +=
+    W[k] · inp[k] per input, skipping the inputs a ReLU set to 0. For the hidden layers, where it is
+    1.4 × the dot form. Returns the next layer's offset."""
     pb = p + n_out * n_in
     w = wp[p:pb]
     y = outb[:n_out]
@@ -146,7 +112,8 @@ def _hidden(ip, fp, wp, st, sw, x):  # pragma: no cover - compiled
     inv_std = fp[fb + d0:fb + 2 * d0]
     for i in range(d0):
         z[i] = np.float32((x[i] - mean[i]) * inv_std[i])
-    p = _layer(wp, 0, z, d0, cur, width)
+    dot_layer(wp, d0, width, True, z, cur)  # the first layer, W₀ row-major at wp[0:]
+    p = d0 * width + width
     for _ in range(depth - 1):
         p = _layer_t(wp, p, cur, width, nxt, width)
         cur, nxt = nxt, cur

@@ -166,17 +166,7 @@ class VARPredictor(Predictor):
 
         data = z[:, indep]
         starts = [s for s in train.segment_starts() if s > 0]  # trials joined: no lag reaches across
-        if self.order is not None:
-            order = self.order
-        else:
-            bounds = [0, *starts, len(data)]
-            a, b = max(zip(bounds[:-1], bounds[1:]), key=lambda ab: (ab[1] - ab[0], ab[0]))  # the longest trial
-            recent = data[max(a, b - max(self.select_samples, n_min)):b]
-            # A column can be constant on the recent stretch only (e.g. a contact axis held
-            # still late in a drag): compare the orders on the columns that move there.
-            moving = np.ptp(recent, axis=0) > 0
-            enough = moving.any() and len(recent) > 2 * p_max + 2
-            order = select_order_aic(recent[:, moving], p_max, self.trend) if enough else 1
+        order = self.order if self.order is not None else self._select_order(data, starts, p_max, n_min)
         res = VAR(data, exog=_boundary_dummies(len(data), starts, order)).fit(order, trend=self.trend)
         p = int(res.k_ar)
         b = np.asarray(res.coefs, dtype=np.float64).reshape(p, indep.size, indep.size)  # (p, r, r)
@@ -208,6 +198,17 @@ class VARPredictor(Predictor):
             self._gain = s_rh @ np.linalg.pinv(s_hh, rcond=1e-10, hermitian=True)
         logger.debug("var (%s side): order %d, %d modelled columns", self.side, p, indep.size)
         return self
+
+    def _select_order(self, data: np.ndarray, starts: list[int], p_max: int, n_min: int) -> int:
+        """The AIC order on the last ``select_samples`` rows of the longest trial of ``data``."""
+        bounds = [0, *starts, len(data)]
+        a, b = max(zip(bounds[:-1], bounds[1:]), key=lambda ab: (ab[1] - ab[0], ab[0]))  # the longest trial
+        recent = data[max(a, b - max(self.select_samples, n_min)):b]
+        # A column can be constant on the recent stretch only (e.g. a contact axis held
+        # still late in a drag): compare the orders on the columns that move there.
+        moving = np.ptp(recent, axis=0) > 0
+        enough = moving.any() and len(recent) > 2 * p_max + 2
+        return select_order_aic(recent[:, moving], p_max, self.trend) if enough else 1
 
     # --- prediction ---------------------------------------------------------------------
     def _lags(self, human_win: np.ndarray, robot_win: np.ndarray, p: int) -> np.ndarray:

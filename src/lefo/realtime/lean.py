@@ -43,7 +43,7 @@ from .. import _files
 from ..errors import CheckpointError, DataError
 from ..features import FEATURES, N_FEATURES, SIDES
 
-__all__ = ["LeanModel", "pack_mlp", "mlp_forward", "LEAN_FORMAT", "LEAN_FILE"]
+__all__ = ["LeanModel", "pack_mlp", "mlp_forward", "dot_layer", "SIMD_SUMS", "LEAN_FORMAT", "LEAN_FILE"]
 
 log = logging.getLogger(__name__)
 
@@ -92,9 +92,10 @@ def pack_mlp(weights: list[np.ndarray], biases: list[np.ndarray],
 
 
 @nb.njit(cache=True, fastmath=SIMD_SUMS, boundscheck=False, nogil=True)
-def _first_layer(params, din, dout, relu, x, y):  # pragma: no cover - compiled
-    """y = W₀ x + b₀ (ReLU if relu), W₀ row-major (dout × din) at params[0:]: dot products over
-    the dense input, four outputs at a time (each input loaded once for four rows)."""
+def dot_layer(params, din, dout, relu, x, y):  # pragma: no cover - compiled
+    """y = W₀ x + b₀ (ReLU if relu, a NaN kept), W₀ row-major (dout × din) at params[0:] and b₀
+    after it: dot products over a dense input, four outputs at a time (each input loaded once for
+    four rows). The first layer of the lean network and of the direct nets (:mod:`lefo.conceal.k_dnet`)."""
     w = params[0:din * dout]
     b = params[din * dout:din * dout + dout]
     i = 0
@@ -142,7 +143,7 @@ def mlp_forward(params, dims, offsets, x, work, idx, out):  # pragma: no cover -
     width = work.shape[0] // 2
     cur = work[:width]
     nxt = work[width:]
-    _first_layer(params, dims[0], dims[1], n_layers > 1, x, cur)
+    dot_layer(params, dims[0], dims[1], n_layers > 1, x, cur)
     for k in range(1, n_layers):
         din = dims[k]
         dout = dims[k + 1]
