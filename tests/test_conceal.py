@@ -164,10 +164,14 @@ def test_the_guard_is_the_range_of_changes_met_in_training_widened():
         lo, hi = guard_bounds(view, robot, 0.5, horizon=h)
         d = np.array([robot[t + k] - view[t] for t in range(len(robot) - h) for k in range(1, h + 1)])
         width = d.max(axis=0) - d.min(axis=0)
-        np.testing.assert_allclose(lo, np.minimum(d.min(axis=0) - 0.5 * width, 0.0))
-        np.testing.assert_allclose(hi, np.maximum(d.max(axis=0) + 0.5 * width, 0.0))
+        np.testing.assert_allclose(lo[:9], np.minimum(d.min(axis=0) - 0.5 * width, 0.0))
+        np.testing.assert_allclose(hi[:9], np.maximum(d.max(axis=0) + 0.5 * width, 0.0))
+        # the values: the force features' own range (not widened), the others unbounded
+        assert np.array_equal(lo[15:], robot[:, 6:9].min(axis=0)) and np.array_equal(hi[15:], robot[:, 6:9].max(axis=0))
+        assert np.isneginf(lo[9:15]).all() and np.isposinf(hi[9:15]).all()
     lo, hi = envelope(tr, "human", margin=0.5)  # replay: the view is the robot's signal itself
-    assert lo[8] == hi[8] == 0.0 and (lo <= 0).all() and (hi >= 0).all()
+    assert lo[8] == hi[8] == 0.0 and (lo[:9] <= 0).all() and (hi[:9] >= 0).all()
+    assert lo[17] == hi[17] == 0.25
     assert guard_bounds(view, robot, None) == (None, None)
     with pytest.raises(ConfigError, match="guard"):
         guard_bounds(view, robot, -0.1)

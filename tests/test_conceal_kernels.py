@@ -126,6 +126,35 @@ def test_the_guard_never_changes_hold_and_does_not_depend_on_where_the_motion_is
     np.testing.assert_allclose(b - a, shift, atol=1e-12)
 
 
+def test_the_guard_keeps_a_force_inside_its_training_values_and_never_moves_hold():
+    """The value step of the guard (closed forms): a roll-out's value past vhi becomes
+    max(vhi, hold); where hold itself is past vhi the concealment is hold; a feature left
+    unbounded (±inf) is the free roll-out's."""
+    trace = smooth_trace(n=1500, seed=7)
+    pred = LinearExtrapolation(WindowSpec("robot"), fit_window=2).fit(trace.split()[0])
+    own, rem = _rings(trace, "robot", 900)
+    j, base = 880, rem[880 % RING]
+    free = _conceal(pred.kernel(), trace, j, 900)
+    up = free > base  # features the roll-out moves up
+    assert up.sum() >= 2 and (~up).any()
+    wide_lo, wide_hi = np.full(9, -1e3), np.full(9, 1e3)
+    vlo, vhi = np.full(9, -np.inf), np.full(9, np.inf)
+    vhi[up] = (base[up] + free[up]) / 2  # half way: the roll-out passes it
+    below = np.flatnonzero(up)[0]
+    vhi[below] = base[below] - 1.0  # hold already above the range: the concealment stays at hold
+    guarded = _conceal(pred.kernel(lo=np.concatenate([wide_lo, vlo]), hi=np.concatenate([wide_hi, vhi])), trace, j, 900)
+    expect = free.copy()
+    expect[up] = np.maximum(vhi[up], base[up])
+    np.testing.assert_allclose(guarded, expect, rtol=0, atol=1e-15)
+    assert guarded[below] == base[below]
+    np.testing.assert_array_equal(_conceal(hold_kernel("robot", np.concatenate([wide_lo, vlo]),
+                                                       np.concatenate([wide_hi, vhi])), trace, j, 900), base)
+    with pytest.raises(ConfigError, match="vlo <= vhi"):
+        pred.kernel(lo=np.concatenate([wide_lo, np.ones(9)]), hi=np.concatenate([wide_hi, np.zeros(9)]))
+    with pytest.raises(ConfigError, match="shape"):
+        pred.kernel(lo=np.zeros(4), hi=np.zeros(4))
+
+
 def test_own_rows_after_o_are_not_read():
     """What the receiver does not have yet (own rows after o, remote rows after j) cannot move it."""
     trace = smooth_trace(n=1500, seed=5)

@@ -8,7 +8,7 @@ import pytest
 
 import lefo
 from lefo.conceal import k_contact
-from lefo.conceal.kernel import CONTACT
+from lefo.conceal.kernel import CONTACT, ENVELOPE
 from lefo.errors import ConfigError
 from lefo.predictors.contact import ContactModel
 from lefo.windows import WindowSpec
@@ -96,7 +96,7 @@ def test_rendering_matches_an_independent_geometry(fitted):
         st[0], st[1], st[6], st[7], st[8], st[18], st[19], st[20] = k, b, c0, c1, c2, axis, sign, mu
         g, v, p_ref = rng.normal(scale=0.01, size=3), rng.normal(scale=0.1, size=3), rng.normal(scale=0.01, size=3)
         k_contact.contact_render(fp, st, p_ref, *g, *v, out)
-        proxy, force = reference_render(c0, c1, c2, axis, sign, k, b, mu, fp[22], p_ref, g, v)
+        proxy, force = reference_render(c0, c1, c2, axis, sign, k, b, mu, fp[ENVELOPE + 4], p_ref, g, v)
         np.testing.assert_allclose(out[0:3], proxy, atol=1e-12)
         np.testing.assert_allclose(out[6:9], force, rtol=1e-9, atol=1e-9)
         touched += bool(np.any(force))

@@ -247,6 +247,16 @@ def test_the_guard_clips_a_runaway_rollouts_change_and_nothing_else():
     assert (~inside).any() and np.allclose(guarded[~inside], 0.149)
     with pytest.raises(ConfigError, match="bounds"):
         StreamingPredictor.from_predictor(pred, bounds=(np.full(9, 0.1), np.full(9, 0.2)))
+    # the values too (18,): the ramp's force stops at vhi, its position does not
+    vlo, vhi = np.full(9, -np.inf), np.full(9, np.inf)
+    vhi[6:9] = 0.12
+    wide = (np.concatenate([np.full(9, -1.0), vlo]), np.concatenate([np.full(9, 1.0), vhi]))
+    for make in (lambda b: StreamingPredictor.from_predictor(pred, bounds=b),
+                 lambda b: StreamingPredictor.from_kernel(pred.kernel(*b), pred.spec)):
+        valued, unbounded = (make(b).run(tr.robot, tr.human, arrived) for b in (wide, (None, None)))
+        assert unbounded[100:, 6:9].max() > 0.15  # the roll-out does run past 0.12
+        np.testing.assert_allclose(valued[100:, 6:9], np.minimum(unbounded[100:, 6:9], 0.12), rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(valued[:, :6], unbounded[:, :6])
 
 
 def smooth_trace(n: int = 1200, seed: int = 0):

@@ -25,7 +25,7 @@ clamped to f_max. Position and force are blended with the direct predictor's
 the model is not confident the direct predictor alone conceals.
 
 ``ip`` = [lag, H, ip_direct offset, fp_direct offset, n_min] then the direct block's ip;
-``fp`` = [envelope (18) | λ, f_on, ema, conf_max, f_max, μ0, p0_k, p0_plane, v_slip | βc (H·9) |
+``fp`` = [envelope (ENVELOPE) | λ, f_on, ema, conf_max, f_max, μ0, p0_k, p0_plane, v_slip | βc (H·9) |
 βd (H·9) | the direct block's fp]; ``st`` = [state (ST_SIZE) | direct scratch].
 """
 
@@ -36,12 +36,15 @@ import math
 import numba as nb
 
 from .k_direct import direct_predict
+from .kernel import ENVELOPE
 
 __all__ = ["ST_SIZE", "FP_HEAD", "IP_HEAD", "contact_reset", "contact_observe", "contact_predict",
            "contact_render", "contact_confident"]
 
 IP_HEAD = 5
-FP_HEAD = 18 + 9
+#: Start of this kind's own parameters in ``fp`` (after the guard).
+_E = ENVELOPE
+FP_HEAD = ENVELOPE + 9
 # state layout
 _K, _PK = 0, 2            # θ = (k, b), P (2×2)
 _C, _PC = 6, 9            # θ = (c0, c1, c2), P (3×3)
@@ -54,10 +57,10 @@ ST_SIZE = 24
 def contact_reset(fp, st):  # pragma: no cover - compiled
     for i in range(ST_SIZE):
         st[i] = 0.0
-    p0k = fp[24]
+    p0k = fp[_E + 6]
     st[_PK], st[_PK + 3] = p0k, p0k
     st[_AX], st[_SG] = -1.0, 0.0
-    st[_MU] = fp[23]
+    st[_MU] = fp[_E + 5]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -67,7 +70,7 @@ def _new_surface(fp, st, a, s, p):  # pragma: no cover - compiled
     for i in range(9):
         st[_PC + i] = 0.0
     st[_PC] = 1e-6  # the offset is known to about a mm from the first point
-    st[_PC + 4], st[_PC + 8] = fp[25], fp[25]
+    st[_PC + 4], st[_PC + 8] = fp[_E + 7], fp[_E + 7]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -122,7 +125,7 @@ def contact_render(fp, st, p_ref, gx, gy, gz, vx, vy, vz, out):  # pragma: no co
     k, bd = st[_K], st[_K + 1]
     fx, fy, fz = k * ox + bd * rate * n0, k * oy + bd * rate * n1, k * oz + bd * rate * n2
     fn = math.sqrt(fx * fx + fy * fy + fz * fz)
-    fmax = fp[22]
+    fmax = fp[_E + 4]
     if fn > fmax:
         fx, fy, fz = fx * fmax / fn, fy * fmax / fn, fz * fmax / fn
     out[6], out[7], out[8] = fx, fy, fz
@@ -169,7 +172,7 @@ def contact_observe(ip, fp, st, own, rem, j, o):  # pragma: no cover - compiled
     p = rem[jj, 0:3]
     f0, f1, f2 = rem[jj, 6], rem[jj, 7], rem[jj, 8]
     g0, g1, g2 = own[gg, 0], own[gg, 1], own[gg, 2]
-    lam, f_on, ema = fp[18], fp[19], fp[20]
+    lam, f_on, ema = fp[_E + 0], fp[_E + 1], fp[_E + 2]
     # a-priori force error of the current model, for the confidence
     out = st[ST_SIZE:ST_SIZE + 9]
     contact_render(fp, st, p, g0, g1, g2, own[gg, 3], own[gg, 4], own[gg, 5], out)
@@ -201,7 +204,7 @@ def contact_observe(ip, fp, st, own, rem, j, o):  # pragma: no cover - compiled
     # friction: |F_t| / |F_n| while the proxy slides (tangential speed above v_slip)
     vn = rem[jj, 3] * n[0] + rem[jj, 4] * n[1] + rem[jj, 5] * n[2]
     vt = math.sqrt(max(rem[jj, 3] ** 2 + rem[jj, 4] ** 2 + rem[jj, 5] ** 2 - vn * vn, 0.0))
-    if vt > fp[26] and fn > f_on:
+    if vt > fp[_E + 8] and fn > f_on:
         ft = math.sqrt(max(fmag * fmag - fn * fn, 0.0))
         st[_MU] += 0.02 * (ft / fn - st[_MU])
     st[_NC] += 1.0
@@ -209,7 +212,7 @@ def contact_observe(ip, fp, st, own, rem, j, o):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, nogil=True)
 def contact_confident(ip, fp, st):  # pragma: no cover - compiled
-    return st[_SG] != 0.0 and st[_NC] >= ip[4] and st[_RES] <= fp[21] * (st[_F2] + fp[19] * fp[19])
+    return st[_SG] != 0.0 and st[_NC] >= ip[4] and st[_RES] <= fp[_E + 3] * (st[_F2] + fp[_E + 1] * fp[_E + 1])
 
 
 @nb.njit(cache=True, nogil=True)

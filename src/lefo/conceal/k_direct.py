@@ -39,7 +39,7 @@ its force what its device displayed). Position and velocity, and the robot side,
 last ``GATE_STATE`` entries of ``st``.
 
 ``ip`` = [w, H, D, human, n_off, off_0 … off_{n_off−1}] (+ the replica's ip when human = 2)
-``fp`` = [envelope (18) | bias (H·9) | α (H·9) | W (H·D·9) | xlo (D) | xhi (D)] (+ the
+``fp`` = [envelope (ENVELOPE) | bias (H·9) | α (H·9) | W (H·D·9) | xlo (D) | xhi (D)] (+ the
 replica's fp and α_rep (H·3) when human = 2)
 """
 
@@ -206,7 +206,7 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
     if j < w or (j if j < o else o) < w:
         return 1  # not enough history yet: hold
     k = direct_features_into(ip, own, rem, j, o, r, x)
-    e = 18
+    e = ENVELOPE
     n_w = H * D * 9
     lo = e + 2 * H * 9 + n_w
     hi = lo + D
@@ -283,3 +283,7 @@ def direct_gate(st, rem, j, out):  # pragma: no cover - compiled
             g = st[g0 + f] / spp
             g = 0.0 if g < 0.0 else (1.0 if g > 1.0 else g)
             out[f] = rem[jj, f] + g * (out[f] - rem[jj, f])
+
+
+# after the definitions: the dispatch (kernel) imports the kinds, which import this module
+from .kernel import ENVELOPE  # noqa: E402

@@ -46,7 +46,7 @@ seen yet, 1: the replica proxy is free, 2: in contact), horizon and feature:
 out = hold + βm (replica − hold) + βd (direct − hold), β fitted on validation.
 
 ``ip`` = [lag_f, H, ip_direct offset, fp_direct offset, velocity window (rows)] + the direct ip;
-``fp`` = [envelope (18) | kv, v_floor m/s, cap m, k N/m, f_max N, μs, μd, hysteresis, ε m, f_on N,
+``fp`` = [envelope (ENVELOPE) | kv, v_floor m/s, cap m, k N/m, f_max N, μs, μd, hysteresis, ε m, f_on N,
 normal_ratio, dt s, cut margin m, jitter weight w, goal tolerance m | βm (3·H·9) | βd (3·H·9) | the direct block's fp];
 ``st`` = [head (ST_HEAD) | goal sent after own row q (RING·3) | proxy P[t] (RING·3) | goal G[t]
 (RING·3) | constraints NC[t] (RING) | row scratch (9) | direct scratch].
@@ -61,12 +61,15 @@ import numba as nb
 from ..network.deadband import weber_should_send
 from ..sim.proxy import proxy_step
 from .k_direct import direct_predict
+from .kernel import ENVELOPE
 
 __all__ = ["IP_HEAD", "FP_HEAD", "RING_ROWS", "N_REGIMES", "state_size", "mirror_reset", "mirror_advance",
            "mirror_render", "mirror_observe", "mirror_link", "mirror_predict", "REPLICA_STATE"]
 
 IP_HEAD = 5
-FP_HEAD = 18 + 15
+#: Start of this kind's own parameters in ``fp`` (after the guard).
+_E = ENVELOPE
+FP_HEAD = ENVELOPE + 15
 #: Rows of the replica's own rings (the receivers' RING).
 RING_ROWS = 512
 #: Regimes with their own blend weights: no face seen, free, in contact.
@@ -126,7 +129,7 @@ def _sender_row(fp, st, own, q):  # pragma: no cover - compiled
         dp2 = 0.0
         for i in range(3):
             dp2 += (own[qq, i] - st[_LP + i]) ** 2
-        send = weber_should_send(own[qq, 3:6], st[_LV:_LV + 3], fp[18], fp[19]) or dp2 > fp[20] * fp[20]
+        send = weber_should_send(own[qq, 3:6], st[_LV:_LV + 3], fp[_E + 0], fp[_E + 1]) or dp2 > fp[_E + 2] * fp[_E + 2]
     if send:
         for i in range(3):
             st[_LV + i] = own[qq, 3 + i]
@@ -146,7 +149,7 @@ def _proxy_tick(ip, fp, st, t):  # pragma: no cover - compiled
     q2 = q - 1 if q > 0 else 0
     gs, gs2 = _GS + 3 * (q % RING_ROWS), _GS + 3 * (q2 % RING_ROWS)
     g = _G + 3 * (t % RING_ROWS)
-    w = fp[31]  # the forward jitter: the row sent one tick earlier is the one held with weight w
+    w = fp[_E + 13]  # the forward jitter: the row sent one tick earlier is the one held with weight w
     for i in range(3):
         st[g + i] = (1.0 - w) * st[gs + i] + w * st[gs2 + i]
     if t == 0:  # the robot's proxy starts at the device's first position
@@ -154,7 +157,7 @@ def _proxy_tick(ip, fp, st, t):  # pragma: no cover - compiled
             st[_PX + i] = st[g + i]
     planes = st[0:0].reshape((0, 4))
     box = st[_BOX:_BOX + 6].reshape((1, 6)) if st[_NF] > 0.0 else st[0:0].reshape((0, 6))  # no face: no solid
-    nc, slip = proxy_step(st[_PX:_PX + 3], st[g:g + 3], planes, box, fp[23], fp[24], fp[25], fp[26],
+    nc, slip = proxy_step(st[_PX:_PX + 3], st[g:g + 3], planes, box, fp[_E + 5], fp[_E + 6], fp[_E + 7], fp[_E + 8],
                           st[_SLIP] != 0.0)
     st[_SLIP] = 1.0 if slip else 0.0
     p = _P + 3 * (t % RING_ROWS)
@@ -186,7 +189,7 @@ def mirror_render(ip, fp, st, r, out):  # pragma: no cover - compiled
     w = ip[4]
     back = t - w if t >= w else 0
     p, pb, g = _P + 3 * (t % RING_ROWS), _P + 3 * (back % RING_ROWS), _G + 3 * (t % RING_ROWS)
-    k, fmax, win_s = fp[21], fp[22], w * fp[29]
+    k, fmax, win_s = fp[_E + 3], fp[_E + 4], w * fp[_E + 11]
     f2 = 0.0
     for i in range(3):
         out[i] = st[p + i]
@@ -208,7 +211,7 @@ def _face(fp, st, rem, j):  # pragma: no cover - compiled
     jj = j % rem.shape[0]
     f0, f1, f2 = rem[jj, 6], rem[jj, 7], rem[jj, 8]
     f2sum = f0 * f0 + f1 * f1 + f2 * f2
-    if f2sum <= fp[27] * fp[27]:
+    if f2sum <= fp[_E + 9] * fp[_E + 9]:
         return
     a = 0
     if abs(f1) > abs(f0):
@@ -217,16 +220,16 @@ def _face(fp, st, rem, j):  # pragma: no cover - compiled
         a = 2
     fa = rem[jj, 6 + a]
     tang = math.sqrt(max(f2sum - fa * fa, 0.0))
-    if abs(fa) <= fp[28] * tang:
+    if abs(fa) <= fp[_E + 10] * tang:
         return
     if fa > 0:  # outward normal +e_a: the solid lies below the face
-        st[_BOX + 3 + a] = rem[jj, a] - fp[26]
+        st[_BOX + 3 + a] = rem[jj, a] - fp[_E + 8]
     else:
-        st[_BOX + a] = rem[jj, a] + fp[26]
+        st[_BOX + a] = rem[jj, a] + fp[_E + 8]
     for i in range(3):  # a face seen beyond a cut: the cut was too deep
         if i != a:
-            st[_BOX + i] = min(st[_BOX + i], rem[jj, i] - fp[30])
-            st[_BOX + 3 + i] = max(st[_BOX + 3 + i], rem[jj, i] + fp[30])
+            st[_BOX + i] = min(st[_BOX + i], rem[jj, i] - fp[_E + 12])
+            st[_BOX + 3 + i] = max(st[_BOX + 3 + i], rem[jj, i] + fp[_E + 12])
     st[_NF] += 1.0
     st[_AXF + a] = 1.0
     for i in range(3):
@@ -240,14 +243,14 @@ def _free(fp, st, rem, j):  # pragma: no cover - compiled
     replica's goal then lies deeper than the margin inside the estimated solid, that solid is too
     big there; cut it on the unseen face nearest beyond the contact points, just past them."""
     jj = j % rem.shape[0]
-    if st[_NF] == 0.0 or rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2 > fp[27] * fp[27]:
+    if st[_NF] == 0.0 or rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2 > fp[_E + 9] * fp[_E + 9]:
         return
     t = j - FREE_LAG
     if t < 0 or t > st[_TD] or st[_TD] - t >= RING_ROWS:
         return
     g = _G + 3 * (t % RING_ROWS)
     for i in range(3):
-        if not (st[_BOX + i] + fp[30] < st[g + i] < st[_BOX + 3 + i] - fp[30]):
+        if not (st[_BOX + i] + fp[_E + 12] < st[g + i] < st[_BOX + 3 + i] - fp[_E + 12]):
             return  # outside, or within the margin of a face
     best, axis, upper = math.inf, -1, True  # the least room beyond the contact points: the nearest face
     for i in range(3):
@@ -255,15 +258,15 @@ def _free(fp, st, rem, j):  # pragma: no cover - compiled
             continue  # a seen face's solid goes on behind it: never cut into a slab
         room_hi = st[g + i] - st[_CMAX + i]  # cut hi[i] at g_i: keeps every contact point
         room_lo = st[_CMIN + i] - st[g + i]
-        if fp[30] < room_hi < best:
+        if fp[_E + 12] < room_hi < best:
             best, axis, upper = room_hi, i, True
-        if fp[30] < room_lo < best:
+        if fp[_E + 12] < room_lo < best:
             best, axis, upper = room_lo, i, False
     if axis >= 0:  # just beyond the contact points: a cut at the goal would leave a phantom wall there
         if upper:
-            st[_BOX + 3 + axis] = st[_CMAX + axis] + fp[30]
+            st[_BOX + 3 + axis] = st[_CMAX + axis] + fp[_E + 12]
         else:
-            st[_BOX + axis] = st[_CMIN + axis] - fp[30]
+            st[_BOX + axis] = st[_CMIN + axis] - fp[_E + 12]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -276,14 +279,14 @@ def _resync(ip, fp, st, rem, j):  # pragma: no cover - compiled
     if j == 0 or st[_NF] == 0.0:
         return
     jj, jp = j % rem.shape[0], (j - 1) % rem.shape[0]
-    if rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2 <= fp[27] * fp[27]:
+    if rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2 <= fp[_E + 9] * fp[_E + 9]:
         return
     fresh = False
     for f in range(9):
         fresh |= rem[jj, f] != rem[jp, f]
     if not fresh or st[_TD] < 0:
         return
-    td, tol = int(st[_TD]), fp[32]
+    td, tol = int(st[_TD]), fp[_E + 14]
     for t in range(max(j - FREE_LAG, 0), min(j, td) + 1):  # the ticks the row may describe: in step?
         b = _P + 3 * (t % RING_ROWS)
         if abs(st[b] - rem[jj, 0]) < tol and abs(st[b + 1] - rem[jj, 1]) < tol and abs(st[b + 2] - rem[jj, 2]) < tol:
@@ -303,9 +306,9 @@ def _regoal(ip, fp, st, own, rem, j):  # pragma: no cover - compiled
     forward loss: the transport's RESEND, which the copy cannot see) and its copy has diverged;
     the newest own row at that goal becomes the copy's last sent row from there on."""
     jj, jp = j % rem.shape[0], (j - 1) % rem.shape[0]
-    k, tol = fp[21], fp[32]
+    k, tol = fp[_E + 3], fp[_E + 14]
     f2 = rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2
-    if j == 0 or k <= 0.0 or f2 <= fp[27] * fp[27] or f2 >= (0.95 * fp[22]) ** 2:
+    if j == 0 or k <= 0.0 or f2 <= fp[_E + 9] * fp[_E + 9] or f2 >= (0.95 * fp[_E + 4]) ** 2:
         return
     fresh = False
     for f in range(9):

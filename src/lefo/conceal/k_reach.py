@@ -16,7 +16,7 @@ direct ridge predictor (:mod:`lefo.conceal.k_direct`) by weights fitted on valid
 force is the direct predictor's. Positions are fitted relative to x(j) (no round-off).
 
 ``ip`` = [L, stride, vwin, n_D, n_phi, H, ip_direct offset, fp_direct offset] + the direct ip;
-``fp`` = [envelope (18) | dt, w_vel | D grid (n_D) s | φ grid (n_phi) | βm (H·9) | βd (H·9) |
+``fp`` = [envelope (ENVELOPE) | dt, w_vel | D grid (n_D) s | φ grid (n_phi) | βm (H·9) | βd (H·9) |
 the direct fp]; ``st`` = [j_fit, D, φ, A (3), moving, spare | model (6) | direct scratch].
 """
 
@@ -25,6 +25,7 @@ from __future__ import annotations
 import numba as nb
 
 from .k_direct import direct_predict
+from .kernel import ENVELOPE
 
 __all__ = ["ST_SIZE", "IP_HEAD", "reach_reset", "reach_fit", "reach_model", "reach_predict"]
 
@@ -37,6 +38,9 @@ A_MAX = 0.08
 REST_SHARE = 0.5
 _JF, _D, _PHI, _A, _MOV = 0, 1, 2, 3, 6
 
+
+#: Start of this kind's own parameters in ``fp`` (after the guard).
+_E = ENVELOPE
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _s(tau):  # pragma: no cover - compiled
@@ -60,7 +64,7 @@ def _try(ip, fp, st, rem, j, dur, phi, yy, best):  # pragma: no cover - compiled
     """Residual of the segment (dur s, phase phi) fitted at j; stored in st when below best."""
     ring = rem.shape[0]
     L, stride, vwin = ip[0], ip[1], ip[2]
-    dt, wv2 = fp[18], fp[19] * fp[19]
+    dt, wv2 = fp[_E + 0], fp[_E + 1] * fp[_E + 1]
     jj = j % ring
     s11 = s12 = s22 = 0.0
     p1_0 = p1_1 = p1_2 = 0.0
@@ -103,7 +107,7 @@ def reach_fit(ip, fp, st, rem, j):  # pragma: no cover - compiled
     (a quarter of the spacing, ±2 steps) around its best point."""
     ring = rem.shape[0]
     L, stride, vwin, n_d, n_phi = ip[0], ip[1], ip[2], ip[3], ip[4]
-    wv2 = fp[19] * fp[19]
+    wv2 = fp[_E + 1] * fp[_E + 1]
     jj = j % ring
     st[_JF] = j
     st[_MOV] = 0.0
@@ -123,7 +127,7 @@ def reach_fit(ip, fp, st, rem, j):  # pragma: no cover - compiled
             yy += (rem[t, i] - rem[jj, i]) ** 2 + wv2 * rem[t, 3 + i] ** 2
     # a segment must explain at least REST_SHARE of what "at rest" leaves (else it fits noise)
     best = (1.0 - REST_SHARE) * (yy - (m0 * m0 + m1 * m1 + m2 * m2) / cnt)
-    base_d = 20
+    base_d = _E + 2
     base_p = base_d + n_d
     for a in range(n_d):
         for b in range(n_phi):
@@ -151,7 +155,7 @@ def reach_model(ip, fp, st, h, out):  # pragma: no cover - compiled
     dur, phi = st[_D], st[_PHI]
     if h > ip[5]:
         h = ip[5]  # beyond H: the H-th row's prediction (as the direct predictor does)
-    ds = _s(phi + h * fp[18] / dur) - _s(phi)
+    ds = _s(phi + h * fp[_E + 0] / dur) - _s(phi)
     for i in range(3):
         out[i] = st[_A + i] * ds
 
@@ -161,7 +165,7 @@ def reach_velocity(ip, fp, rem, j, r, pos_r, pos_back, out):  # pragma: no cover
     """The device's reported velocity at row r, (x(r) − x(r − vwin)) / (vwin dt), minus v(j),
     into out[3:6]; pos_r is the predicted position at r, pos_back the one at r − vwin
     (used when r − vwin > j; else the real row)."""
-    vwin, dt = ip[2], fp[18]
+    vwin, dt = ip[2], fp[_E + 0]
     jj = j % rem.shape[0]
     back = r - vwin
     bb = back % rem.shape[0]
@@ -192,7 +196,7 @@ def reach_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - com
     if h > H:
         h = H
     h -= 1
-    base_m = 20 + ip[3] + ip[4]
+    base_m = _E + 2 + ip[3] + ip[4]
     bm, bd = base_m + h * 9, base_m + H * 9 + h * 9
     for f in range(6):
         hold = rem[jj, f]

@@ -28,11 +28,13 @@ module):
 
 Callers guarantee ``r − j < RING − window`` (a longer outage is concealed by holding the
 receiver's previous concealment; see :data:`MAX_HORIZON`). Kinds are the integer constants
-below; :data:`KIND_NAMES` names them. ``fp`` of every kind starts with the 18 values of the
-guard (lo (9,) ≤ 0 ≤ hi (9,)): the concealment's change from the newest real remote row ``j`` is
-clipped into [lo, hi] (−inf/inf where unguarded; :mod:`lefo.conceal.guard` sets them from the
-changes the receiver met in training). The guard is relative to ``rem[j]``, so hold is never
-changed by it and a concealment does not depend on where in the workspace the motion happens.
+below; :data:`KIND_NAMES` names them. ``fp`` of every kind starts with the :data:`ENVELOPE`
+values of the guard, [lo (9,) ≤ 0 ≤ hi (9,) | vlo (9,) | vhi (9,)]: the concealment's change from
+the newest real remote row ``j`` is clipped into [lo, hi], then its value into
+[min(vlo, rem[j]), max(vhi, rem[j])] (−inf/inf where unguarded; :mod:`lefo.conceal.guard` sets the
+changes from those the receiver met in training and the values of the force features from the
+range the remote force took there). Both steps keep ``rem[j]``, so hold is never changed by the
+guard; the change bound does not depend on where in the workspace the motion happens.
 """
 
 from __future__ import annotations
@@ -52,8 +54,9 @@ __all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT",
 RING = 512
 #: The longest horizon a kernel is asked for; beyond it the receiver holds its last concealment.
 MAX_HORIZON = 256
-#: Length of the guard prefix of every kernel's ``fp``: lo (9,), hi (9,) of the change from rem[j].
-ENVELOPE = 2 * N_FEATURES
+#: Length of the guard prefix of every kernel's ``fp``: lo (9,), hi (9,) of the change from rem[j],
+#: then vlo (9,), vhi (9,) of the value.
+ENVELOPE = 4 * N_FEATURES
 
 # ---- kinds (one per compiled implementation) -----------------------------------------------
 HOLD = 0
@@ -94,15 +97,31 @@ class ConcealKernel:
 
 
 def envelope_prefix(lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> np.ndarray:
-    """(18,) float64: the guard, the lowest and highest change from the newest real remote row
-    a concealment may make (unguarded where None; lo ≤ 0 ≤ hi, so hold is always inside)."""
+    """(:data:`ENVELOPE`,) float64: the guard (unguarded where None). ``lo`` and ``hi`` are (9,),
+    the lowest and highest change from the newest real remote row a concealment may make
+    (lo ≤ 0 ≤ hi, so hold is always inside), or (18,): those, then the lowest and highest value
+    (:func:`lefo.conceal.guard.guard_bounds`; a (9,) pair leaves the values unbounded)."""
+    n = N_FEATURES
     out = np.empty(ENVELOPE)
-    out[:N_FEATURES] = -np.inf if lo is None else np.asarray(lo, dtype=np.float64)
-    out[N_FEATURES:] = np.inf if hi is None else np.asarray(hi, dtype=np.float64)
-    if not (out[:N_FEATURES] <= 0.0).all() or not (out[N_FEATURES:] >= 0.0).all():
+    out[:n], out[n:2 * n], out[2 * n:3 * n], out[3 * n:] = -np.inf, np.inf, -np.inf, np.inf
+    for name, given, change, value in (("lo", lo, slice(0, n), slice(2 * n, 3 * n)),
+                                       ("hi", hi, slice(n, 2 * n), slice(3 * n, 4 * n))):
+        if given is None:
+            continue
+        a = np.asarray(given, dtype=np.float64)
+        if a.shape not in ((n,), (2 * n,)):
+            raise ConfigError(f"a kernel's guard {name} must have shape ({n},) (changes) or ({2 * n},) "
+                              f"(changes, then values); got {a.shape} (lefo.conceal.guard.guard_bounds gives them)")
+        out[change] = a[:n]
+        if a.shape == (2 * n,):
+            out[value] = a[n:]
+    if not (out[:n] <= 0.0).all() or not (out[n:2 * n] >= 0.0).all():
         raise ConfigError(f"a kernel's guard bounds the change from the newest real row: lo must be <= 0 <= hi "
-                          f"for every feature; got lo {out[:N_FEATURES]!r}, hi {out[N_FEATURES:]!r} "
+                          f"for every feature; got lo {out[:n]!r}, hi {out[n:2 * n]!r} "
                           "(lefo.conceal.guard.guard_bounds gives them)")
+    if np.isnan(out).any() or not (out[2 * n:3 * n] <= out[3 * n:]).all():
+        raise ConfigError(f"a kernel's guard values must be numbers with vlo <= vhi; got vlo {out[2 * n:3 * n]!r}, "
+                          f"vhi {out[3 * n:]!r} (lefo.conceal.guard.guard_bounds gives them)")
     return out
 
 
@@ -141,11 +160,15 @@ def fill_run(rem, a, t):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, nogil=True)
 def guard_clip(fp, rem, j, out):  # pragma: no cover - compiled
-    """Clip the change of ``out`` from the newest real remote row ``j`` into the guard fp[0:18]."""
+    """Clip the change of ``out`` from the newest real remote row ``j`` into the guard's
+    [lo, hi], then its value into [min(vlo, rem[j]), max(vhi, rem[j])] (fp[0:ENVELOPE])."""
     jj = j % rem.shape[0]
     for f in range(out.shape[0]):
         base = rem[jj, f]
-        out[f] = base + min(max(out[f] - base, fp[f]), fp[N_FEATURES + f])
+        v = base + min(max(out[f] - base, fp[f]), fp[N_FEATURES + f])
+        vlo = min(fp[2 * N_FEATURES + f], base)
+        vhi = max(fp[3 * N_FEATURES + f], base)
+        out[f] = min(max(v, vlo), vhi)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -89,11 +89,11 @@ def baseline_predictor(name: str, side: str, train: Trace | None, val: Trace | N
 
 def envelope(train: Trace, side: str, margin: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """The guard of a receiver (``side``) of the other side's signal on a trace (replay: the view
-    is the signal itself): (lo, hi) (9,) each, the changes that signal made in the training part
-    within :data:`~lefo.conceal.kernel.MAX_HORIZON` rows, widened by ``margin`` × their width
-    (:func:`lefo.conceal.guard.guard_bounds`; a feature constant in training stays held). A
-    concealment that would move further from the newest real row — a rollout running away over
-    a long burst — is clipped to them.
+    is the signal itself): (lo, hi) (18,) each, the changes that signal made in the training part
+    within :data:`~lefo.conceal.kernel.MAX_HORIZON` rows, widened by ``margin`` × their width,
+    then the range of its force values (:func:`lefo.conceal.guard.guard_bounds`; a feature
+    constant in training stays held). A concealment that would move further from the newest real
+    row — a rollout running away over a long burst — is clipped to them.
     """
     sig = train.side(OTHER_SIDE[side])
     return guard_bounds(sig, sig, margin)

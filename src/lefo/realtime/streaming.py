@@ -67,8 +67,8 @@ ACCEPTED, LATE, EARLY, DUPLICATE, STALE, TOO_EARLY, MISSING = range(7)
 @nb.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
 def _kernel_row(own, rem, real, row_of, row, o, w, back, kind, ip, fp, wp, st, sw, si, env, out):  # pragma: no cover
     """The concealment of one row (or the warm-up hold): the kernel's prediction from the newest
-    real remote row before it (j) and own rows up to o, its change from rem[j] kept inside the
-    guard env = [lo, hi] (18,)."""
+    real remote row before it (j) and own rows up to o, kept inside the guard env (a kernel's
+    guard prefix: its change from rem[j] and its value)."""
     ring = rem.shape[0]
     if row < w:
         for f in range(out.shape[0]):
@@ -211,10 +211,12 @@ class StreamingPredictor:
         name: the method's short name (``lefo``, ``hold`` …).
         max_lag: rows a late sample may trail the current row and still be used (≥ 1).
         max_early: rows an early sample may lead the current row and be kept (≥ 0).
-        bounds: optional (lo, hi) per-feature guard (9,) each, physical units, lo ≤ 0 ≤ hi: every
+        bounds: optional (lo, hi) per-feature guard, physical units: (9,) each, lo ≤ 0 ≤ hi, every
             concealed value's change from the newest real remote row is clipped into it (a guard
-            against a rollout that runs away over a long burst; :func:`lefo.conceal.guard.guard_bounds`
-            gives the changes met in training). Applied the same way to every engine; None: no guard.
+            against a rollout that runs away over a long burst); or (18,) each, those changes and
+            then the lowest and highest value (widened to include the newest real row):
+            :func:`lefo.conceal.guard.guard_bounds` gives both from training. Applied the same way
+            to every engine; None: no guard.
     """
 
     def __init__(self, spec: WindowSpec, make_engine: Any, name: str, max_lag: int = 32, max_early: int = 32,
@@ -235,17 +237,22 @@ class StreamingPredictor:
         #: rows back a concealment looks for the newest real remote row (its anchor and the guard's);
         #: beyond them the previous concealment is held
         self._reach = min(MAX_HORIZON, self.ring - spec.window - 1)
-        # lo and hi travel as one (18,) array, the layout of a kernel's guard prefix: with them
+        # the guard travels as one array, the layout of a kernel's guard prefix: with lo and hi
         # apart, the 20-argument commit kernel leaked ~400 B per call under numba 0.68 (seen with
         # tracemalloc)
-        self._env = envelope_prefix()
-        self._lo, self._hi = self._env[:N_FEATURES], self._env[N_FEATURES:]
-        if bounds is not None:
-            lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
-            if lo.shape != (N_FEATURES,) or hi.shape != (N_FEATURES,) or not ((lo <= 0) & (hi >= 0)).all():
-                raise ConfigError(f"bounds must be two ({N_FEATURES},) arrays of the change from the newest real "
-                                  f"row with lo <= 0 <= hi; got {lo!r}, {hi!r}")
-            self._lo[:], self._hi[:] = lo, hi
+        if bounds is None:
+            self._env = envelope_prefix()
+        else:
+            try:
+                self._env = envelope_prefix(*bounds)
+            except (ConfigError, TypeError, ValueError) as e:
+                raise ConfigError(f"bounds must be (lo, hi), each ({N_FEATURES},) changes from the newest real row "
+                                  f"with lo <= 0 <= hi, or ({2 * N_FEATURES},) changes then values: {e}") from None
+        n = N_FEATURES
+        self._lo, self._hi = self._env[:n], self._env[n:2 * n]
+        self._vlo, self._vhi = self._env[2 * n:3 * n], self._env[3 * n:]
+        self._valued = bool(np.isfinite(self._env[2 * n:]).any())
+        self._vb = np.empty(n)  # scratch of the value step
         self.guarded = bounds is not None
         self._fast = self._engine if self._engine.compiled else None
         self._needs_own = spec.sees_own_next
@@ -453,6 +460,9 @@ class StreamingPredictor:
         np.subtract(out, base, out=out)
         np.clip(out, self._lo, self._hi, out=out)
         np.add(out, base, out=out)
+        if self._valued:  # the value into [min(vlo, base), max(vhi, base)], as guard_clip does
+            np.maximum(out, np.minimum(self._vlo, base, out=self._vb), out=out)
+            np.minimum(out, np.maximum(self._vhi, base, out=self._vb), out=out)
 
     def _resync(self) -> None:
         """Recompute the predictions of the rows after a late real sample (resynchronisation)."""
