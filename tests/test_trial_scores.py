@@ -111,9 +111,19 @@ def test_trial_table_and_lines(result):
     assert body == [["first", "0.30 / 0.30 / 0.30", "0.30 / 0.30 / 0.30"],
                     ["second", "0.60 / 0.60 / 0.60", "0.60 / 0.60 / 0.60"]]
     lines = trial_lines(result, "robot", "default", "worse", 0.10)
+
+    def pooled(method: str, group: str) -> float:  # the second trial's RMSE over both seeds, by hand
+        rs = [r for r in result.trials if r["method"] == method and r["side"] == "robot" and r["burst"] == 5.0
+              and r["trial"] == "second"]
+        return math.sqrt(sum(r[f"rmse_{group}"] ** 2 * r["rows_concealed"] for r in rs)
+                         / sum(r["rows_concealed"] for r in rs))
+
+    worst = {g: f"(worst 2.40: {pooled('worse', g):.2g} against hold's {pooled('hold', g):.2g} {u})"
+             for g, u in (("position", "m"), ("velocity", "m/s"), ("force", "N"))}
+    assert pooled("worse", "force") == pytest.approx(2.4 * pooled("hold", "force"))
     assert lines[0] == ("robot side, worse, 10% loss, burst 5: position below hold on 0 of 2 trials, above 1.05 × on 2 "
-                        "(worst 2.40); velocity below hold on 0 of 2 trials, above 1.05 × on 2 (worst 2.40); force "
-                        "below hold on 0 of 2 trials, above 1.05 × on 2 (worst 2.40)")
+                        f"{worst['position']}; velocity below hold on 0 of 2 trials, above 1.05 × on 2 "
+                        f"{worst['velocity']}; force below hold on 0 of 2 trials, above 1.05 × on 2 {worst['force']}")
 
 
 def test_report_json_and_csv_carry_the_trials(result, tmp_path):

@@ -18,7 +18,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from ..features import GROUPS, OTHER_SIDE, SIDES
+from ..features import GROUPS, OTHER_SIDE, SIDES, UNITS
 from ..network.deadband import DeadbandConfig
 from .sweep import BASELINE, SweepConfig, SweepResult, merge, method_parts
 from .yardsticks import MAX_K, JndConfig, ratio_to_hold
@@ -307,6 +307,13 @@ def _trial_ratios(result: SweepResult, group: str, **where: Any) -> dict[tuple[s
     Pooled, not a mean of per-seed ratios: a trial of a few seconds holds only a few loss runs
     per seed, and a seed whose runs fall where the signal stands still has a hold error near 0,
     whose ratio says nothing (the same rows are concealed for every method of a cell)."""
+    return {k: (ratio_to_hold(m, h) if not math.isnan(m) else math.nan)
+            for k, (m, h) in _trial_rmse(result, group, **where).items()}
+
+
+def _trial_rmse(result: SweepResult, group: str, **where: Any) -> dict[tuple[str, str], tuple[float, float]]:
+    """(source, trial) → (the method's, hold's) RMSE of the concealed rows of ``group``, each
+    pooled over the seeds (NaN where no row was concealed)."""
     sums: dict[tuple[str, str], list[float]] = {}
     hold = {(r["source"], r["trial"], r["seed"]): r for r in _select(result.trials, **{**where, "method": BASELINE})}
     for r in _select(result.trials, **where):
@@ -319,7 +326,7 @@ def _trial_ratios(result: SweepResult, group: str, **where: Any) -> dict[tuple[s
         acc[0] += float(v) ** 2 * n
         acc[1] += float(hv) ** 2 * n
         acc[2] += n
-    return {k: (ratio_to_hold(math.sqrt(a / c), math.sqrt(b / c)) if c else math.nan) for k, (a, b, c) in sums.items()}
+    return {k: ((math.sqrt(a / c), math.sqrt(b / c)) if c else (math.nan, math.nan)) for k, (a, b, c) in sums.items()}
 
 
 def trial_table(result: SweepResult, side: str, transport: str, method: str, rate: float) -> Grid:
@@ -338,19 +345,23 @@ def trial_table(result: SweepResult, side: str, transport: str, method: str, rat
 
 def trial_lines(result: SweepResult, side: str, transport: str, method: str, rate: float) -> list[str]:
     """Per mean burst and group: on how many trials ``method`` is below hold, above 1.05 × hold,
-    and its worst trial (the real-recording goal: well below hold on most trials, never far above)."""
+    and its worst trial with both RMSEs in the group's unit (the real-recording goal: well below
+    hold on most trials, never far above; where hold is nearly exact a large ratio can be a small
+    error)."""
     lines = []
     for b in result.config.bursts:
         parts = []
         for g in _GROUPS:
-            vals = list(_trial_ratios(result, g, method=method, side=side, rate=rate, burst=b,
-                                      transport=transport).values())
-            vals = [v for v in vals if not math.isnan(v)]
-            if not vals:
+            kw = {"method": method, "side": side, "rate": rate, "burst": b, "transport": transport}
+            ratios = {k: v for k, v in _trial_ratios(result, g, **kw).items() if not math.isnan(v)}
+            if not ratios:
                 continue
-            worst = max(vals)
+            vals = list(ratios.values())
+            key = max(ratios, key=ratios.__getitem__)
+            m, h = _trial_rmse(result, g, **kw)[key]
             parts.append(f"{g} below hold on {sum(v < 1.0 for v in vals)} of {len(vals)} trials, above "
-                         f"{NEVER_WORSE:g} × on {sum(v > NEVER_WORSE for v in vals)} (worst {_fmt(worst)})")
+                         f"{NEVER_WORSE:g} × on {sum(v > NEVER_WORSE for v in vals)} (worst {_fmt(ratios[key])}: "
+                         f"{m:.2g} against hold's {h:.2g} {UNITS[g]})")
         if parts:
             lines.append(f"{side} side, {method}, {rate:.0%} loss, burst {b:g}: " + "; ".join(parts))
     return lines
