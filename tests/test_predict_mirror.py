@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lefo import registry
-from lefo.conceal import k_mirror, k_mirror_fit
+from lefo.conceal import k_behind, k_mirror, k_mirror_fit
 from lefo.conceal.kernel import MIRROR, RING, k_link, k_observe, k_predict, k_reset
 from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run
 from lefo.errors import ConfigError
@@ -177,7 +177,7 @@ def test_while_the_robot_is_behind_it_leans_to_hold_by_the_chance_it_still_is(fi
         assert np.abs(free - hold).max() > 1e-6
         st = st0.copy()
         k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], 1, j - 2)  # behind since slot j − 2
-        keep = np.r_[np.ones(6), np.full(3, 1.0 - np.exp(-(r - (j - 2)) / k_mirror.BEHIND_PRIOR))]
+        keep = np.r_[np.ones(6), np.full(3, 1.0 - np.exp(-(r - (j - 2)) / k_behind.BEHIND_PRIOR))]
         assert np.abs(free[6:9] - hold[6:9]).max() > 1e-6
         np.testing.assert_allclose(conceal(st, r), hold + keep * (free - hold), rtol=0, atol=1e-12)
         st = st0.copy()  # one episode of 40 slots seen: m = (10 · 2 + 40) / 3 = 20

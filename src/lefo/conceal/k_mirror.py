@@ -60,6 +60,7 @@ import numba as nb
 
 from ..network.deadband import weber_should_send
 from ..sim.proxy import proxy_step
+from .k_behind import BEHIND_STATE, behind_keep, behind_update
 from .k_direct import direct_predict
 from .kernel import ENVELOPE
 
@@ -85,12 +86,9 @@ _NF = 18                        # faces seen
 _CMIN, _CMAX = 19, 22           # extent of the contact points seen (3,) each
 _AXF = 25                       # per axis (3,): 1 where a face normal to it was seen
 _RS = 28                        # the replica tick of the last re-synchronisation
-_BEHIND = 29                    # the robot's receiver is behind on the operator's stream (k_link)
-_BHEARD, _BSTART = 30, 31        # the robot slot it was last told at; the slot the episode began
-_BSUM, _BN = 32, 33              # behind episodes seen: total length (slots), count
-ST_HEAD = 34
-#: Prior of the mean length of a behind episode (slots) and its weight (episodes).
-BEHIND_PRIOR, BEHIND_PRIOR_N = 10.0, 2.0
+_BEHIND = 29                    # the robot's receiver behind on the operator's stream (k_link):
+                                # BEHIND_STATE entries (lefo.conceal.k_behind)
+ST_HEAD = _BEHIND + BEHIND_STATE
 #: Ticks between a real robot row j that shows no contact and the replica tick it vouches for
 #: (the backward link's delay and jitter: a contact at that tick would have been sent by j).
 FREE_LAG = 3
@@ -352,16 +350,8 @@ def mirror_observe(ip, fp, st, own, rem, j, o):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def mirror_link(st, behind, heard):  # pragma: no cover - compiled
     """The transport's acknowledgements: ``behind`` = 1 while the robot's receiver is behind on the
-    operator's stream, as of robot slot ``heard``; the lengths of the episodes (in slots) are
-    averaged online, from a prior of :data:`BEHIND_PRIOR`."""
-    was = st[_BEHIND] != 0.0
-    if behind != 0 and not was:
-        st[_BSTART] = heard
-    elif behind == 0 and was:
-        st[_BSUM] += heard - st[_BSTART]
-        st[_BN] += 1.0
-    st[_BEHIND] = 1.0 if behind != 0 else 0.0
-    st[_BHEARD] = heard
+    operator's stream, as of robot slot ``heard`` (:mod:`lefo.conceal.k_behind`)."""
+    behind_update(st[_BEHIND:_BEHIND + BEHIND_STATE], behind, heard)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -393,10 +383,7 @@ def mirror_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - co
     # Its position and velocity keep the replica's: the robot's concealment still follows the
     # operator's motion, and the newest real robot row may be an old one (the backward deadband
     # sends nothing in free air)
-    keep = 1.0
-    if st[_BEHIND] != 0.0:
-        mean = (BEHIND_PRIOR * BEHIND_PRIOR_N + st[_BSUM]) / (BEHIND_PRIOR_N + st[_BN])
-        keep = 1.0 - math.exp(-max(r - st[_BHEARD], 0.0) / mean)
+    keep = behind_keep(st[_BEHIND:_BEHIND + BEHIND_STATE], r)
     for f in range(9):
         hold = rem[jj, f]
         d = fp[bm + f] * (c[f] - hold) + fp[bd + f] * (out[f] - hold)
