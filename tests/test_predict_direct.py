@@ -228,53 +228,13 @@ def test_online_gate_learns_nothing_from_a_held_row(parts):
     assert np.any(before != 0.0)
 
 
-@pytest.fixture(scope="module")
-def long_parts():
-    return lefo.simulate("tapping_max_stiffness_z", seed=0, duration=12.0).split()
+def test_k_reset_empties_the_online_gate(parts):
+    """A new stream (a replay's trial join): the gate's sums from the stream before are gone."""
+    from lefo.conceal.k_direct import GATE_STATE
+    from lefo.conceal.kernel import k_reset
 
-
-@pytest.mark.parametrize("side, method", [("human", "ridge-direct"), ("robot", "ridge-direct"), ("robot", "reach")])
-def test_the_force_leans_to_hold_by_the_chance_the_other_side_is_still_behind(side, method, long_parts):
-    """k_link's word (closed forms, as mirror's): while the other side's receiver is behind on this
-    side's stream, the force change is × (1 − p), p = exp(−(r − s)/m), m the mean episode length
-    seen (prior 10 slots, weight 2); position and velocity are untouched; caught up, or after
-    k_reset, the concealment is the free one again. Also reach's, whose state ends with the
-    direct block's."""
-    from lefo.conceal.k_behind import BEHIND_PRIOR
-    from lefo.conceal.kernel import k_link, k_reset
-
-    part = long_parts[0]  # 12 s: its force models move (on 4 s both shrink the force to hold)
-    own_rows, rem_rows = part.side(side), part.side("robot" if side == "human" else "human")
-    from lefo.predictors.reach import ReachModel
-
-    make = DirectRidge if method == "ridge-direct" else ReachModel  # reach nests the direct block
-    kern = make(WindowSpec(side, 20), horizons=H).fit(*long_parts[:2]).kernel()
-    own, rem = np.zeros((RING, 9)), np.zeros((RING, 9))
-    force = np.linalg.norm(rem_rows[:, 6:9], axis=1)
-    j = 300 + int(np.argmax(force[300:] > 0.5 * force.max()))  # in contact
-    for t in range(j - 300, j + 1):
-        own[t % RING], rem[t % RING] = own_rows[t], rem_rows[t]
-    hold = rem_rows[j]
-
-    def conceal(st, r):
-        out = np.zeros(9)
-        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], own, rem, j, j, r, out)
-        return out
-
-    def linked(events):
-        st = kern.st0.copy()
-        for behind, slot in events:
-            k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], behind, slot)
-        return st
-
-    for r in (j + 3, j + 12):
-        free = conceal(kern.st0.copy(), r)
-        assert np.abs(free[6:9] - hold[6:9]).max() > 1e-6
-        for events, m in ((((1, j - 2),), BEHIND_PRIOR),
-                          (((1, j - 100), (0, j - 60), (1, j - 2)), (BEHIND_PRIOR * 2 + 40) / 3)):
-            keep = np.r_[np.ones(6), np.full(3, 1.0 - np.exp(-(r - (j - 2)) / m))]
-            np.testing.assert_allclose(conceal(linked(events), r), hold + keep * (free - hold), rtol=0, atol=1e-12)
-        np.testing.assert_array_equal(conceal(linked(((1, j - 30), (0, j - 1))), r), free)  # caught up
-        st = linked(((1, j - 2),))
-        k_reset(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:])  # a new stream: no episode
-        np.testing.assert_array_equal(conceal(st, r), free)
+    kern = DirectRidge(WindowSpec("human", 20), horizons=H).fit(*parts[:2]).kernel()
+    st = kern.st0.copy()
+    st[:] = 1.0
+    k_reset(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:])
+    assert (st[-GATE_STATE:] == 0.0).all() and (st[:-GATE_STATE] == 1.0).all()

@@ -1,16 +1,24 @@
 """Compiled episodes of "the remote receiver is behind on this side's stream", from the transport's
-acknowledgements (the closed loop's ``k_link``), shared by the kinds that use them.
+acknowledgements (the closed loop's ``k_link``), for the kinds that model the other side as
+following this side's rows (``mirror``: the robot follows the operator's rows).
 
 While the other side's receiver is behind on this side's stream (a loss in the other direction),
-the other side acts on its own concealment of this side, not on what this side sent: the robot
-follows its concealment of the operator, and the operator's device displays its concealment of
-the robot's force. A concealer that models the other side as following this side's own rows (the
-operator side's replica of the robot, the robot side's replica of the displayed force) is then
-wrong, and the expected value of what it models is closer to hold. The episodes are memoryless,
-of the mean length seen so far (from a prior of :data:`BEHIND_PRIOR` slots with the weight of
+the other side acts on its own concealment of this side, not on what this side sent, and the
+expected value of what the model renders is closer to hold. The episodes are memoryless, of the
+mean length seen so far (from a prior of :data:`BEHIND_PRIOR` slots with the weight of
 :data:`BEHIND_PRIOR_N` episodes): at row r, with the acknowledgement from the other side's slot
 s, p = exp(−(r − s) / m) is the chance that it is still behind, and a modelled change from hold is
 kept × (1 − p) (× 1 when the acknowledgements say it is not behind).
+
+Tried on the robot side and not kept (``ridge-direct`` and ``reach``, whose operator force is the
+robot's own force as the operator's device displays it, and is the operator side's concealment
+while that side is behind): in the closed loop (tapping, 10 % loss, burst 20, both sides
+ridge-direct, 4 seeds) 67 % of the robot side's squared force error came from the runs that began
+with the operator side behind, where the replica was 3.9 × worse than hold, and the rule halved
+that dataset's pooled error; but over the full sweep the robot side's force got worse at burst 5
+(ridge-direct 0.55 → 0.57, contact / reach 0.52 → 0.56 × hold, mean of the nine datasets) and at
+burst 20 on contact / reach (0.68 → 0.71): the operator side's own concealer follows the robot's
+force in short episodes, so hold is the wrong guess there.
 
 State (:data:`BEHIND_STATE` entries): [behind (0/1), s (the slot heard), the slot the episode
 began, the total length of the episodes seen, their number].

@@ -38,19 +38,6 @@ its force what its device displayed). Position and velocity, and the robot side,
 (there a gate measured in the closed loop held what the model predicts well). The state is the
 last ``GATE_STATE`` entries of ``st``.
 
-**The other direction's losses** (:func:`direct_link` / :func:`direct_behind`, from the closed
-loop's ``k_link``; :mod:`lefo.conceal.k_behind`): while the transport's acknowledgements say the
-other side's receiver is behind on this side's stream, the force's change from hold is kept
-× (1 − p), p the chance that it still is at the concealed row. On the robot side the operator's
-force is the force its device displays, the robot's own force only while the operator side
-receives it: in the closed loop at 10 % loss, burst 20 (tapping, 4 seeds, both sides
-ridge-direct), 67 % of the robot side's squared force error came from the concealed rows whose run
-began with the operator side already behind on the robot's stream, where the replica was 3.9 ×
-worse than hold; on the operator side the robot follows its own concealment while it is behind.
-The state is the ``BEHIND_STATE`` entries before the gate's, at the end of ``st`` (also of the
-kinds that nest this block and keep its ``st0`` at the end of theirs: ``REACH``). A replay has no
-acknowledgements: nothing changes there.
-
 ``ip`` = [w, H, D, human, n_off, off_0 … off_{n_off−1}] (+ the replica's ip when human = 2)
 ``fp`` = [envelope (ENVELOPE) | bias (H·9) | α (H·9) | W (H·D·9) | xlo (D) | xhi (D)] (+ the
 replica's fp and α_rep (H·3) when human = 2)
@@ -62,12 +49,10 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
-from .k_behind import BEHIND_STATE, behind_keep, behind_update
 from .k_replica import REPLICA_IP, n_replica_features, replica_features_into, replica_fp_size
 
 __all__ = ["n_direct_features", "n_robot_own_features", "pack_direct", "pack_robot_own", "direct_predict", "direct_features_into",
-           "direct_observe", "direct_gate", "direct_reset", "direct_link", "direct_behind", "IP_HEAD", "ROBOT_OWN", "GATE_H", "GATE_TAU",
-           "GATE_STATE", "STATE_TAIL"]
+           "direct_observe", "direct_gate", "direct_reset", "IP_HEAD", "ROBOT_OWN", "GATE_H", "GATE_TAU", "GATE_STATE"]
 
 #: Leading entries of ``ip`` before the offsets.
 IP_HEAD = 5
@@ -77,8 +62,6 @@ GATE_TAU = 250.0
 #: The gate's entries at the end of a DIRECT kernel's ``st``: Σ Δ̂Δ (9), Σ Δ̂² (9), shadow row (9)
 #: (the force's 3 of each used).
 GATE_STATE = 27
-#: Entries at the end of ``st`` after the scratch: the link's episodes, then the gate's sums.
-STATE_TAIL = BEHIND_STATE + GATE_STATE
 #: The features the gate scales: the force.
 _GATED = (6, 7, 8)
 #: ``ip[3]``: 0 robot side (own rows ≤ b only), 1 human side, 2 robot side reading own rows ≤ o.
@@ -304,34 +287,10 @@ def direct_gate(st, rem, j, out):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, nogil=True)
 def direct_reset(st):  # pragma: no cover - compiled
-    """A new stream: no behind episode, the gate's sums empty (the last ``STATE_TAIL`` entries)."""
+    """A new stream: the gate's sums empty (the last ``GATE_STATE`` entries; g = 1 again)."""
     n = st.shape[0]
-    for i in range(n - STATE_TAIL, n):
+    for i in range(n - GATE_STATE, n):
         st[i] = 0.0
-
-
-@nb.njit(cache=True, nogil=True)
-def _link_state(st):  # pragma: no cover - compiled
-    end = st.shape[0] - GATE_STATE
-    return st[end - BEHIND_STATE:end]
-
-
-@nb.njit(cache=True, nogil=True)
-def direct_link(st, behind, heard):  # pragma: no cover - compiled
-    """The transport's word on the other direction (see the module docstring)."""
-    behind_update(_link_state(st), behind, heard)
-
-
-@nb.njit(cache=True, nogil=True)
-def direct_behind(st, rem, j, r, out):  # pragma: no cover - compiled
-    """out's force change from rem[j] × (1 − p) while the other side is behind on this side's
-    stream (see the module docstring); nothing otherwise."""
-    keep = behind_keep(_link_state(st), r)
-    if keep == 1.0:
-        return
-    jj = j % rem.shape[0]
-    for f in _GATED:
-        out[f] = rem[jj, f] + keep * (out[f] - rem[jj, f])
 
 
 # after the definitions: the dispatch (kernel) imports the kinds, which import this module

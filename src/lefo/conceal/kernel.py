@@ -182,7 +182,6 @@ def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
         k_contact.contact_reset(fp, st)
     elif kind == REACH:
         k_reach.reach_reset(st)
-        k_direct.direct_reset(st)  # its st ends with its direct block's st0
     elif kind == DIRECT:
         k_direct.direct_reset(st)
     elif kind == DIRECT_NET:
@@ -210,8 +209,6 @@ def k_link(kind, ip, fp, wp, st, sw, si, behind, heard):  # pragma: no cover - c
     use it do nothing."""
     if kind == MIRROR:
         k_mirror.mirror_link(st, behind, heard)
-    elif kind == DIRECT or kind == REACH:
-        k_direct.direct_link(st, behind, heard)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -226,7 +223,6 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
     if kind == DIRECT:
         if k_direct.direct_predict(ip, fp, own, rem, j, o, r, st, out) == 0:
             k_direct.direct_gate(st, rem, j, out)
-        k_direct.direct_behind(st, rem, j, r, out)
         guard_clip(fp, rem, j, out)
         return
     if kind == CONTACT:
@@ -235,7 +231,6 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
         return
     if kind == REACH:
         k_reach.reach_predict(ip, fp, st, own, rem, j, o, r, out)
-        k_direct.direct_behind(st, rem, j, r, out)  # its st ends with its direct block's st0
         guard_clip(fp, rem, j, out)
         return
     if kind == DIRECT_NET:

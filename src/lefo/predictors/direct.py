@@ -26,7 +26,7 @@ import logging
 import numpy as np
 import scipy.linalg
 
-from ..conceal.k_direct import STATE_TAIL, n_direct_features, n_robot_own_features, pack_direct, pack_robot_own
+from ..conceal.k_direct import GATE_STATE, n_direct_features, n_robot_own_features, pack_direct, pack_robot_own
 from ..conceal.kernel import DIRECT, ConcealKernel, envelope_prefix
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
@@ -307,7 +307,7 @@ class DirectRidge(Predictor):
             ip, fp = pack_direct(self.spec.window, self.horizons, self.side == "human", offsets, *fitted)
             scratch = N_FEATURES
         d = self.weights_.shape[1]
-        st0 = np.zeros(d + scratch + STATE_TAIL)  # no behind episode yet; the online gate's sums empty (g = 1)
+        st0 = np.zeros(d + scratch + GATE_STATE)  # the online gate's sums start empty (g = 1)
         return ConcealKernel(name=self.name, side=self.side, kind=DIRECT, window=self.spec.window,
                              ip=ip, fp=fp, wp=np.zeros(1, dtype=np.float32), st0=st0)
 
