@@ -248,11 +248,6 @@ class StreamingPredictor:
             except (ConfigError, TypeError, ValueError) as e:
                 raise ConfigError(f"bounds must be (lo, hi), each ({N_FEATURES},) changes from the newest real row "
                                   f"with lo <= 0 <= hi, or ({2 * N_FEATURES},) changes then values: {e}") from None
-        n = N_FEATURES
-        self._lo, self._hi = self._env[:n], self._env[n:2 * n]
-        self._vlo, self._vhi = self._env[2 * n:3 * n], self._env[3 * n:]
-        self._valued = bool(np.isfinite(self._env[2 * n:]).any())
-        self._vb = np.empty(n)  # scratch of the value step
         self.guarded = bounds is not None
         self._fast = self._engine if self._engine.compiled else None
         self._needs_own = spec.sees_own_next
@@ -456,13 +451,7 @@ class StreamingPredictor:
             out[:] = self._rem[(row - 1) % self.ring]
             return
         self._engine.predict(self, row, out)
-        base = self._rem[j % self.ring]
-        np.subtract(out, base, out=out)
-        np.clip(out, self._lo, self._hi, out=out)
-        np.add(out, base, out=out)
-        if self._valued:  # the value into [min(vlo, base), max(vhi, base)], as guard_clip does
-            np.maximum(out, np.minimum(self._vlo, base, out=self._vb), out=out)
-            np.minimum(out, np.maximum(self._vhi, base, out=self._vb), out=out)
+        guard_clip(self._env, self._rem, j, out)  # the compiled path's guard, the same call
 
     def _resync(self) -> None:
         """Recompute the predictions of the rows after a late real sample (resynchronisation)."""
