@@ -6,15 +6,17 @@ import pytest
 
 import lefo
 from lefo.conceal.k_direct import ROBOT_OWN
-from lefo.conceal.kernel import RING, k_predict
-from lefo.conceal.loop import closed_loop_run
+from lefo.conceal.kernel import MAX_HORIZON, RING, hold_kernel, k_predict, k_reset, k_sent
+from lefo.conceal.loop import closed_loop_run, lossy_link
 from lefo.conceal.replay import Boundary, replay_run
 from lefo.network.deadband import apply_deadband
-from lefo.network.transport import TransportConfig
+from lefo.network.transport import CURRENT, TransportConfig
 from lefo.predictors.direct import DirectRidge
 from lefo.predictors.gating import consistent_gain
 from lefo.predictors.receiver import ReceiverPart, loop_parts
 from lefo.predictors.replica import LAGS, ReplicaParams, fit_lag, replica_features
+from lefo.sim import get_scenario
+from lefo.sim.runner import run as sim_run
 from lefo.sim.step import _arm_step
 from lefo.sim.operator import OperatorParams
 from lefo.trace import Trace
@@ -212,3 +214,101 @@ def test_in_replay_the_boundary_holds_it_to_what_it_may_see():
     moved = replay_run(Trace(test.time, test.human, robot, name=test.name), {"robot": kern}, burst_mean=5.0, seed=3,
                        boundary=boundary)
     assert not np.array_equal(moved.receivers["robot"].used[lost], base.receivers["robot"].used[lost])
+
+
+# ---- the sender's log: the robot knows which of its own rows it sent ---------------------------
+def _log_kernel(pred, marks):
+    """The fitted kernel with its sent log marked at ``marks`` (own rows), through ``k_sent``."""
+    kern = pred.kernel()
+    st, sw, si = kern.buffers()
+    k_reset(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si)
+    for t in marks:
+        k_sent(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, int(t))
+    return kern, st, sw, si
+
+
+def test_with_the_senders_log_the_force_is_the_newest_row_sent_lag_rows_back(fitted):
+    pred, train, _ = fitted
+    start = 3000
+    own, rem = rings(train, start)
+    rng = np.random.default_rng(8)
+    sent = np.zeros(len(train.own), bool)
+    sent[start:start + RING] = rng.random(RING) < 0.2  # re-sends and updates anywhere, not the deadband's
+    kern, st, sw, si = _log_kernel(pred, np.flatnonzero(sent))
+    lag = pred.replica_.lag
+    out = np.zeros(9)
+    moved = 0
+    for _ in range(60):
+        j = start + int(rng.integers(60, RING - 60))
+        r = j + int(rng.integers(1, 40))
+        o = r - 1
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, o, r, out)
+        q = np.flatnonzero(sent[:min(r - lag, o) + 1])[-1]  # the newest row sent by r − lag
+        h = min(r - j, pred.horizons)
+        expect = rem[j % RING, 6:9] + pred.replica_alpha_[h - 1] * (train.own[q, 6:9] - rem[j % RING, 6:9])
+        np.testing.assert_allclose(out[6:9], expect, rtol=0, atol=1e-12)
+        f_np = replica_features(train.own, train.view, [j], [o], [r], pred.replica_, sent)[0, 0:3]
+        np.testing.assert_allclose(rem[j % RING, 6:9] + f_np, train.own[q, 6:9], rtol=0, atol=1e-12)
+        moved += not np.allclose(out[6:9], rem[j % RING, 6:9])
+    assert moved > 20
+
+
+def test_marks_after_o_do_not_move_it_and_marks_up_to_o_do_and_reset_forgets_them(fitted):
+    pred, train, _ = fitted
+    start = 3000
+    own, rem = rings(train, start)
+    rng = np.random.default_rng(9)
+    marks = start + np.flatnonzero(rng.random(RING) < 0.1)
+    out, out2 = np.zeros(9), np.zeros(9)
+    moved = 0
+    for _ in range(30):
+        j = start + int(rng.integers(60, RING - 60))
+        r = j + int(rng.integers(3, 40))
+        o = r - 2
+        kern, st, sw, si = _log_kernel(pred, marks[marks <= o])
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, o, r, out)
+        later = np.arange(o + 1, start + RING)
+        for t in later:  # the sender sends after o: not yet visible
+            k_sent(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, int(t))
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, o, r, out2)
+        np.testing.assert_array_equal(out2, out)
+        kern, st, sw, si = _log_kernel(pred, np.r_[marks[marks <= o], np.arange(j + 1, o + 1)])
+        k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, o, r, out2)
+        moved += not np.array_equal(out2, out)  # a row sent during the run, which it knows of
+    assert moved > 10
+    # k_reset: a new stream has no log, and the replica copies the deadband again
+    k_reset(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si)
+    j, r = start + 300, start + 320
+    k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, r - 1, r, out)
+    np.testing.assert_allclose(out, pred.predict_at(train.own, train.view, j, r - 1, r)[0], rtol=1e-9, atol=1e-12)
+
+
+def test_in_the_closed_loop_the_robots_force_is_the_replica_of_what_it_sent(fitted):
+    """The loop marks every backward data packet (update or re-send): on every robot-concealed row
+    the force equals the closed form from the run's own arrays, guarded, re-sends included."""
+    pred, _, _ = fitted
+    kern = pred.kernel()
+    transport = TransportConfig.parse("ack:keepalive_ms=1")
+    res = sim_run(get_scenario("tapping_max_stiffness_z"), 1, 6.0, link=lossy_link("gilbert_elliott", 0.1, 20.0),
+                  transport=transport, kernels={"robot": kern, "human": hold_kernel("human")})
+    robot, used = res.trace.robot, res.used_robot
+    current = res.state_forward == CURRENT
+    sent = res.sent_backward
+    resent = np.flatnonzero(res.kind_backward == 2)
+    n = len(robot)
+    last_current = np.maximum.accumulate(np.where(current, np.arange(n), -1))
+    env = kern.fp[:36]
+    lag, H = pred.replica_.lag, pred.horizons
+    checked = 0
+    for r in np.flatnonzero(~current):
+        j = last_current[r]
+        if j < 25 or r - j >= MAX_HORIZON:
+            continue
+        q = np.flatnonzero(sent[:r - lag + 1])[-1]
+        base = used[j, 6:9]
+        f = base + pred.replica_alpha_[min(r - j, H) - 1] * (robot[q, 6:9] - base)
+        f = base + np.clip(f - base, env[6:9], env[15:18])
+        f = np.clip(f, np.minimum(env[24:27], base), np.maximum(env[33:36], base))
+        np.testing.assert_allclose(used[r, 6:9], f, rtol=0, atol=1e-12)
+        checked += 1
+    assert checked > 300 and resent.size > 10  # many concealed rows, and re-sends among the sends

@@ -49,10 +49,10 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
-from .k_replica import REPLICA_IP, n_replica_features, replica_features_into, replica_fp_size
+from .k_replica import REPLICA_IP, n_replica_features, replica_features_into, replica_fp_size, sent_mark, sent_reset
 
 __all__ = ["n_direct_features", "n_robot_own_features", "pack_direct", "pack_robot_own", "direct_predict", "direct_features_into",
-           "direct_observe", "direct_gate", "direct_reset", "IP_HEAD", "ROBOT_OWN", "GATE_H", "GATE_TAU", "GATE_STATE"]
+           "direct_observe", "direct_gate", "direct_reset", "direct_sent", "sent_log_at", "IP_HEAD", "ROBOT_OWN", "GATE_H", "GATE_TAU", "GATE_STATE"]
 
 #: Leading entries of ``ip`` before the offsets.
 IP_HEAD = 5
@@ -171,7 +171,22 @@ def robot_own_into(ip, fp, fpo, own, rem, j, o, r, x, k):  # pragma: no cover - 
         for f in range(6, 9):
             x[k] = own[qq, f] - own[bb, f]
             k += 1
-    return replica_features_into(ip, IP_HEAD + n_off, fp, fpo, own, rem, j, o, r, x, k)
+    return replica_features_into(ip, IP_HEAD + n_off, fp, fpo, own, rem, j, o, r, x, k, x[sent_log_at(ip):])
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def sent_log_at(ip):  # pragma: no cover - compiled
+    """Where the robot side's sent log (:mod:`lefo.conceal.k_replica`) starts in the scratch x:
+    after the D features, the 9 sums and the replica's 6 · n_grip (``human`` = 2 only)."""
+    return ip[2] + 9 + 6 * ip[IP_HEAD + ip[4] + 2]
+
+
+@nb.njit(cache=True, nogil=True)
+def direct_sent(ip, x, t):  # pragma: no cover - compiled
+    """The co-located backward sender sent own row t: into the sent log (robot side with own rows;
+    ``x`` is the scratch :func:`direct_predict` gets)."""
+    if ip[3] == ROBOT_OWN:
+        sent_mark(x[sent_log_at(ip):], t)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -196,7 +211,8 @@ def n_direct_features_nb(w):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - compiled
     """Concealment of row r into out (9,); x is float64 scratch of length ≥ D + 9 (robot side with own
-    rows: D + 9 + 6 · n_grip). Returns 1 if gated to hold."""
+    rows: D + 9 + 6 · n_grip, then the sent log's ``SENT_STATE``, which is state). Returns 1 if
+    gated to hold."""
     w = ip[0]
     H = ip[1]
     D = ip[2]
@@ -219,7 +235,20 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
             if ip[3] == ROBOT_OWN:  # the replica is no extrapolation: the force still follows it
                 replica_fallback(ip, fp, hi + D, r - j, x, out)
             return 1  # outside the training envelope: hold
-    h = r - j
+    if ip[3] == ROBOT_OWN and x[sent_log_at(ip)] != 0.0:
+        # the sender's log makes the replica exact but for the link's jitter, and the ridge was
+        # fitted where no re-send happened: the force follows the replica alone
+        _ridge(ip, fp, x, D, H, r - j, out, 6)
+        replica_fallback(ip, fp, hi + D, r - j, x, out)
+        return 0
+    _ridge(ip, fp, x, D, H, r - j, out, 9)
+    return 0
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _ridge(ip, fp, x, D, H, h, out, nf):  # pragma: no cover - compiled
+    """out[f] += α[h, f] · (bias[h, f] + Σ_i x[i] · W[h, i, f]) for the first ``nf`` features."""
+    e = ENVELOPE
     if h > H:
         h = H
     h -= 1
@@ -233,11 +262,10 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
     for i in range(D):
         xi = x[i]
         row = i * 9
-        for f in range(9):
+        for f in range(nf):
             acc[f] += xi * w[row + f]
-    for f in range(9):
+    for f in range(nf):
         out[f] += fp[base_a + f] * acc[f]
-    return 0
 
 
 @nb.njit(cache=True, nogil=True)
@@ -286,11 +314,14 @@ def direct_gate(st, rem, j, out):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def direct_reset(st):  # pragma: no cover - compiled
-    """A new stream: the gate's sums empty (the last ``GATE_STATE`` entries; g = 1 again)."""
+def direct_reset(ip, st):  # pragma: no cover - compiled
+    """A new stream: the gate's sums empty (the last ``GATE_STATE`` entries; g = 1 again); on the
+    robot side with own rows, the sent log unkept (``st`` begins with the scratch)."""
     n = st.shape[0]
     for i in range(n - GATE_STATE, n):
         st[i] = 0.0
+    if ip[3] == ROBOT_OWN:
+        sent_reset(st[sent_log_at(ip):])
 
 
 # after the definitions: the dispatch (kernel) imports the kinds, which import this module

@@ -38,10 +38,10 @@ import numba as nb
 import numpy as np
 
 from ..realtime.lean import SIMD_SUMS, dot_layer
-from .k_direct import direct_predict
+from .k_direct import direct_predict, direct_reset, direct_sent
 from .kernel import ENVELOPE
 
-__all__ = ["pack_dnet", "dnet_reset", "dnet_observe", "dnet_predict", "CACHE"]
+__all__ = ["pack_dnet", "dnet_reset", "dnet_sent", "dnet_observe", "dnet_predict", "CACHE"]
 
 #: Offset of the cached last hidden layer in ``st`` (after the cached j and b).
 CACHE = 2
@@ -68,9 +68,23 @@ def pack_dnet(ip_direct: np.ndarray, fp_direct: np.ndarray, scratch: int, mean: 
 
 
 @nb.njit(cache=True, nogil=True)
-def dnet_reset(st):  # pragma: no cover - compiled
+def dnet_reset(ip, st):  # pragma: no cover - compiled
+    """A new stream: no hidden layer cached; the skip's state (its sent log) reset."""
     st[0] = -1.0
     st[1] = -1.0
+    direct_reset(ip, _skip_scratch(ip, st))
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _skip_scratch(ip, st):  # pragma: no cover - compiled
+    """The skip's scratch (its direct_predict's x): after the cache and the hidden layer."""
+    return st[CACHE + ip[ip.shape[0] - 5 + 2]:]
+
+
+@nb.njit(cache=True, nogil=True)
+def dnet_sent(ip, st, t):  # pragma: no cover - compiled
+    """The co-located backward sender sent own row t (the skip's sent log)."""
+    direct_sent(ip, _skip_scratch(ip, st), t)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -143,8 +157,7 @@ def _head(ip, fp, wp, st, h, out):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def dnet_predict(ip, fp, wp, st, sw, own, rem, j, o, r, out):  # pragma: no cover - compiled
     """Concealment of remote row r > j into out (9,) (see the module docstring)."""
-    base = ip.shape[0] - 5
-    x = st[CACHE + ip[base + 2]:]
+    x = _skip_scratch(ip, st)
     if direct_predict(ip, fp, own, rem, j, o, r, x, out) == 1:
         return  # hold: too little history, or a feature outside the training envelope
     b = j if j < o else o

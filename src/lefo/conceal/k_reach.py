@@ -24,10 +24,10 @@ from __future__ import annotations
 
 import numba as nb
 
-from .k_direct import direct_predict
+from .k_direct import direct_predict, direct_reset, direct_sent
 from .kernel import ENVELOPE
 
-__all__ = ["ST_SIZE", "IP_HEAD", "reach_reset", "reach_fit", "reach_model", "reach_predict"]
+__all__ = ["ST_SIZE", "IP_HEAD", "reach_reset", "reach_sent", "reach_fit", "reach_model", "reach_predict"]
 
 IP_HEAD = 8
 ST_SIZE = 8
@@ -53,10 +53,18 @@ def _s(tau):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def reach_reset(st):  # pragma: no cover - compiled
+def reach_reset(ip, st):  # pragma: no cover - compiled
+    """A new stream: no fit cached; the direct block's state (its sent log) reset."""
     for i in range(ST_SIZE):
         st[i] = 0.0
     st[_JF] = -1.0
+    direct_reset(ip[ip[6]:], st[ST_SIZE + 9:])
+
+
+@nb.njit(cache=True, nogil=True)
+def reach_sent(ip, st, t):  # pragma: no cover - compiled
+    """The co-located backward sender sent own row t (the direct block's sent log)."""
+    direct_sent(ip[ip[6]:], st[ST_SIZE + 9:], t)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -9,16 +9,31 @@ rising with grip).
 
 Concealing human row r from the newest real human row j and own (robot) rows ≤ o:
 
-- **replica** F̂(s): the Weber deadband ‖f − last‖ > max(k‖last‖, floor) run over own force
-  rows q = j − lag + 1 … min(s − lag, o), starting from ``last`` = the human row j's force
-  (what the device showed then); F̂(s) = ``last`` (hold between updates, as the device does);
+- **replica** F̂(s): over own force rows q = j − lag + 1 … min(s − lag, o), starting from
+  ``last`` = F̂(j), ``last`` becomes own row q
+  wherever the robot's backward sender sent row q; F̂(s) = ``last`` (hold between updates, as
+  the device does). Which rows were sent is read from the **sent log** when the co-located
+  sender keeps it (``log``: :func:`sent_mark` after each data packet, a deadband update or a
+  re-send, both of which carry the row of their slot); without one (a replay, a receiver with
+  no sender, the fit on training rows) the Weber deadband ‖f − last‖ > max(k‖last‖, floor) is
+  run over the same rows as a copy of the sender's rule. The copy misses what the transport
+  adds: re-sends of the current row while the robot hears no acknowledgement (during a forward
+  loss, every ``ack_timeout_ms``), and the sender's own reference where it differs from the
+  human row's force. F̂(j) is the newest own row sent by j − lag where the log has one, else
+  the human row j's force: the display at j as far as the robot has it (a human row the
+  robot holds can be an old update, its force older than the robot's newest send);
 - **forced response** Δe: the arm's deviation driven by ΔF(s) = F̂(s) − F̂(j) from rest at j,
   semi-implicit Euler as the simulator's arm (a ← (ΔF − B ė − K e) / M; ė += a dt; e += ė dt),
   for each (B, K) of a grip grid (the robot does not know the grip), and the device's velocity
   of it, (Δe(r) − Δe(r − vwin)) / (vwin dt) (0 before j).
 
-Features written (x[k:]): F̂(r) − rem[j, 6:9] (3), then per grip level Δe(r) (3) and its
-velocity (3). Reads own rows ≤ o and remote row j only. Nothing allocates.
+Features written (x[k:]): F̂(r) − rem[j, 6:9] (3, the change from hold), then per grip level Δe(r) (3) and its
+velocity (3). Reads own rows ≤ o, remote row j and the log's entries of own rows ≤ o only.
+Nothing allocates.
+
+The log (:data:`SENT_STATE` floats) is [kept, then a ring of :data:`SENT_RING` slots]: ``kept``
+is 1 once a sender marks it; slot ``q % SENT_RING`` holds q + 1 when own row q was sent
+(anything else: not sent, or overwritten; all zeros, as a kernel's initial state has it: no log).
 
 ``ip`` (at ``ipo``) = [lag, vwin, n_grip]; ``fp`` (at ``fpo``) = [k, floor N, dt s, M kg,
 (B N·s/m, K N/m) per grip level].
@@ -30,10 +45,15 @@ import math
 
 import numba as nb
 
-__all__ = ["REPLICA_IP", "replica_fp_size", "n_replica_features", "replica_features_into"]
+__all__ = ["REPLICA_IP", "SENT_RING", "SENT_STATE", "replica_fp_size", "n_replica_features",
+           "replica_features_into", "sent_reset", "sent_mark"]
 
 #: Entries of ``ip`` the replica reads: lag, vwin, n_grip.
 REPLICA_IP = 3
+#: Slots of the sent log's ring: more than the longest horizon (256) plus the largest lag.
+SENT_RING = 512
+#: Floats of the sent log: the ``kept`` flag, then the ring.
+SENT_STATE = 1 + SENT_RING
 
 
 def replica_fp_size(n_grip: int) -> int:
@@ -56,25 +76,58 @@ def _weber(own, q, l0, l1, l2, k, floor):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def replica_features_into(ip, ipo, fp, fpo, own, rem, j, o, r, x, k):  # pragma: no cover - compiled
-    """Write the replica's features of the concealment of row r into x[k:]; return the new k."""
+def sent_reset(log):  # pragma: no cover - compiled
+    """A new stream: no sender has marked the log (the replica copies the deadband)."""
+    for i in range(SENT_STATE):
+        log[i] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def sent_mark(log, t):  # pragma: no cover - compiled
+    """The co-located backward sender sent own row t (a data packet of slot t)."""
+    log[0] = 1.0
+    log[1 + t % SENT_RING] = t + 1
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _fires(log, own, q, qq, l0, l1, l2, k, floor):  # pragma: no cover - compiled
+    """Was own row q sent: by the log where one is kept, else by a copy of the deadband."""
+    if log[0] != 0.0:
+        return log[1 + q % SENT_RING] == q + 1
+    return _weber(own, qq, l0, l1, l2, k, floor)
+
+
+@nb.njit(cache=True, nogil=True)
+def replica_features_into(ip, ipo, fp, fpo, own, rem, j, o, r, x, k, log):  # pragma: no cover - compiled
+    """Write the replica's features of the concealment of row r into x[k:]; return the new k
+    (``log``: the sent log, see the module docstring)."""
     ring = rem.shape[0]
     lag, vwin, n_grip = ip[ipo], ip[ipo + 1], ip[ipo + 2]
     kw, floor, dt, mass = fp[fpo], fp[fpo + 1], fp[fpo + 2], fp[fpo + 3]
     jj = j % ring
-    f0, f1, f2 = rem[jj, 6], rem[jj, 7], rem[jj, 8]
+    h0, h1, h2 = rem[jj, 6], rem[jj, 7], rem[jj, 8]  # hold
+    f0, f1, f2 = h0, h1, h2  # F̂(j): the display at j
+    q = j - lag + 1  # next own row the replica reads
+    if log[0] != 0.0:
+        # the display at j is the newest row sent by j − lag (remote row j may be an older update)
+        top = j - lag if j - lag < o else o
+        stop = top - SENT_RING if top - SENT_RING > o - ring else o - ring
+        for p in range(top, stop if stop > -1 else -1, -1):
+            if log[1 + p % SENT_RING] == p + 1:
+                pp = p % ring
+                f0, f1, f2 = own[pp, 6], own[pp, 7], own[pp, 8]
+                break
     l0, l1, l2 = f0, f1, f2
-    q = j - lag + 1  # next own row the deadband replica reads
     n_arm = 6 * n_grip
     for i in range(2 * n_arm):  # per grip: e (3), ė (3) | e at r − vwin (3), spare (3)
         x[k + 3 + i] = 0.0
     back = r - vwin
     for s in range(j, r):
-        # the displayed force at s: own rows up to s − lag through the deadband (F̂(j) = rem[j])
+        # the displayed force at s: the own rows sent up to s − lag
         if s > j:
             while q <= s - lag and q <= o:
                 qq = q % ring
-                if _weber(own, qq, l0, l1, l2, kw, floor):
+                if _fires(log, own, q, qq, l0, l1, l2, kw, floor):
                     l0, l1, l2 = own[qq, 6], own[qq, 7], own[qq, 8]
                 q += 1
         if s == back:
@@ -93,10 +146,10 @@ def replica_features_into(ip, ipo, fp, fpo, own, rem, j, o, r, x, k):  # pragma:
     # the displayed force at r itself
     while q <= r - lag and q <= o:
         qq = q % ring
-        if _weber(own, qq, l0, l1, l2, kw, floor):
+        if _fires(log, own, q, qq, l0, l1, l2, kw, floor):
             l0, l1, l2 = own[qq, 6], own[qq, 7], own[qq, 8]
         q += 1
-    x[k], x[k + 1], x[k + 2] = l0 - f0, l1 - f1, l2 - f2
+    x[k], x[k + 1], x[k + 2] = l0 - h0, l1 - h1, l2 - h2
     # per grip: e(r) stays, ė is replaced by the device's velocity of e over vwin rows
     for g in range(n_grip):
         base = k + 3 + 6 * g

@@ -24,7 +24,13 @@ module):
   the remote receiver, as of ``heard`` (the newest slot heard from it), did not hold an update of
   this side's stream that it should have had by then (a loss in the other direction: the remote
   side is concealing this side's stream). Called by the closed loop's receivers before each
-  ``k_observe`` / ``k_predict``; a replay has no transport and never calls it (0).
+  ``k_observe`` / ``k_predict``; a replay has no transport and never calls it (0);
+- :func:`k_sent` — this side's co-located sender has just sent own row ``t`` in a data packet
+  (a deadband update or a re-send; each carries its slot's row). Called by the closed loop's
+  remote side after each backward data packet, before the next tick's receiver reads row ``t``;
+  the robot side's replica of the operator's displayed force reads it
+  (:mod:`lefo.conceal.k_replica`). Where no sender calls it (a replay, a bare streaming
+  receiver), the replica copies the sender's deadband rule instead.
 
 Callers guarantee ``r − j < RING − window`` (a longer outage is concealed by holding the
 receiver's previous concealment; see :data:`MAX_HORIZON`). Kinds are the integer constants
@@ -47,7 +53,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..features import N_FEATURES
 
-__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict", "k_link",
+__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict", "k_link", "k_sent",
            "hold_kernel", "ENVELOPE", "guard_clip", "fill_run"]
 
 #: Rows each ring buffer keeps (a power of two).
@@ -181,11 +187,11 @@ def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
     elif kind == CONTACT:
         k_contact.contact_reset(fp, st)
     elif kind == REACH:
-        k_reach.reach_reset(st)
+        k_reach.reach_reset(ip, st)
     elif kind == DIRECT:
-        k_direct.direct_reset(st)
+        k_direct.direct_reset(ip, st)
     elif kind == DIRECT_NET:
-        k_dnet.dnet_reset(st)
+        k_dnet.dnet_reset(ip, st)
     elif kind == MIRROR:
         k_mirror.mirror_reset(fp, st)
 
@@ -209,6 +215,18 @@ def k_link(kind, ip, fp, wp, st, sw, si, behind, heard):  # pragma: no cover - c
     use it do nothing."""
     if kind == MIRROR:
         k_mirror.mirror_link(st, behind, heard)
+
+
+@nb.njit(cache=True, nogil=True)
+def k_sent(kind, ip, fp, wp, st, sw, si, t):  # pragma: no cover - compiled
+    """This side's co-located sender sent own row ``t`` in a data packet (see the module
+    docstring); kinds that do not use it do nothing."""
+    if kind == DIRECT:
+        k_direct.direct_sent(ip, st, t)
+    elif kind == REACH:
+        k_reach.reach_sent(ip, st, t)
+    elif kind == DIRECT_NET:
+        k_dnet.dnet_sent(ip, st, t)
 
 
 @nb.njit(cache=True, nogil=True)

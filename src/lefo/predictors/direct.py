@@ -26,6 +26,7 @@ import logging
 import numpy as np
 import scipy.linalg
 
+from ..conceal.k_replica import SENT_STATE
 from ..conceal.k_direct import GATE_STATE, n_direct_features, n_robot_own_features, pack_direct, pack_robot_own
 from ..conceal.kernel import DIRECT, ConcealKernel, envelope_prefix
 from ..errors import ConfigError, DataError
@@ -302,7 +303,7 @@ class DirectRidge(Predictor):
         if self.own_rows:
             ip, fp = pack_robot_own(self.spec.window, self.horizons, offsets, self.replica_.ip(), self.replica_.fp(),
                                     self.replica_alpha_, *fitted)
-            scratch = N_FEATURES + 6 * len(self.replica_.grips)
+            scratch = N_FEATURES + 6 * len(self.replica_.grips) + SENT_STATE  # then the sent log
         else:
             ip, fp = pack_direct(self.spec.window, self.horizons, self.side == "human", offsets, *fitted)
             scratch = N_FEATURES

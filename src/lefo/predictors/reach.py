@@ -74,9 +74,9 @@ class ReachModel(Predictor):
         head[7] = fp.size - dk.fp.size
         return np.concatenate([head, dk.ip]), fp
 
-    def _state(self) -> np.ndarray:
+    def _state(self, ip: np.ndarray) -> np.ndarray:
         st = np.zeros(k_reach.ST_SIZE + 9 + self.direct_.kernel().st0.size)
-        k_reach.reach_reset(st)
+        k_reach.reach_reset(ip, st)
         return st
 
     def fit(self, train: Trace, val: Trace | None = None) -> "ReachModel":
@@ -102,7 +102,7 @@ class ReachModel(Predictor):
                             f"within one trial")
         ip, fp = self._pack()
         pred = np.zeros((m, H, 6))
-        k_reach.reach_sweep(ip, fp, self._state(), view, first, H, pred)
+        k_reach.reach_sweep(ip, fp, self._state(ip), view, first, H, pred)
         j = first + np.flatnonzero(keep)
         pred = pred[keep]
         hold = view[j]
@@ -132,7 +132,7 @@ class ReachModel(Predictor):
     def kernel(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> ConcealKernel:
         ip, fp = self._pack(lo, hi)
         return ConcealKernel(name=self.name, side=self.side, kind=REACH, window=self.fit_rows + self.velocity_window,
-                             ip=ip, fp=fp, wp=np.zeros(1, dtype=np.float32), st0=self._state())
+                             ip=ip, fp=fp, wp=np.zeros(1, dtype=np.float32), st0=self._state(ip))
 
 
 def register_methods(register, method) -> None:

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..conceal.k_replica import REPLICA_IP, n_replica_features, replica_fp_size
+from ..conceal.k_replica import REPLICA_IP, SENT_RING, n_replica_features, replica_fp_size
+from ..conceal.kernel import RING
 from ..errors import ConfigError
 from ..network.deadband import DeadbandConfig
 from ..sim.link import LinkParams
@@ -75,31 +76,43 @@ def _weber(f: np.ndarray, last: np.ndarray, cfg: DeadbandConfig) -> np.ndarray:
 
 
 def replica_force(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray, r: np.ndarray,
-                  params: ReplicaParams) -> np.ndarray:
-    """(m, h_max + 1, 3) the replica F̂(j + u), u = 0 … max(r − j) (rows after r: undefined)."""
+                  params: ReplicaParams, sent: np.ndarray | None = None) -> np.ndarray:
+    """(m, h_max + 1, 3) the replica F̂(j + u), u = 0 … max(r − j) (rows after r: undefined).
+
+    ``sent`` (bool, one per own row): the rows the backward sender sent, as its log says; None:
+    the deadband's rule decides, as a copy of the sender."""
     h = r - j
     last = rem[j, 6:9].copy()
+    if sent is not None:  # F̂(j): the newest own row sent by j − lag, where there is one
+        top = np.minimum(j - params.lag, o)
+        newest = np.maximum.accumulate(np.where(sent, np.arange(len(sent)), -1))
+        p = np.where(top >= 0, newest[np.clip(top, 0, len(sent) - 1)], -1)
+        found = (p >= 0) & (top - p < SENT_RING) & (o - p < RING)  # as far back as the rings reach
+        last[found] = own[p[found], 6:9]
     out = np.empty((j.size, int(h.max()) + 1, 3))
     out[:, 0] = last
     for u in range(1, int(h.max()) + 1):
         q = j + u - params.lag  # the one own row that becomes visible to the replica at j + u
         seen = (u <= h) & (q <= o)
-        fire = seen & _weber(own[np.minimum(q, len(own) - 1), 6:9], last, params.deadband)
+        qc = np.minimum(q, len(own) - 1)
+        fire = seen & (sent[qc] if sent is not None else _weber(own[qc, 6:9], last, params.deadband))
         last[fire] = own[q[fire], 6:9]
         out[:, u] = last
     return out
 
 
-def replica_features(own: np.ndarray, rem: np.ndarray, j, o, r, params: ReplicaParams) -> np.ndarray:
+def replica_features(own: np.ndarray, rem: np.ndarray, j, o, r, params: ReplicaParams,
+                     sent: np.ndarray | None = None) -> np.ndarray:
     """(m, 3 + 6 n_grip) the replica's features of the concealments of rows r (see
-    :mod:`lefo.conceal.k_replica`): F̂(r) − rem[j, 6:9]; per grip Δe(r) and its device velocity."""
+    :mod:`lefo.conceal.k_replica`): F̂(r) − rem[j, 6:9]; per grip Δe(r) and its device velocity
+    (``sent``: as in :func:`replica_force`)."""
     j, o, r = (np.atleast_1d(np.asarray(a, dtype=np.int64)) for a in (j, o, r))
     h = r - j
     m = j.size
-    force = replica_force(own, rem, j, o, r, params)
+    force = replica_force(own, rem, j, o, r, params, sent)
     delta = force - force[:, :1]  # ΔF(j + u), 0 at u = 0
     rows = np.arange(m)
-    parts = [delta[rows, h]]
+    parts = [force[rows, h] - rem[j, 6:9]]  # the change from hold
     dt, vw = params.dt_s, params.velocity_window
     for damp, stiff in params.arm():
         e = np.zeros((m, 3))

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..conceal.kernel import MAX_HORIZON, RING, fill_run, k_link, k_observe, k_predict
+from ..conceal.kernel import MAX_HORIZON, RING, fill_run, k_link, k_observe, k_predict, k_sent
 from ..network.deadband import deadband_step, weber_should_send
 from ..network.transport import CURRENT, R_HEARD, S_ACKED, rx_packet, rx_state, tx_decide, tx_header
 from .device import clamp_norm, quantise
@@ -266,7 +266,8 @@ def remote_tick(t, init, planes, boxes, contact, device, window, backward, dt, t
     slipping_out[t] = slipping
     trigger = _backward_trigger(t, robot, force, last_f, backward)
     kind = tx_decide(t, trigger, tp, sb)
-    if kind != 0:
+    if kind != 0:  # a data packet (an update or a re-send) carries row t
         for i in range(3):
             last_f[i] = force[i]
+        k_sent(rk, r_ip, r_fp, r_wp, r_st, r_sw, r_si, t)  # the robot's concealer knows what it sent
     _header(t, kind, tp, sb, rf, kind_b, upd_b, ack_b)
