@@ -6,10 +6,11 @@ import pytest
 
 from lefo import registry
 from lefo.conceal import k_behind, k_mirror, k_mirror_fit
-from lefo.conceal.kernel import MIRROR, RING, k_link, k_observe, k_predict, k_reset
+from lefo.conceal.kernel import MIRROR, RING, k_link, k_observe, k_predict, k_reset, k_sent
 from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run
 from lefo.errors import ConfigError
 from lefo.network.channel import ChannelConfig
+from lefo.network.transport import TransportConfig
 from lefo.predictors.mirror import MirrorModel
 from lefo.predictors.receiver import ReceiverPart, loop_parts
 from lefo.sim import LinkParams, get_scenario
@@ -189,3 +190,29 @@ def test_while_the_robot_is_behind_it_leans_to_hold_by_the_chance_it_still_is(fi
         for behind, slot in ((1, j - 30), (0, j - 1)):
             k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], behind, slot)
         np.testing.assert_array_equal(conceal(st, r), free)
+
+
+def test_with_the_senders_log_the_replica_follows_the_transports_re_sends(fitted):
+    """The ``refresh`` transport re-sends the current row after 5 ms of silence, which a copy of the
+    deadband cannot know; told what was sent (``k_sent``, as the closed loop does), the free-air
+    replica is exact bit for bit again."""
+    res = run(get_scenario("horizontal_movement_slow"), 3, 2.0, link=STEADY,
+              transport=TransportConfig.parse("refresh:refresh_ms=5"))
+    own, robot = res.trace.human, res.trace.robot
+    assert (res.kind_forward == 2).sum() > 20  # re-sends happened
+    ip, fp = fitted._pack(1, 1200.0, 8.0, 1.0, 0.7)
+    rows = {}
+    for told in (False, True):
+        st = fitted._state()
+        k_mirror.mirror_reset(fp, st)
+        c = np.zeros(9)
+        out = np.zeros_like(robot)
+        for j in range(len(own)):
+            if told and j > 0 and res.sent_forward[j - 1]:
+                k_sent(MIRROR, ip, fp, np.zeros(1, np.float32), st, np.zeros(1, np.float32), np.zeros(1, np.int64), j - 1)
+            k_mirror.mirror_observe(ip, fp, st, own, res.used_human, j, max(j - 1, 0))
+            k_mirror.mirror_render(ip, fp, st, j, c)
+            out[j] = c
+        rows[told] = out
+    np.testing.assert_array_equal(rows[True], robot)
+    assert np.abs(rows[False][:, 0:3] - robot[:, 0:3]).max() > 1e-5  # the copy missed the re-sends

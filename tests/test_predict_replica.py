@@ -9,6 +9,7 @@ from lefo.conceal.k_direct import ROBOT_OWN
 from lefo.conceal.kernel import MAX_HORIZON, RING, hold_kernel, k_predict, k_reset, k_sent
 from lefo.conceal.loop import closed_loop_run, lossy_link
 from lefo.conceal.replay import Boundary, replay_run
+from lefo.errors import ConfigError
 from lefo.network.deadband import apply_deadband
 from lefo.network.transport import CURRENT, TransportConfig
 from lefo.predictors.direct import DirectRidge
@@ -17,6 +18,7 @@ from lefo.predictors.receiver import ReceiverPart, loop_parts
 from lefo.predictors.replica import LAGS, ReplicaParams, fit_lag, replica_features
 from lefo.sim import get_scenario
 from lefo.sim.runner import run as sim_run
+from lefo.realtime.streaming import StreamingPredictor
 from lefo.sim.step import _arm_step
 from lefo.sim.operator import OperatorParams
 from lefo.trace import Trace
@@ -227,6 +229,23 @@ def _log_kernel(pred, marks):
     return kern, st, sw, si
 
 
+def _expected_display(own, sent, r, o, params):
+    """The closed form: the newest own rows sent by r − lag and by r − lag − 1, mixed."""
+    near = own[np.flatnonzero(sent[:min(r - params.lag, o) + 1])[-1], 6:9]
+    far = own[np.flatnonzero(sent[:min(r - params.lag - 1, o) + 1])[-1], 6:9]
+    return (1.0 - params.mix) * near + params.mix * far
+
+
+def test_the_fit_finds_the_jitter_of_a_link_with_one_or_two_rows_of_delay():
+    own, rem1 = synthetic_loop(1)
+    _, rem2 = synthetic_loop(2)
+    rng = np.random.default_rng(1)
+    late = rng.random(N) < 0.3  # 30 % of the rows show the display one row later
+    rem = np.where(late[:, None], rem2, rem1)
+    p = fit_lag(own, rem, rem, np.arange(30, N - 20), 1, ReplicaParams(grips=()))
+    assert p.lag == 1 and 0.2 < p.mix < 0.4, p
+
+
 def test_with_the_senders_log_the_force_is_the_newest_row_sent_lag_rows_back(fitted):
     pred, train, _ = fitted
     start = 3000
@@ -235,7 +254,7 @@ def test_with_the_senders_log_the_force_is_the_newest_row_sent_lag_rows_back(fit
     sent = np.zeros(len(train.own), bool)
     sent[start:start + RING] = rng.random(RING) < 0.2  # re-sends and updates anywhere, not the deadband's
     kern, st, sw, si = _log_kernel(pred, np.flatnonzero(sent))
-    lag = pred.replica_.lag
+    assert 0.0 < pred.replica_.mix < 1.0  # the link's jitter: one or two rows
     out = np.zeros(9)
     moved = 0
     for _ in range(60):
@@ -243,12 +262,12 @@ def test_with_the_senders_log_the_force_is_the_newest_row_sent_lag_rows_back(fit
         r = j + int(rng.integers(1, 40))
         o = r - 1
         k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si, own, rem, j, o, r, out)
-        q = np.flatnonzero(sent[:min(r - lag, o) + 1])[-1]  # the newest row sent by r − lag
+        shown = _expected_display(train.own, sent, r, o, pred.replica_)
         h = min(r - j, pred.horizons)
-        expect = rem[j % RING, 6:9] + pred.replica_alpha_[h - 1] * (train.own[q, 6:9] - rem[j % RING, 6:9])
+        expect = rem[j % RING, 6:9] + pred.replica_alpha_[h - 1] * (shown - rem[j % RING, 6:9])
         np.testing.assert_allclose(out[6:9], expect, rtol=0, atol=1e-12)
         f_np = replica_features(train.own, train.view, [j], [o], [r], pred.replica_, sent)[0, 0:3]
-        np.testing.assert_allclose(rem[j % RING, 6:9] + f_np, train.own[q, 6:9], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rem[j % RING, 6:9] + f_np, shown, rtol=0, atol=1e-12)
         moved += not np.allclose(out[6:9], rem[j % RING, 6:9])
     assert moved > 20
 
@@ -298,17 +317,48 @@ def test_in_the_closed_loop_the_robots_force_is_the_replica_of_what_it_sent(fitt
     n = len(robot)
     last_current = np.maximum.accumulate(np.where(current, np.arange(n), -1))
     env = kern.fp[:36]
-    lag, H = pred.replica_.lag, pred.horizons
+    H = pred.horizons
     checked = 0
     for r in np.flatnonzero(~current):
         j = last_current[r]
         if j < 25 or r - j >= MAX_HORIZON:
             continue
-        q = np.flatnonzero(sent[:r - lag + 1])[-1]
         base = used[j, 6:9]
-        f = base + pred.replica_alpha_[min(r - j, H) - 1] * (robot[q, 6:9] - base)
+        shown = _expected_display(robot, sent, r, r - 1, pred.replica_)
+        f = base + pred.replica_alpha_[min(r - j, H) - 1] * (shown - base)
         f = base + np.clip(f - base, env[6:9], env[15:18])
         f = np.clip(f, np.minimum(env[24:27], base), np.maximum(env[33:36], base))
         np.testing.assert_allclose(used[r, 6:9], f, rtol=0, atol=1e-12)
         checked += 1
     assert checked > 300 and resent.size > 10  # many concealed rows, and re-sends among the sends
+
+
+def test_a_streaming_receiver_told_what_was_sent_follows_the_same_closed_form(fitted):
+    pred, train, _ = fitted
+    rng = np.random.default_rng(11)
+    start, n = 2900, 400
+    sent = np.zeros(len(train.own), bool)
+    sent[start:start + n] = rng.random(n) < 0.25
+    lost = np.zeros(n, bool)
+    lost[200:240] = True  # one run of 40 rows, in contact
+    told, blind = (StreamingPredictor.from_kernel(pred.kernel()) for _ in range(2))
+    moved = 0
+    for i in range(n):
+        t = start + i
+        for sp in (told, blind):
+            sp.push_own(train.own[t])
+            if not lost[i]:
+                sp.push_remote(train.view[t])
+        if sent[t]:
+            told.mark_sent()
+        got, other = told.commit().copy(), blind.commit().copy()
+        if lost[i]:
+            j = start + 199
+            h = min(t - j, pred.horizons)
+            shown = _expected_display(train.own, sent, t, t, pred.replica_)
+            expect = train.view[j, 6:9] + pred.replica_alpha_[h - 1] * (shown - train.view[j, 6:9])
+            np.testing.assert_allclose(got[6:9], expect, rtol=0, atol=1e-12)
+            moved += not np.allclose(got[6:9], other[6:9])
+    assert moved > 20  # the log changed what the receiver shows
+    with pytest.raises(ConfigError, match="push_own"):
+        StreamingPredictor.from_kernel(pred.kernel()).mark_sent()

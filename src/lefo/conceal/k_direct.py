@@ -49,7 +49,7 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
-from .k_replica import REPLICA_IP, n_replica_features, replica_features_into, replica_fp_size, sent_mark, sent_reset
+from .k_replica import REPLICA_FP_HEAD, REPLICA_IP, n_replica_features, replica_features_into, replica_fp_size, sent_mark, sent_reset
 
 __all__ = ["n_direct_features", "n_robot_own_features", "pack_direct", "pack_robot_own", "direct_predict", "direct_features_into",
            "direct_observe", "direct_gate", "direct_reset", "direct_sent", "sent_log_at", "IP_HEAD", "ROBOT_OWN", "GATE_H", "GATE_TAU", "GATE_STATE"]
@@ -197,7 +197,7 @@ def replica_fallback(ip, fp, fpo, h, x, out):  # pragma: no cover - compiled
     k = n_direct_features_nb(w) + 3 * n_off  # where F̂(r) − rem[j, 6:9] is
     if h > H:
         h = H
-    base = fpo + 4 + 2 * n_grip + (h - 1) * 3
+    base = fpo + REPLICA_FP_HEAD + 2 * n_grip + (h - 1) * 3
     for i in range(3):
         out[6 + i] += fp[base + i] * x[k + i]
 

@@ -2,9 +2,11 @@
 
 Model-mediated teleoperation with a replica (Mitra & Niemeyer 2008): the human side knows
 what the robot does with the human's stream, so it runs the robot's side itself. Each own row q
-(≤ o) passes through a copy of the forward sender's deadband rule (:func:`~lefo.network.deadband.
-weber_should_send` on the velocity, or the position cap; the first row always), which gives the
-position the robot receiver holds after row q; the robot's goal at robot tick t is that held
+(≤ o) passes through the forward sender: its log of what it sent (:func:`mirror_sent`, from the
+closed loop's ``k_sent``: deadband updates and the transport's re-sends), or where no sender
+keeps one a copy of its deadband rule (:func:`~lefo.network.deadband.weber_should_send` on the
+velocity, or the position cap; the first row always), which gives the position the robot
+receiver holds after row q; the robot's goal at robot tick t is that held
 position lag_f rows earlier. A finger proxy (:func:`lefo.sim.proxy.proxy_step`, Chai3D's
 god-object algorithm with friction) follows these goals through the environment as estimated
 online: the contact faces seen so far, axis-aligned, their intersection one convex solid (a box
@@ -24,7 +26,8 @@ not swallow the space beside the block it belongs to; a contact point beyond a c
 Re-synchronisation: a fresh real row in contact puts the replica proxy where the robot's is (the
 friction state is path-dependent: a proxy that first stuck elsewhere would stay there), and its
 goal G = P − F / k, when the sender's copy held no such goal lately (the transport re-sent after
-a forward loss), re-synchronises the copy to the newest own row at that goal.
+a forward loss), re-synchronises the copy to the newest own row at that goal (not with the
+sender's log, which cannot diverge).
 
 Forward losses: while the transport's acknowledgements say the robot's receiver is behind on the
 operator's stream (:func:`mirror_link`, from the closed loop's ``k_link``), the robot follows its
@@ -62,10 +65,11 @@ from ..network.deadband import weber_should_send
 from ..sim.proxy import proxy_step
 from .k_behind import BEHIND_STATE, behind_keep, behind_update
 from .k_direct import direct_predict
+from .k_replica import SENT_RING, SENT_STATE, sent_mark
 from .kernel import ENVELOPE
 
 __all__ = ["IP_HEAD", "FP_HEAD", "RING_ROWS", "N_REGIMES", "state_size", "mirror_reset", "mirror_advance",
-           "mirror_render", "mirror_observe", "mirror_link", "mirror_predict", "REPLICA_STATE"]
+           "mirror_render", "mirror_observe", "mirror_link", "mirror_sent", "mirror_predict", "REPLICA_STATE"]
 
 IP_HEAD = 5
 #: Start of this kind's own parameters in ``fp`` (after the guard).
@@ -96,7 +100,8 @@ _GS = ST_HEAD
 _P = _GS + 3 * RING_ROWS
 _G = _P + 3 * RING_ROWS
 _NC = _G + 3 * RING_ROWS
-_ROW = _NC + RING_ROWS
+_SENT = _NC + RING_ROWS         # the forward sender's log (k_sent; lefo.conceal.k_replica's layout)
+_ROW = _SENT + SENT_STATE
 _DX = _ROW + 9
 #: The state a copy of the replica needs: everything before its row scratch (:mod:`lefo.conceal.k_mirror_fit`).
 REPLICA_STATE = _ROW
@@ -120,10 +125,13 @@ def mirror_reset(fp, st):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, nogil=True)
 def _sender_row(fp, st, own, q):  # pragma: no cover - compiled
-    """The forward deadband at own row q (loop.py's _forward_trigger); the held goal after it."""
+    """The forward sender at own row q: its log where the loop keeps one (:func:`mirror_sent`),
+    else a copy of its deadband (loop.py's _forward_trigger); the held goal after it."""
     qq = q % own.shape[0]
     send = q == 0
-    if not send:
+    if st[_SENT] != 0.0:  # the sender's own log: what it sent, re-sends included
+        send = st[_SENT + 1 + q % SENT_RING] == q + 1
+    elif not send:
         dp2 = 0.0
         for i in range(3):
             dp2 += (own[qq, i] - st[_LP + i]) ** 2
@@ -162,6 +170,12 @@ def _proxy_tick(ip, fp, st, t):  # pragma: no cover - compiled
     for i in range(3):
         st[p + i] = st[_PX + i]
     st[_NC + t % RING_ROWS] = nc
+
+
+@nb.njit(cache=True, nogil=True)
+def mirror_sent(st, t):  # pragma: no cover - compiled
+    """The co-located forward sender sent own row t (a deadband update or a re-send)."""
+    sent_mark(st[_SENT:_SENT + SENT_STATE], t)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -303,6 +317,8 @@ def _regoal(ip, fp, st, own, rem, j):  # pragma: no cover - compiled
     goal the sender's copy held lately is within ``tol`` of it, the real sender re-sent (after a
     forward loss: the transport's RESEND, which the copy cannot see) and its copy has diverged;
     the newest own row at that goal becomes the copy's last sent row from there on."""
+    if st[_SENT] != 0.0:
+        return  # the sender's log: the copy cannot diverge
     jj, jp = j % rem.shape[0], (j - 1) % rem.shape[0]
     k, tol = fp[_E + 3], fp[_E + 14]
     f2 = rem[jj, 6] ** 2 + rem[jj, 7] ** 2 + rem[jj, 8] ** 2

@@ -9,8 +9,10 @@ rising with grip).
 
 Concealing human row r from the newest real human row j and own (robot) rows ≤ o:
 
-- **replica** F̂(s): over own force rows q = j − lag + 1 … min(s − lag, o), starting from
-  ``last`` = F̂(j), ``last`` becomes own row q
+- **replica** F̂(s) = (1 − mix) · D_lag(s) + mix · D_lag+1(s), the display expected under the
+  link's jitter (a packet takes lag or lag + 1 rows; lag and mix are fitted together). D_L(s):
+  over own force rows q = j − L + 1 … min(s − L, o), starting from ``last`` = D_L(j),
+  ``last`` becomes own row q
   wherever the robot's backward sender sent row q; F̂(s) = ``last`` (hold between updates, as
   the device does). Which rows were sent is read from the **sent log** when the co-located
   sender keeps it (``log``: :func:`sent_mark` after each data packet, a deadband update or a
@@ -19,7 +21,7 @@ Concealing human row r from the newest real human row j and own (robot) rows ≤
   run over the same rows as a copy of the sender's rule. The copy misses what the transport
   adds: re-sends of the current row while the robot hears no acknowledgement (during a forward
   loss, every ``ack_timeout_ms``), and the sender's own reference where it differs from the
-  human row's force. F̂(j) is the newest own row sent by j − lag where the log has one, else
+  human row's force. D_L(j) is the newest own row sent by j − L where the log has one, else
   the human row j's force: the display at j as far as the robot has it (a human row the
   robot holds can be an old update, its force older than the robot's newest send);
 - **forced response** Δe: the arm's deviation driven by ΔF(s) = F̂(s) − F̂(j) from rest at j,
@@ -35,7 +37,7 @@ The log (:data:`SENT_STATE` floats) is [kept, then a ring of :data:`SENT_RING` s
 is 1 once a sender marks it; slot ``q % SENT_RING`` holds q + 1 when own row q was sent
 (anything else: not sent, or overwritten; all zeros, as a kernel's initial state has it: no log).
 
-``ip`` (at ``ipo``) = [lag, vwin, n_grip]; ``fp`` (at ``fpo``) = [k, floor N, dt s, M kg,
+``ip`` (at ``ipo``) = [lag, vwin, n_grip]; ``fp`` (at ``fpo``) = [k, floor N, dt s, M kg, mix,
 (B N·s/m, K N/m) per grip level].
 """
 
@@ -45,11 +47,13 @@ import math
 
 import numba as nb
 
-__all__ = ["REPLICA_IP", "SENT_RING", "SENT_STATE", "replica_fp_size", "n_replica_features",
+__all__ = ["REPLICA_IP", "REPLICA_FP_HEAD", "SENT_RING", "SENT_STATE", "replica_fp_size", "n_replica_features",
            "replica_features_into", "sent_reset", "sent_mark"]
 
 #: Entries of ``ip`` the replica reads: lag, vwin, n_grip.
 REPLICA_IP = 3
+#: Entries of ``fp`` before the grip levels: k, floor, dt, M, the jitter mix.
+REPLICA_FP_HEAD = 5
 #: Slots of the sent log's ring: more than the longest horizon (256) plus the largest lag.
 SENT_RING = 512
 #: Floats of the sent log: the ``kept`` flag, then the ring.
@@ -58,7 +62,7 @@ SENT_STATE = 1 + SENT_RING
 
 def replica_fp_size(n_grip: int) -> int:
     """Entries of ``fp`` the replica reads."""
-    return 4 + 2 * n_grip
+    return REPLICA_FP_HEAD + 2 * n_grip
 
 
 def n_replica_features(n_grip: int) -> int:
@@ -97,46 +101,68 @@ def _fires(log, own, q, qq, l0, l1, l2, k, floor):  # pragma: no cover - compile
     return _weber(own, qq, l0, l1, l2, k, floor)
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _display_at_j(log, own, rem, jj, j, o, lag):  # pragma: no cover - compiled
+    """The display at j lag rows behind: the newest own row sent by j − lag where the log has
+    one (remote row j may be an older update), else remote row j's force."""
+    ring = rem.shape[0]
+    if log[0] != 0.0:
+        top = j - lag if j - lag < o else o
+        stop = top - SENT_RING if top - SENT_RING > o - ring else o - ring
+        for p in range(top, stop if stop > -1 else -1, -1):
+            if log[1 + p % SENT_RING] == p + 1:
+                pp = p % ring
+                return own[pp, 6], own[pp, 7], own[pp, 8]
+    return rem[jj, 6], rem[jj, 7], rem[jj, 8]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _advance(log, own, q, upto, l0, l1, l2, kw, floor):  # pragma: no cover - compiled
+    """Own rows q … upto through the sender (its log, or the deadband's copy): (next q, display)."""
+    ring = own.shape[0]
+    while q <= upto:
+        qq = q % ring
+        if _fires(log, own, q, qq, l0, l1, l2, kw, floor):
+            l0, l1, l2 = own[qq, 6], own[qq, 7], own[qq, 8]
+        q += 1
+    return q, l0, l1, l2
+
+
 @nb.njit(cache=True, nogil=True)
 def replica_features_into(ip, ipo, fp, fpo, own, rem, j, o, r, x, k, log):  # pragma: no cover - compiled
     """Write the replica's features of the concealment of row r into x[k:]; return the new k
     (``log``: the sent log, see the module docstring)."""
     ring = rem.shape[0]
     lag, vwin, n_grip = ip[ipo], ip[ipo + 1], ip[ipo + 2]
-    kw, floor, dt, mass = fp[fpo], fp[fpo + 1], fp[fpo + 2], fp[fpo + 3]
+    kw, floor, dt, mass, mix = fp[fpo], fp[fpo + 1], fp[fpo + 2], fp[fpo + 3], fp[fpo + 4]
+    keep = 1.0 - mix
     jj = j % ring
     h0, h1, h2 = rem[jj, 6], rem[jj, 7], rem[jj, 8]  # hold
-    f0, f1, f2 = h0, h1, h2  # F̂(j): the display at j
-    q = j - lag + 1  # next own row the replica reads
-    if log[0] != 0.0:
-        # the display at j is the newest row sent by j − lag (remote row j may be an older update)
-        top = j - lag if j - lag < o else o
-        stop = top - SENT_RING if top - SENT_RING > o - ring else o - ring
-        for p in range(top, stop if stop > -1 else -1, -1):
-            if log[1 + p % SENT_RING] == p + 1:
-                pp = p % ring
-                f0, f1, f2 = own[pp, 6], own[pp, 7], own[pp, 8]
-                break
-    l0, l1, l2 = f0, f1, f2
+    # two copies of the display: lag rows behind (l) and lag + 1 rows behind (m), mixed by the
+    # link's jitter (the weight fitted with the lag)
+    l0, l1, l2 = _display_at_j(log, own, rem, jj, j, o, lag)
+    m0, m1, m2 = _display_at_j(log, own, rem, jj, j, o, lag + 1)
+    q, qm = j - lag + 1, j - lag  # the next own row each copy reads
+    f0, f1, f2 = keep * l0 + mix * m0, keep * l1 + mix * m1, keep * l2 + mix * m2  # F̂(j)
     n_arm = 6 * n_grip
     for i in range(2 * n_arm):  # per grip: e (3), ė (3) | e at r − vwin (3), spare (3)
         x[k + 3 + i] = 0.0
     back = r - vwin
     for s in range(j, r):
-        # the displayed force at s: the own rows sent up to s − lag
+        # the displayed force at s: the own rows sent up to s − lag (s − lag − 1)
         if s > j:
-            while q <= s - lag and q <= o:
-                qq = q % ring
-                if _fires(log, own, q, qq, l0, l1, l2, kw, floor):
-                    l0, l1, l2 = own[qq, 6], own[qq, 7], own[qq, 8]
-                q += 1
+            q, l0, l1, l2 = _advance(log, own, q, min(s - lag, o), l0, l1, l2, kw, floor)
+            qm, m0, m1, m2 = _advance(log, own, qm, min(s - lag - 1, o), m0, m1, m2, kw, floor)
         if s == back:
             for g in range(n_grip):
                 for i in range(3):
                     x[k + 3 + n_arm + 6 * g + i] = x[k + 3 + 6 * g + i]
-        d = (l0 - f0, l1 - f1, l2 - f2) if s > j else (0.0, 0.0, 0.0)
+        if s > j:
+            d = (keep * l0 + mix * m0 - f0, keep * l1 + mix * m1 - f1, keep * l2 + mix * m2 - f2)
+        else:
+            d = (0.0, 0.0, 0.0)
         for g in range(n_grip):
-            damp, stiff = fp[fpo + 4 + 2 * g], fp[fpo + 5 + 2 * g]
+            damp, stiff = fp[fpo + REPLICA_FP_HEAD + 2 * g], fp[fpo + REPLICA_FP_HEAD + 1 + 2 * g]
             base = k + 3 + 6 * g
             for i in range(3):
                 # M ë + B ė + K e = ΔF, over [s, s + 1): the deviation at row s + 1
@@ -144,12 +170,11 @@ def replica_features_into(ip, ipo, fp, fpo, own, rem, j, o, r, x, k, log):  # pr
                 x[base + 3 + i] += acc * dt
                 x[base + i] += x[base + 3 + i] * dt
     # the displayed force at r itself
-    while q <= r - lag and q <= o:
-        qq = q % ring
-        if _fires(log, own, q, qq, l0, l1, l2, kw, floor):
-            l0, l1, l2 = own[qq, 6], own[qq, 7], own[qq, 8]
-        q += 1
-    x[k], x[k + 1], x[k + 2] = l0 - h0, l1 - h1, l2 - h2
+    q, l0, l1, l2 = _advance(log, own, q, min(r - lag, o), l0, l1, l2, kw, floor)
+    qm, m0, m1, m2 = _advance(log, own, qm, min(r - lag - 1, o), m0, m1, m2, kw, floor)
+    x[k] = keep * l0 + mix * m0 - h0
+    x[k + 1] = keep * l1 + mix * m1 - h1
+    x[k + 2] = keep * l2 + mix * m2 - h2
     # per grip: e(r) stays, ė is replaced by the device's velocity of e over vwin rows
     for g in range(n_grip):
         base = k + 3 + 6 * g

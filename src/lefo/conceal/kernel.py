@@ -26,11 +26,13 @@ module):
   side is concealing this side's stream). Called by the closed loop's receivers before each
   ``k_observe`` / ``k_predict``; a replay has no transport and never calls it (0);
 - :func:`k_sent` — this side's co-located sender has just sent own row ``t`` in a data packet
-  (a deadband update or a re-send; each carries its slot's row). Called by the closed loop's
-  remote side after each backward data packet, before the next tick's receiver reads row ``t``;
-  the robot side's replica of the operator's displayed force reads it
-  (:mod:`lefo.conceal.k_replica`). Where no sender calls it (a replay, a bare streaming
-  receiver), the replica copies the sender's deadband rule instead.
+  (a deadband update or a re-send; each carries its slot's row). Called by both sides of the
+  closed loop after each data packet, before the next tick's receiver reads row ``t``, and by
+  :meth:`lefo.realtime.streaming.StreamingPredictor.mark_sent`. The robot side's replica of the
+  operator's displayed force reads it (:mod:`lefo.conceal.k_replica`), and ``mirror``'s replica
+  of the robot's goal (:mod:`lefo.conceal.k_mirror`). Where no sender calls it (a replay, a
+  streaming receiver never told), they copy the sender's deadband rule instead, which misses
+  the transport's re-sends.
 
 Callers guarantee ``r − j < RING − window`` (a longer outage is concealed by holding the
 receiver's previous concealment; see :data:`MAX_HORIZON`). Kinds are the integer constants
@@ -227,6 +229,8 @@ def k_sent(kind, ip, fp, wp, st, sw, si, t):  # pragma: no cover - compiled
         k_reach.reach_sent(ip, st, t)
     elif kind == DIRECT_NET:
         k_dnet.dnet_sent(ip, st, t)
+    elif kind == MIRROR:
+        k_mirror.mirror_sent(st, t)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -40,6 +40,7 @@ class ReplicaParams:
     dt_s: float = 1e-3
     mass_kg: float = OperatorParams().mass_kg
     grips: tuple[float, ...] = (0.5,)  # grip levels in [0, 1] whose arm response is a feature
+    mix: float = 0.0                  # weight of the display lag + 1 rows behind (the link's jitter)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.lag, int) and self.lag >= 1 and isinstance(self.velocity_window, int)
@@ -48,6 +49,8 @@ class ReplicaParams:
                               f"{self.lag!r}, {self.velocity_window!r}")
         if not all(0.0 <= g <= 1.0 for g in self.grips):
             raise ConfigError(f"ReplicaParams.grips must lie in [0, 1]; got {self.grips!r}")
+        if not 0.0 <= self.mix <= 1.0:
+            raise ConfigError(f"ReplicaParams.mix must lie in [0, 1]; got {self.mix!r}")
 
     def arm(self) -> np.ndarray:
         """(n_grip, 2): (B N·s/m, K N/m) per grip level."""
@@ -64,7 +67,8 @@ class ReplicaParams:
         return out
 
     def fp(self) -> np.ndarray:
-        out = np.concatenate([[self.deadband.k, self.deadband.floor, self.dt_s, self.mass_kg], self.arm().ravel()])
+        out = np.concatenate([[self.deadband.k, self.deadband.floor, self.dt_s, self.mass_kg, self.mix],
+                              self.arm().ravel()])
         assert out.size == replica_fp_size(len(self.grips))
         return out.astype(np.float64)
 
@@ -75,16 +79,12 @@ def _weber(f: np.ndarray, last: np.ndarray, cfg: DeadbandConfig) -> np.ndarray:
     return np.linalg.norm(f - last, axis=1) > thr
 
 
-def replica_force(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray, r: np.ndarray,
-                  params: ReplicaParams, sent: np.ndarray | None = None) -> np.ndarray:
-    """(m, h_max + 1, 3) the replica F̂(j + u), u = 0 … max(r − j) (rows after r: undefined).
-
-    ``sent`` (bool, one per own row): the rows the backward sender sent, as its log says; None:
-    the deadband's rule decides, as a copy of the sender."""
-    h = r - j
+def _display(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray, h: np.ndarray, lag: int,
+             cfg: DeadbandConfig, sent: np.ndarray | None) -> np.ndarray:
+    """(m, h_max + 1, 3) the display lag rows behind the robot's sends, D(j + u)."""
     last = rem[j, 6:9].copy()
-    if sent is not None:  # F̂(j): the newest own row sent by j − lag, where there is one
-        top = np.minimum(j - params.lag, o)
+    if sent is not None:  # D(j): the newest own row sent by j − lag, where there is one
+        top = np.minimum(j - lag, o)
         newest = np.maximum.accumulate(np.where(sent, np.arange(len(sent)), -1))
         p = np.where(top >= 0, newest[np.clip(top, 0, len(sent) - 1)], -1)
         found = (p >= 0) & (top - p < SENT_RING) & (o - p < RING)  # as far back as the rings reach
@@ -92,13 +92,28 @@ def replica_force(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray
     out = np.empty((j.size, int(h.max()) + 1, 3))
     out[:, 0] = last
     for u in range(1, int(h.max()) + 1):
-        q = j + u - params.lag  # the one own row that becomes visible to the replica at j + u
+        q = j + u - lag  # the one own row that becomes visible to the replica at j + u
         seen = (u <= h) & (q <= o)
-        qc = np.minimum(q, len(own) - 1)
-        fire = seen & (sent[qc] if sent is not None else _weber(own[qc, 6:9], last, params.deadband))
+        qc = np.clip(q, 0, len(own) - 1)
+        fire = seen & (sent[qc] if sent is not None else _weber(own[qc, 6:9], last, cfg))
         last[fire] = own[q[fire], 6:9]
         out[:, u] = last
     return out
+
+
+def replica_force(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray, r: np.ndarray,
+                  params: ReplicaParams, sent: np.ndarray | None = None) -> np.ndarray:
+    """(m, h_max + 1, 3) the replica F̂(j + u), u = 0 … max(r − j) (rows after r: undefined):
+    the displays lag and lag + 1 rows behind, mixed by ``params.mix``.
+
+    ``sent`` (bool, one per own row): the rows the backward sender sent, as its log says; None:
+    the deadband's rule decides, as a copy of the sender."""
+    h = r - j
+    near = _display(own, rem, j, o, h, params.lag, params.deadband, sent)
+    if params.mix == 0.0:
+        return near
+    far = _display(own, rem, j, o, h, params.lag + 1, params.deadband, sent)
+    return (1.0 - params.mix) * near + params.mix * far
 
 
 def replica_features(own: np.ndarray, rem: np.ndarray, j, o, r, params: ReplicaParams,
@@ -131,16 +146,28 @@ def replica_features(own: np.ndarray, rem: np.ndarray, j, o, r, params: ReplicaP
 
 def fit_lag(own: np.ndarray, rem: np.ndarray, true: np.ndarray, anchors: np.ndarray, o_delay: int,
             params: ReplicaParams, horizons: tuple[int, ...] = (1, 4, 16)) -> ReplicaParams:
-    """The lag of :data:`LAGS` whose replica is nearest the true human force (training part)."""
+    """The lag of :data:`LAGS` and the jitter mix whose replica is nearest the true human force
+    (training part): for each lag the mix is the least-squares weight of the display one row
+    further behind, clipped to [0, 1]."""
     best, best_err = params, np.inf
     for lag in LAGS:
-        p = ReplicaParams(lag, params.velocity_window, params.deadband, params.dt_s, params.mass_kg, params.grips)
-        err = 0.0
+        near, far, y = [], [], []
         for h in horizons:
             j = anchors[anchors + h < len(true)]
             r = j + h
-            f = replica_force(own, rem, j, np.maximum(r - o_delay, j), r, p)[np.arange(j.size), h]
-            err += float(((f - true[r, 6:9]) ** 2).sum())
+            o = np.maximum(r - o_delay, j)
+            rows = np.arange(j.size)
+            near.append(_display(own, rem, j, o, r - j, lag, params.deadband, None)[rows, h])
+            far.append(_display(own, rem, j, o, r - j, lag + 1, params.deadband, None)[rows, h])
+            y.append(true[r, 6:9])
+        a, b, t = (np.concatenate(v) for v in (near, far, y))
+        d = b - a
+        dd = float((d * d).sum())
+        mix = float(np.clip((d * (t - a)).sum() / dd, 0.0, 1.0)) if dd > 0.0 else 0.0
+        err = float((((1.0 - mix) * a + mix * b - t) ** 2).sum())
         if err < best_err:
-            best, best_err = p, err
+            chosen = (lag + 1, 0.0) if mix == 1.0 else (lag, mix)  # the same replica, named by its lag
+            best = ReplicaParams(chosen[0], params.velocity_window, params.deadband, params.dt_s,
+                                 params.mass_kg, params.grips, chosen[1])
+            best_err = err
     return best

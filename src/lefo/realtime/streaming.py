@@ -47,7 +47,7 @@ import numpy as np
 
 from ..conceal.k_lean import lean_kernel
 from ..conceal.kernel import (MAX_HORIZON, RING, ConcealKernel, envelope_prefix, fill_run, guard_clip, k_observe,
-                              k_predict, k_reset)
+                              k_predict, k_reset, k_sent)
 from ..errors import ConfigError, DataError
 from ..features import N_FEATURES
 from ..windows import WindowSpec
@@ -153,6 +153,10 @@ class _KernelEngine:
         k = self.kernel
         k_observe(k.kind, k.ip, k.fp, k.wp, self.st, self.sw, self.si, sp._own, sp._rem, seq, sp._own_row)
 
+    def sent(self, row: int) -> None:
+        k = self.kernel
+        k_sent(k.kind, k.ip, k.fp, k.wp, self.st, self.sw, self.si, row)
+
     def predict(self, sp: "StreamingPredictor", row: int, out: np.ndarray) -> None:
         k = self.kernel
         _kernel_row(sp._own, sp._rem, sp._real, sp._row_of, row, sp._own_row, sp.spec.window,
@@ -192,6 +196,9 @@ class _PredictorEngine:
         return
 
     def observe(self, sp: "StreamingPredictor", seq: int) -> None:
+        return
+
+    def sent(self, row: int) -> None:
         return
 
     def predict(self, sp: "StreamingPredictor", row: int, out: np.ndarray) -> None:
@@ -338,6 +345,18 @@ class StreamingPredictor:
         s = self._t % self.ring
         self._own[s] = sample
         self._own_row = self._t
+        self._prepared = -1
+
+    def mark_sent(self) -> None:
+        """This side's sender sent the own sample last given to :meth:`push_own` in a data packet
+        (a deadband update, or a re-send carrying it). The robot side's concealers that rebuild the
+        force the operator's device displays read which own samples went out
+        (:mod:`lefo.conceal.k_replica`); a receiver never told copies the backward deadband's rule
+        instead, which misses the transport's re-sends."""
+        if self._own_row < 0:
+            raise ConfigError("StreamingPredictor.mark_sent: no own sample has been pushed yet; call "
+                              "push_own(sample) for the row first, then mark_sent() if it was sent")
+        self._engine.sent(self._own_row)
         self._prepared = -1
 
     def receive(self, seq: int, sample: np.ndarray) -> int:

@@ -223,10 +223,11 @@ def operator_tick(t, x_int, v_int, grip, operator, device, window, forward, dt, 
     _arm_step(t, human, grip, operator, e, de, dt)
     trigger = _forward_trigger(t, human, vel, last_v, last_p, forward)
     kind = tx_decide(t, trigger, tp, sf)
-    if kind != 0:
+    if kind != 0:  # a data packet (an update or a re-send) carries row t
         for i in range(3):
             last_v[i] = vel[i]
             last_p[i] = human[t, i]
+        k_sent(hk, h_ip, h_fp, h_wp, h_st, h_sw, h_si, t)  # the operator's concealer knows what it sent
     _header(t, kind, tp, sf, rb, kind_f, upd_f, ack_f)
 
 
