@@ -6,7 +6,9 @@ sides. Prints the wall time of the jitted loop (best of --repeat, after a warm-u
 loads it) and its ratio to the bare loop (plain deadband, hold, no loss) measured in the same run,
 and the simulated seconds per wall-clock second. The learned concealer is LeFo's network at the
 paper's size (12 / 8 hidden layers of 100 ReLU units; random weights: the cost does not depend on
-what it learned), run by the lean kernel.
+what it learned), run by the lean kernel; lefo's concealers (``ridge-direct`` on both sides, and
+the best pair ``mirror`` / ``reach``) are fitted as the sweep fits them, on what each receiver held
+in a loss-free run of another seed, and read the senders' logs the loop keeps (``k_sent``).
 
     .venv/bin/python benchmarks/bench_closed_loop.py [--repeat 5]
 """
@@ -22,6 +24,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from lefo.conceal.fitting import fit_on_loop  # noqa: E402
 from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run, lossy_link  # noqa: E402
 from lefo.model.nets import build_network  # noqa: E402
 from lefo.model.normalise import Normaliser  # noqa: E402
@@ -64,6 +67,9 @@ def main(argv: list[str] | None = None) -> int:
         "var": {s: VARPredictor(WindowSpec(s), order=3).fit(train).kernel() for s in ("human", "robot")},
         "lefo (lean)": {s: _lefo(s, train).kernel() for s in ("human", "robot")},
     }
+    ref = closed_loop_run(DATASET, None, seed=100, loss="none")  # what each receiver held, loss-free
+    kernels["ridge-direct"] = {s: fit_on_loop("ridge-direct", s, ref) for s in ("human", "robot")}
+    kernels["mirror / reach"] = {"human": fit_on_loop("mirror", "human", ref), "robot": fit_on_loop("reach", "robot", ref)}
     scenario = get_scenario(DATASET)
     link = lossy_link("gilbert_elliott", 0.1, 20.0)
     bare = _best(lambda: run(scenario, 0), args.repeat)
