@@ -49,7 +49,8 @@ import numba as nb
 import numpy as np
 
 from ..features import N_FEATURES
-from .k_replica import REPLICA_FP_HEAD, REPLICA_IP, n_replica_features, replica_features_into, replica_fp_size, sent_mark, sent_reset
+from .k_replica import (REPLICA_FP_HEAD, REPLICA_IP, log_kept, n_replica_features, replica_features_into, replica_fp_size,
+                        sent_mark, sent_reset)
 
 __all__ = ["n_direct_features", "n_robot_own_features", "pack_direct", "pack_robot_own", "direct_predict", "direct_features_into",
            "direct_observe", "direct_gate", "direct_reset", "direct_sent", "sent_log_at", "IP_HEAD", "ROBOT_OWN", "GATE_H", "GATE_TAU", "GATE_STATE"]
@@ -235,7 +236,7 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
             if ip[3] == ROBOT_OWN:  # the replica is no extrapolation: the force still follows it
                 replica_fallback(ip, fp, hi + D, r - j, x, out)
             return 1  # outside the training envelope: hold
-    if ip[3] == ROBOT_OWN and x[sent_log_at(ip)] != 0.0:
+    if ip[3] == ROBOT_OWN and log_kept(x[sent_log_at(ip):]):
         # the sender's log makes the replica exact but for the link's jitter, and the ridge was
         # fitted where no re-send happened: the force follows the replica alone
         _ridge(ip, fp, x, D, H, r - j, out, 6)

@@ -65,7 +65,7 @@ from ..network.deadband import weber_should_send
 from ..sim.proxy import proxy_step
 from .k_behind import BEHIND_STATE, behind_keep, behind_update
 from .k_direct import direct_predict
-from .k_replica import SENT_RING, SENT_STATE, sent_mark
+from .k_replica import SENT_STATE, log_kept, sent_mark, was_sent
 from .kernel import ENVELOPE
 
 __all__ = ["IP_HEAD", "FP_HEAD", "RING_ROWS", "N_REGIMES", "state_size", "mirror_reset", "mirror_advance",
@@ -129,8 +129,9 @@ def _sender_row(fp, st, own, q):  # pragma: no cover - compiled
     else a copy of its deadband (loop.py's _forward_trigger); the held goal after it."""
     qq = q % own.shape[0]
     send = q == 0
-    if st[_SENT] != 0.0:  # the sender's own log: what it sent, re-sends included
-        send = st[_SENT + 1 + q % SENT_RING] == q + 1
+    log = st[_SENT:_SENT + SENT_STATE]
+    if log_kept(log):  # the sender's own log: what it sent, re-sends included
+        send = was_sent(log, q)
     elif not send:
         dp2 = 0.0
         for i in range(3):
@@ -317,7 +318,7 @@ def _regoal(ip, fp, st, own, rem, j):  # pragma: no cover - compiled
     goal the sender's copy held lately is within ``tol`` of it, the real sender re-sent (after a
     forward loss: the transport's RESEND, which the copy cannot see) and its copy has diverged;
     the newest own row at that goal becomes the copy's last sent row from there on."""
-    if st[_SENT] != 0.0:
+    if log_kept(st[_SENT:_SENT + SENT_STATE]):
         return  # the sender's log: the copy cannot diverge
     jj, jp = j % rem.shape[0], (j - 1) % rem.shape[0]
     k, tol = fp[_E + 3], fp[_E + 14]

@@ -11,10 +11,9 @@ Concealing human row r from the newest real human row j and own (robot) rows ≤
 
 - **replica** F̂(s) = (1 − mix) · D_lag(s) + mix · D_lag+1(s), the display expected under the
   link's jitter (a packet takes lag or lag + 1 rows; lag and mix are fitted together). D_L(s):
-  over own force rows q = j − L + 1 … min(s − L, o), starting from ``last`` = D_L(j),
-  ``last`` becomes own row q
-  wherever the robot's backward sender sent row q; F̂(s) = ``last`` (hold between updates, as
-  the device does). Which rows were sent is read from the **sent log** when the co-located
+  over own force rows q = j − L + 1 … min(s − L, o), starting from ``last`` = D_L(j), ``last``
+  becomes own row q wherever the robot's backward sender sent row q; D_L(s) = ``last`` (hold
+  between updates, as the device does). Which rows were sent is read from the **sent log** when the co-located
   sender keeps it (``log``: :func:`sent_mark` after each data packet, a deadband update or a
   re-send, both of which carry the row of their slot); without one (a replay, a receiver with
   no sender, the fit on training rows) the Weber deadband ‖f − last‖ > max(k‖last‖, floor) is
@@ -48,7 +47,7 @@ import math
 import numba as nb
 
 __all__ = ["REPLICA_IP", "REPLICA_FP_HEAD", "SENT_RING", "SENT_STATE", "replica_fp_size", "n_replica_features",
-           "replica_features_into", "sent_reset", "sent_mark"]
+           "replica_features_into", "sent_reset", "sent_mark", "log_kept", "was_sent"]
 
 #: Entries of ``ip`` the replica reads: lag, vwin, n_grip.
 REPLICA_IP = 3
@@ -88,16 +87,28 @@ def sent_reset(log):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, nogil=True)
 def sent_mark(log, t):  # pragma: no cover - compiled
-    """The co-located backward sender sent own row t (a data packet of slot t)."""
+    """The co-located sender sent own row t (a data packet of slot t)."""
     log[0] = 1.0
     log[1 + t % SENT_RING] = t + 1
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def log_kept(log):  # pragma: no cover - compiled
+    """Has a sender marked the log (else the replicas copy the deadband)?"""
+    return log[0] != 0.0
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def was_sent(log, q):  # pragma: no cover - compiled
+    """Did the log's sender send own row q (False too once q's slot is overwritten)?"""
+    return log[1 + q % SENT_RING] == q + 1
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _fires(log, own, q, qq, l0, l1, l2, k, floor):  # pragma: no cover - compiled
     """Was own row q sent: by the log where one is kept, else by a copy of the deadband."""
-    if log[0] != 0.0:
-        return log[1 + q % SENT_RING] == q + 1
+    if log_kept(log):
+        return was_sent(log, q)
     return _weber(own, qq, l0, l1, l2, k, floor)
 
 
@@ -106,11 +117,11 @@ def _display_at_j(log, own, rem, jj, j, o, lag):  # pragma: no cover - compiled
     """The display at j lag rows behind: the newest own row sent by j − lag where the log has
     one (remote row j may be an older update), else remote row j's force."""
     ring = rem.shape[0]
-    if log[0] != 0.0:
+    if log_kept(log):
         top = j - lag if j - lag < o else o
         stop = top - SENT_RING if top - SENT_RING > o - ring else o - ring
         for p in range(top, stop if stop > -1 else -1, -1):
-            if log[1 + p % SENT_RING] == p + 1:
+            if was_sent(log, p):
                 pp = p % ring
                 return own[pp, 6], own[pp, 7], own[pp, 8]
     return rem[jj, 6], rem[jj, 7], rem[jj, 8]

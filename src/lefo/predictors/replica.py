@@ -7,8 +7,10 @@ form in :mod:`lefo.conceal.k_replica`, whose docstring defines the features) and
 the hand it drives through the arm's impedance M ë + B ė + K e = F_displayed.
 
 This module is the numpy path (vectorised over concealments, written independently of the
-compiled one) and the fit of the replica's lag: the delay, in rows, between the robot's force
-and the human row that shows it, chosen on the training part.
+compiled one; ``sent`` gives it the sender's log the compiled path reads from the kernel's
+state) and the fit of the replica's lag and jitter mix: the delay, in rows, between the robot's
+force and the human row that shows it, and the weight of one row more, chosen on the training
+part (which has no log: a loss-free run, with no re-sends for the copy to miss).
 """
 
 from __future__ import annotations
