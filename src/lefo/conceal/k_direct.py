@@ -239,15 +239,15 @@ def direct_predict(ip, fp, own, rem, j, o, r, x, out):  # pragma: no cover - com
     if ip[3] == ROBOT_OWN and log_kept(x[sent_log_at(ip):]):
         # the sender's log makes the replica exact but for the link's jitter, and the ridge was
         # fitted where no re-send happened: the force follows the replica alone
-        _ridge(ip, fp, x, D, H, r - j, out, 6)
+        _ridge(fp, x, D, H, r - j, out, 6)
         replica_fallback(ip, fp, hi + D, r - j, x, out)
         return 0
-    _ridge(ip, fp, x, D, H, r - j, out, 9)
+    _ridge(fp, x, D, H, r - j, out, 9)
     return 0
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _ridge(ip, fp, x, D, H, h, out, nf):  # pragma: no cover - compiled
+def _ridge(fp, x, D, H, h, out, nf):  # pragma: no cover - compiled
     """out[f] += α[h, f] · (bias[h, f] + Σ_i x[i] · W[h, i, f]) for the first ``nf`` features."""
     e = ENVELOPE
     if h > H:
