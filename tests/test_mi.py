@@ -34,7 +34,7 @@ def naive_ksg(xs: np.ndarray, ys: np.ndarray, k: int, estimator: int) -> float:
     dy = np.abs(ys[:, None, :] - ys[None, :, :]).max(axis=2)
     dz = np.maximum(dx, dy)
     np.fill_diagonal(dz, np.inf)
-    order = np.argsort(dz, axis=1)[:, :k]
+    order = np.argsort(dz, axis=1, kind="stable")[:, :k]  # ties to the lower index, as documented
     off = ~np.eye(n, dtype=bool)
     if estimator == 1:
         eps = np.take_along_axis(dz, order[:, -1:], axis=1)
@@ -115,6 +115,46 @@ def test_brute_and_kdtree_paths_agree_exactly(dims: tuple[int, int], estimator: 
     b = mutual_information(x, y, estimator=estimator, algorithm="kdtree")
     c = mutual_information(x, y, estimator=estimator, algorithm="brute", workers=3)
     assert a == b == c
+
+
+def test_float32_screen_is_within_its_tolerance_of_every_exact_distance() -> None:
+    # The compiled path decides on float64 distances but screens with float32 ones; every
+    # screened pair distance must lie within the stated tol of the exact one, offsets included.
+    from lefo.mi import _screens
+
+    rng = np.random.default_rng(11)
+    pts = np.vstack([rng.standard_normal(300) * 10.0 ** e + off for e, off in ((0, 0.0), (-3, 1e6), (2, -7.5))])
+    x32, tol = _screens(pts)
+    exact = np.abs(pts[:, :, None] - pts[:, None, :]).max(axis=0)
+    screened = np.abs(x32[:, :, None] - x32[:, None, :]).max(axis=0).astype(np.float64)
+    err = np.abs(screened - exact).max()
+    assert 0 < err <= tol
+    assert tol < 1e-6 * np.abs(pts).max()  # and it is small enough to decide almost every pair
+
+
+@pytest.mark.parametrize("estimator", [1, 2])
+@pytest.mark.parametrize("noise", [1e-10, 0.0])
+@pytest.mark.parametrize("layout", ["ties 1", "ties 3", "ties 9", "offset"])
+def test_brute_path_is_exact_where_float32_cannot_separate_distances(layout: str, noise: float, estimator: int) -> None:
+    # Quantised samples put many distances within float32 rounding of each radius and of
+    # each other (the tie noise is 1e-10): the float32 order of the joint distances differs
+    # from the exact one near the k-th (in 1 + 1 and 3 + 3 dimensions this needs the
+    # candidates' margin), and the counts need the exact decisions. A 1e6 offset with unit
+    # spread would leave float32 a quarter of the spacing without the centring. The O(n²)
+    # reference breaks ties the same way.
+    rng = np.random.default_rng(0 if layout == "offset" else 5)
+    if layout.startswith("ties"):
+        d = int(layout.split()[1])
+        x = np.round(rng.standard_normal((700, d)) * 3)
+        y = np.round(x * 0.5 + rng.standard_normal((700, d)) * 3)
+    else:
+        x = rng.standard_normal((600, 9)) + 1e6
+        y = x * 2 - 3e5 + 0.1 * rng.standard_normal((600, 9))
+    xs, ys = prepare_samples(x, y, noise=noise, seed=0)
+    ours = mutual_information(x, y, k=5, estimator=estimator, noise=noise, algorithm="brute")
+    assert ours == pytest.approx(naive_ksg(xs, ys, 5, estimator), abs=1e-12)
+    if estimator == 1 or noise > 0:  # which of equally distant neighbours is kept is the tree's own
+        assert ours == mutual_information(x, y, k=5, estimator=estimator, noise=noise, algorithm="kdtree")
 
 
 def test_sklearn_tree_counts_equal_ckdtree_counts() -> None:

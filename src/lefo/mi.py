@@ -25,14 +25,18 @@ the KD-tree is not) and tiny seeded noise breaks ties, exactly as scikit-learn's
 scikit-learn the estimate is not clipped at zero: a slightly negative value is the honest
 reading of independent samples, and a clip would bias averages.
 
-Two exact ways to find ε and the counts, with identical results (tested): ``"kdtree"`` (the
+Two exact ways to find ε and the counts, with identical results wherever no two distances tie
+(tested; the tie noise sees to that): ``"kdtree"`` (the
 joint k-NN with scipy's cKDTree, p = ∞; the marginal counts with one vectorised radius query
 each, scikit-learn's KDTree ``query_radius(count_only=True)``, 2–5× faster here than
 cKDTree's ``query_ball_point(return_length=True)`` and the same numbers), and ``"brute"``
 (an exhaustive numba kernel, vectorised over the other points: in 9 + 9 dimensions a
-KD-tree prunes almost nothing and the plain passes are several times faster; measured
-about 0.4 s of CPU for n = 10 000, see ``benchmarks/bench_ksg.py``). ``"auto"`` picks by n
-and dimension. Neither path loops over samples in Python.
+KD-tree prunes almost nothing and the plain passes are several times faster). The brute
+kernel screens with float32 distances (eight per instruction) and decides every neighbour
+and every count on the exact float64 distance wherever the screen's proven rounding bound
+leaves a doubt, so it gives the float64 answer; about 0.21–0.28 s of CPU for n = 10 000 in
+9 + 9 dimensions, see ``benchmarks/bench_ksg.py``. ``"auto"`` picks by n and dimension.
+Neither path loops over samples in Python.
 
 The paper's Eq. 19 and :func:`mutual_information_grouped`: Eq. 19 writes one ψ(N), one
 ψ(K) − 1/K and, for every sample, the sum ψ(n^f) + ψ(n^v) + ψ(n^p) of the marginal counts of
@@ -135,105 +139,303 @@ def prepare_samples(x: object, y: object, *, noise: float = 1e-10, seed: int | N
 
 
 _CHUNK = 1024  # points per block of the distance passes: the block of `out` stays in L1 cache
+_BLOCK = 64  # points per block of the screening scans (a vectorised "any below?" per block)
+_SUB = 8  # points per sub-block of a block that has one (one float32 vector)
+_ULP32 = 2.0 ** -24  # unit roundoff of float32 (round to nearest)
 
 
-def _joint_distances(pt: np.ndarray, i: int, out: np.ndarray) -> None:
-    """out[j] = max_c |pt[c, j] − pt[c, i]|: Chebyshev distances of point i to all (pt is (d, n))."""
+def _screen_distances(pt: np.ndarray, i: int, out: np.ndarray) -> None:
+    """out[j] = max_c |pt[c, j] − pt[c, i]| in float32 (pt is (d, n)); four coordinates per pass."""
     d, n = pt.shape
     for j0 in range(0, n, _CHUNK):
         j1 = min(n, j0 + _CHUNK)
         o = out[j0:j1]
-        a = pt[0, i]
-        row = pt[0, j0:j1]
-        for j in range(j1 - j0):
-            o[j] = abs(row[j] - a)
-        for c in range(1, d):
-            a = pt[c, i]
-            row = pt[c, j0:j1]
-            for j in range(j1 - j0):
-                o[j] = max(o[j], abs(row[j] - a))
+        m = j1 - j0
+        a0 = pt[0, i]
+        r0 = pt[0, j0:j1]
+        for j in range(m):
+            o[j] = abs(r0[j] - a0)
+        c = 1
+        while c + 4 <= d:
+            a0, a1, a2, a3 = pt[c, i], pt[c + 1, i], pt[c + 2, i], pt[c + 3, i]
+            r0, r1, r2, r3 = pt[c, j0:j1], pt[c + 1, j0:j1], pt[c + 2, j0:j1], pt[c + 3, j0:j1]
+            for j in range(m):
+                o[j] = max(o[j], max(max(abs(r0[j] - a0), abs(r1[j] - a1)), max(abs(r2[j] - a2), abs(r3[j] - a3))))
+            c += 4
+        while c < d:
+            a0 = pt[c, i]
+            r0 = pt[c, j0:j1]
+            for j in range(m):
+                o[j] = max(o[j], abs(r0[j] - a0))
+            c += 1
 
 
-def _brute_counts(xt: np.ndarray, yt: np.ndarray, k: int, estimator: int, start: int, stop: int,
-                  nx: np.ndarray, ny: np.ndarray) -> None:
+def _exact_distance(pt: np.ndarray, i: int, j: int) -> float:
+    """max_c |pt[c, j] − pt[c, i]| in float64: the distance every count is decided on."""
+    v = 0.0
+    for c in range(pt.shape[0]):
+        v = max(v, abs(pt[c, j] - pt[c, i]))
+    return v
+
+
+def _insert(best: np.ndarray, best_j: np.ndarray, v: float, j: int) -> float:
+    """Insert (v, j) into the sorted buffer (after equal values: ties go to the lower index); the new worst."""
+    p = best.shape[0] - 1
+    while p > 0 and best[p - 1] > v:
+        best[p] = best[p - 1]
+        best_j[p] = best_j[p - 1]
+        p -= 1
+    best[p] = v
+    best_j[p] = j
+    return best[-1]
+
+
+def _any_within(a: np.ndarray, b: np.ndarray, size: int, cut: np.float32) -> bool:
+    """Whether max(a[t], b[t]) ≤ cut for some t < size (a fixed-size, vectorised test)."""
+    hit = False
+    for t in range(size):
+        hit |= max(a[t], b[t]) <= cut
+    return hit
+
+
+def _band(radius: float, tol: float) -> tuple[np.float32, np.float32]:
+    """float32 (lo, hi) around radius ± tol, widened past their own rounding (the band only grows).
+
+    A screened distance below lo is inside radius for certain, above hi outside; the few in
+    between (none, for most points) are decided on the exact distance (:func:`_settle`).
+    """
+    lo = radius - tol
+    hi = radius + tol
+    return np.float32(lo - 2.0 * _ULP32 * abs(lo)), np.float32(hi + 2.0 * _ULP32 * abs(hi))
+
+
+def _screened_counts(dx: np.ndarray, dy: np.ndarray, lx: np.float32, hx: np.float32, ly: np.float32,
+                     hy: np.float32) -> tuple[int, int, int, int]:
+    """#{dx < lx}, #{dx ≤ hx}, #{dy < ly}, #{dy ≤ hy} in one pass.
+
+    Summed as float32 ones and zeros per chunk (eight lanes per instruction; a chunk's sums are
+    exact, far below 2²⁴), then as integers.
+    """
+    n = dx.shape[0]
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    bx = ux = by = uy = 0
+    for j0 in range(0, n, _CHUNK):
+        j1 = min(n, j0 + _CHUNK)
+        a = dx[j0:j1]
+        b = dy[j0:j1]
+        sbx = sux = sby = suy = zero
+        for t in range(j1 - j0):
+            sbx += one if a[t] < lx else zero
+            sux += one if a[t] <= hx else zero
+            sby += one if b[t] < ly else zero
+            suy += one if b[t] <= hy else zero
+        bx += int(sbx)
+        ux += int(sux)
+        by += int(sby)
+        uy += int(suy)
+    return bx, ux, by, uy
+
+
+def _settle(screen: np.ndarray, pt: np.ndarray, i: int, radius: float, lo: np.float32, hi: np.float32,
+            strict: bool) -> int:
+    """#{j: lo ≤ screen[j] ≤ hi and d(i, j) < radius (strict) or ≤ radius}, d exact."""
+    n = screen.shape[0]
+    full = n // _BLOCK * _BLOCK
+    count = 0
+    for j0 in range(0, n, _BLOCK):
+        if j0 < full:
+            hit = 0
+            for j in range(j0, j0 + _BLOCK):
+                hit += (screen[j] >= lo) & (screen[j] <= hi)
+            if not hit:
+                continue
+        for j in range(j0, min(n, j0 + _BLOCK)):
+            if lo <= screen[j] <= hi:
+                e = _exact_distance(pt, i, j)
+                count += (e < radius) if strict else (e <= radius)
+    return count
+
+
+def _settle_band(screen: np.ndarray, pt: np.ndarray, i: int, radius: float, lo: np.float32, hi: np.float32,
+                 strict: bool, in_band: int, neighbours: np.ndarray) -> int:
+    """The band's count; without a pass over all points when the band holds only neighbours.
+
+    The radius is a distance to one of the k neighbours, so the band often holds just that
+    neighbour: when as many of the k neighbours lie in the band as it holds points (in_band),
+    they are all of them and their exact distances decide it; otherwise :func:`_settle` scans.
+    """
+    known = 0
+    count = 0
+    for q in range(neighbours.shape[0]):
+        j = neighbours[q]
+        if lo <= screen[j] <= hi:
+            known += 1
+            e = _exact_distance(pt, i, j)
+            count += (e < radius) if strict else (e <= radius)
+    if known == in_band:
+        return count
+    return _settle(screen, pt, i, radius, lo, hi, strict)
+
+
+def _brute_counts(xt: np.ndarray, yt: np.ndarray, x32: np.ndarray, y32: np.ndarray, tol_x: float, tol_y: float,
+                  k: int, estimator: int, start: int, stop: int, nx: np.ndarray, ny: np.ndarray) -> None:
     """KSG marginal counts of points start … stop-1 by exhaustive search (xt (dx, n), yt (dy, n)).
 
-    Per point i: the x- and y-distances to every point (vectorised passes over j), the k
-    smallest joint distances max(d_x, d_y) with j ≠ i kept in a sorted insertion buffer,
-    then the counts. Same numbers as the KD-tree path, with no tree: in 9 + 9 dimensions a
-    KD-tree prunes almost nothing and the plain passes are several times faster.
+    Exact, with a float32 screen: x32, y32 are the points (centred, cast to float32), and every
+    screened distance is within tol_x (tol_y) of the exact float64 one (see :func:`_screens`).
+    Per point i:
+
+    1. the screened x- and y-distances to every point (vectorised passes over j, eight floats
+       per instruction against four doubles); the screened joint distance is v = max(d_x, d_y);
+    2. w, the k-th smallest v with j ≠ i (a sorted insertion buffer), and the candidates: every
+       j with v ≤ w + 2·tol (tol = max(tol_x, tol_y)). The k points that give w are within
+       w + tol exactly, so ε_i ≤ w + tol and every true neighbour screens at most w + 2·tol.
+       One pass does both, against a running cut that only falls: blocks of 64 and then of 8
+       points with no v within it are skipped by one vectorised test each. The cut starts at
+       the previous point's k neighbours' largest v (+ 2·tol): k points within it bound w, and
+       in a time series they are close, so few blocks are looked into;
+    3. the candidates' exact joint distances, in index order through the same insertion
+       buffer, give the k nearest neighbours and ε_i exactly (ties go to the lower index);
+    4. both counts in one pass on the screen, and the band radius ± tol decided exactly.
+
+    Same numbers as the KD-tree path, with no tree: in 9 + 9 dimensions a KD-tree prunes
+    almost nothing and the plain passes are several times faster.
     """
     n = xt.shape[1]
-    dx = np.empty(n)
-    dy = np.empty(n)
+    dx = np.empty(n, np.float32)
+    dy = np.empty(n, np.float32)
+    cand = np.empty(n + _BLOCK, np.int64)
+    screen_best = np.empty(k, np.float32)
+    screen_j = np.empty(k, np.int64)
     best = np.empty(k)
     best_j = np.empty(k, np.int64)
+    tol = max(tol_x, tol_y)
+    full = n // _BLOCK * _BLOCK
     for i in range(start, stop):
-        _joint_distances(xt, i, dx)
-        _joint_distances(yt, i, dy)
+        _screen_distances(x32, i, dx)
+        _screen_distances(y32, i, dy)
+        dy[i] = np.inf  # keeps the point itself out of its neighbours (restored below)
+        # 2. w and the candidates within the running cut, in index order
+        screen_best[:] = np.inf
+        worst = screen_best[k - 1]
+        cut = worst
+        if i > start:  # the previous point's k neighbours bound w from above (near in a time series)
+            seed = np.float32(0.0)
+            for q in range(k):
+                seed = max(seed, max(dx[best_j[q]], dy[best_j[q]]))  # dy[i] = inf if i is one of them
+            c = np.float64(seed) + 2.0 * tol
+            cut = np.float32(c + 2.0 * _ULP32 * c)
+        m = 0
+        for j0 in range(0, n, _BLOCK):
+            j1 = min(n, j0 + _BLOCK)
+            step = j1 - j0
+            if j0 < full:  # one vectorised test per block, then per sub-block
+                if not _any_within(dx[j0:j1], dy[j0:j1], _BLOCK, cut):
+                    continue
+                step = _SUB
+            for s0 in range(j0, j1, step):
+                if step == _SUB and not _any_within(dx[s0:s0 + _SUB], dy[s0:s0 + _SUB], _SUB, cut):
+                    continue
+                for j in range(s0, s0 + step):
+                    w = max(dx[j], dy[j])
+                    if w <= cut:
+                        cand[m] = j
+                        m += 1
+                        if w < worst:
+                            worst = _insert(screen_best, screen_j, w, j)
+                            c = np.float64(worst) + 2.0 * tol
+                            cut = min(cut, np.float32(c + 2.0 * _ULP32 * c))  # rounded up: never too few
+        # 3. the exact k nearest among the candidates within the final cut
         best[:] = np.inf
         best_j[:] = -1
-        worst = np.inf
-        dy[i] = np.inf  # keeps the point itself out of its neighbours (restored below)
-        for j in range(n):
-            v = max(dx[j], dy[j])  # ‖z_i − z_j‖∞
-            if v < worst:
-                p = k - 1
-                while p > 0 and best[p - 1] > v:
-                    best[p] = best[p - 1]
-                    best_j[p] = best_j[p - 1]
-                    p -= 1
-                best[p] = v
-                best_j[p] = j
-                worst = best[k - 1]
+        eps = np.inf
+        for q in range(m):
+            j = cand[q]
+            if max(dx[j], dy[j]) <= cut:
+                e = max(_exact_distance(xt, i, j), _exact_distance(yt, i, j))
+                if e < eps:
+                    eps = _insert(best, best_j, e, j)
         dy[i] = 0.0
-        cx = 0
-        cy = 0
+        # 4. the counts (the point itself is at distance 0 in both parts, and counted)
         if estimator == 1:
             # n_x(i) = #{j ≠ i: ‖x_i − x_j‖∞ < ε_i}, ε_i = the k-th joint distance
-            for j in range(n):
-                cx += dx[j] < worst
-                cy += dy[j] < worst
-            self_in = 1 if worst > 0 else 0
+            rx = ry = eps
+            strict = True
+            self_in = 1 if eps > 0 else 0
         else:
             # ε_x(i), ε_y(i): extents of the k neighbours; n_x(i) = #{j ≠ i: ‖x_i − x_j‖∞ ≤ ε_x(i)}
-            ex = 0.0
-            ey = 0.0
+            rx = 0.0
+            ry = 0.0
             for q in range(k):
-                ex = max(ex, dx[best_j[q]])
-                ey = max(ey, dy[best_j[q]])
-            for j in range(n):
-                cx += dx[j] <= ex
-                cy += dy[j] <= ey
+                rx = max(rx, _exact_distance(xt, i, best_j[q]))
+                ry = max(ry, _exact_distance(yt, i, best_j[q]))
+            strict = False
             self_in = 1
-        nx[i] = cx - self_in
-        ny[i] = cy - self_in
+        lx, hx = _band(rx, tol_x)
+        ly, hy = _band(ry, tol_y)
+        bx, ux, by, uy = _screened_counts(dx, dy, lx, hx, ly, hy)
+        if ux > bx:
+            bx += _settle_band(dx, xt, i, rx, lx, hx, strict, ux - bx, best_j)
+        if uy > by:
+            by += _settle_band(dy, yt, i, ry, ly, hy, strict, uy - by, best_j)
+        nx[i] = bx - self_in
+        ny[i] = by - self_in
 
 
+# fast-math without "no NaNs / no infinities" (the buffers start at +inf): reassociation lets
+# the reductions over j vectorise; the float64 decisions are exact operations either way.
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 try:  # compiled when numba is present (it is a dependency); the same code runs as Python otherwise
     import numba
 
-    _joint_distances = numba.njit(nogil=True, fastmath=True, cache=True)(_joint_distances)
-    _brute_counts = numba.njit(nogil=True, cache=True)(_brute_counts)
+    _screen_distances = numba.njit(nogil=True, fastmath=_FAST, cache=True)(_screen_distances)
+    _exact_distance = numba.njit(nogil=True, cache=True)(_exact_distance)
+    _insert = numba.njit(nogil=True, cache=True)(_insert)
+    _band = numba.njit(nogil=True, cache=True)(_band)
+    _screened_counts = numba.njit(nogil=True, fastmath=_FAST, cache=True)(_screened_counts)
+    _any_within = numba.njit(nogil=True, fastmath=_FAST, cache=True)(_any_within)
+    _settle = numba.njit(nogil=True, fastmath=_FAST, cache=True)(_settle)
+    _settle_band = numba.njit(nogil=True, cache=True)(_settle_band)
+    _brute_counts = numba.njit(nogil=True, fastmath=_FAST, cache=True)(_brute_counts)
     _HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is in requirements.txt
     _HAVE_NUMBA = False
+
+
+def _screens(pt: np.ndarray) -> tuple[np.ndarray, float]:
+    """(float32 copy of the centred points (d, n), tol): |screened − exact distance| ≤ tol for every pair.
+
+    Centring (on each coordinate's median) keeps the float32 values small whatever the offset;
+    the distance is translation invariant. Error of a screened coordinate difference against
+    the exact one: the centring's float64 rounding (≤ 2·2⁻⁵³·max|p|), the two float32 casts
+    (≤ u·M each, u = 2⁻²⁴, M = max|centred|) and the float32 subtraction (≤ u·2M(1 + u)),
+    so ≤ 4.01·u·M + 2⁻⁵²·max|p|; abs and max are exact. tol doubles that bound.
+    """
+    centred = pt - np.median(pt, axis=1, keepdims=True)
+    m = float(np.abs(centred).max())
+    a = float(np.abs(pt).max())
+    tol = 2.0 * (4.01 * _ULP32 * m + 2.0 ** -52 * a) + 1e-300
+    return np.ascontiguousarray(centred, dtype=np.float32), tol
 
 
 def _counts_brute(xs: np.ndarray, ys: np.ndarray, k: int, estimator: int, workers: int) -> tuple[np.ndarray, np.ndarray]:
     n = xs.shape[0]
     xt = np.ascontiguousarray(xs.T)  # (dx, n): each coordinate contiguous for the passes over j
     yt = np.ascontiguousarray(ys.T)
+    x32, tol_x = _screens(xt)
+    y32, tol_y = _screens(yt)
     nx = np.empty(n, np.int64)
     ny = np.empty(n, np.int64)
     threads = (os.cpu_count() or 1) if workers == -1 else workers
     threads = max(1, min(threads, n // 256))
+    run = (xt, yt, x32, y32, tol_x, tol_y, k, estimator)
     if threads == 1:
-        _brute_counts(xt, yt, k, estimator, 0, n, nx, ny)
+        _brute_counts(*run, 0, n, nx, ny)
     else:  # the kernel releases the GIL: split the points between threads
         bounds = np.linspace(0, n, threads + 1).astype(int)
         with ThreadPoolExecutor(threads) as pool:
-            jobs = [pool.submit(_brute_counts, xt, yt, k, estimator, int(a), int(b), nx, ny)
+            jobs = [pool.submit(_brute_counts, *run, int(a), int(b), nx, ny)
                     for a, b in zip(bounds[:-1], bounds[1:])]
             for job in jobs:
                 job.result()
@@ -260,6 +462,11 @@ def _counts_kdtree(xs: np.ndarray, ys: np.ndarray, k: int, estimator: int, worke
 
     nx = KDTree(xs, metric="chebyshev").query_radius(xs, rx, count_only=True) - 1
     ny = KDTree(ys, metric="chebyshev").query_radius(ys, ry, count_only=True) - 1
+    if estimator == 1:
+        # ε_i = 0 (k + 1 identical points, possible only without the tie noise): "< 0" counts
+        # nothing, while the inclusive radius 0 would count the duplicates.
+        nx[dist[:, k] == 0] = 0
+        ny[dist[:, k] == 0] = 0
     return nx, ny
 
 
@@ -269,9 +476,9 @@ def _choose(algorithm: str, n: int, dims: int) -> str:
         return algorithm
     if not _HAVE_NUMBA:
         return "kdtree"
-    # CPU seconds at n = 10 000 (benchmarks/bench_ksg.py): 9 + 9 dims brute 0.38, tree 0.34-3.0
-    # (data-dependent); 3 × (3 + 3) dims brute 0.49-0.55, tree 0.27-0.50; n <= 3000: brute
-    # several times faster in any dimension.
+    # CPU seconds at n = 10 000 (benchmarks/bench_ksg.py): 9 + 9 dims brute 0.21-0.28, tree
+    # 0.36-4.0 (data-dependent); 3 + 3 dims brute 0.13-0.18, tree 0.07-0.38 (a simulated trace's
+    # groups favour the tree, Gaussians the brute kernel); n <= 3000: about equal or brute faster.
     if dims >= 8 or n <= 3000:
         return "brute"
     return "kdtree"
