@@ -8,6 +8,7 @@ import lefo
 from lefo.conceal.k_direct import ROBOT_OWN
 from lefo.conceal.kernel import MAX_HORIZON, RING, hold_kernel, k_predict, k_reset, k_sent
 from lefo.conceal.loop import closed_loop_run, lossy_link
+from lefo.conceal.pydriver import receive
 from lefo.conceal.replay import Boundary, replay_run
 from lefo.errors import ConfigError
 from lefo.network.deadband import apply_deadband
@@ -362,3 +363,25 @@ def test_a_streaming_receiver_told_what_was_sent_follows_the_same_closed_form(fi
     assert moved > 20  # the log changed what the receiver shows
     with pytest.raises(ConfigError, match="push_own"):
         StreamingPredictor.from_kernel(pred.kernel()).mark_sent()
+
+
+def test_the_reference_receiver_told_what_was_sent_follows_the_same_closed_form(fitted):
+    # lefo.conceal.pydriver.receive (the kernels' benchmark's driver) with the sender's log: k_sent
+    # after each sent row's tick, so a row concealed at t reads the marks up to t − 1.
+    pred, train, _ = fitted
+    rng = np.random.default_rng(12)
+    start, n = 2900, 400
+    own, view = train.own[start:start + n], train.view[start:start + n]
+    sent = rng.random(n) < 0.25
+    lost = np.zeros(n, bool)
+    lost[200:240] = True
+    used = receive(pred.kernel(), own, view, lost, robot_sees_own=True, sent=sent)
+    blind = receive(pred.kernel(), own, view, lost, robot_sees_own=True)
+    for t in range(200, 240):
+        h = min(t - 199, pred.horizons)
+        shown = _expected_display(own, sent, t, t - 1, pred.replica_)
+        expect = view[199, 6:9] + pred.replica_alpha_[h - 1] * (shown - view[199, 6:9])
+        np.testing.assert_allclose(used[t, 6:9], expect, rtol=0, atol=1e-12)
+    assert not np.allclose(used[200:240, 6:9], blind[200:240, 6:9])
+    with pytest.raises(ConfigError, match="one flag per row"):
+        receive(pred.kernel(), own, view, lost, sent=sent[:-1])

@@ -8,6 +8,8 @@ during a loss run (``o = j``); the human side sees its own rows up to the one be
 one (``o = t − 1``, as in the closed loop), and as its own force what its device displays (the
 concealment). Beyond :data:`~lefo.conceal.kernel.MAX_HORIZON`
 rows of a run the last concealment is held, as every receiver does. The first row is received.
+Given the co-located sender's log (``sent``), it tells the kernel after each row it sent
+(``k_sent``, after that tick's observe or predict, as the loop does).
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from typing import Callable
 
 import numpy as np
 
-from .kernel import MAX_HORIZON, RING, ConcealKernel, fill_run, k_observe, k_predict, k_reset
+from ..errors import ConfigError
+from .kernel import MAX_HORIZON, RING, ConcealKernel, fill_run, k_observe, k_predict, k_reset, k_sent
 
 __all__ = ["receive", "Timings", "windows_one_step"]
 
@@ -34,11 +37,15 @@ class Timings:
 
 
 def receive(kern: ConcealKernel, own_true: np.ndarray, rem_true: np.ndarray, lost: np.ndarray,
-            timings: Timings | None = None, robot_sees_own: bool = False) -> np.ndarray:
+            timings: Timings | None = None, robot_sees_own: bool = False,
+            sent: np.ndarray | None = None) -> np.ndarray:
     """(n, 9) the remote values the receiver used at each row (real where received).
 
     ``robot_sees_own``: the robot side reads its own rows up to t − 1 during a loss run, as in
-    the closed loop (its own rows are real there), instead of the replay boundary's o = j."""
+    the closed loop (its own rows are real there), instead of the replay boundary's o = j.
+    ``sent``: bool (n,), which own rows this side's sender sent (None: no log is kept)."""
+    if sent is not None and np.shape(sent) != (len(rem_true),):
+        raise ConfigError(f"sent must be a bool array of one flag per row, shape ({len(rem_true)},); got {np.shape(sent)}")
     human = kern.side == "human"
     st, sw, si = kern.buffers()
     args = (kern.kind, kern.ip, kern.fp, kern.wp, st, sw, si)
@@ -68,6 +75,8 @@ def receive(kern: ConcealKernel, own_true: np.ndarray, rem_true: np.ndarray, los
             rem[t % RING] = out
             if human:
                 own[t % RING, 6:9] = out[6:9]
+        if sent is not None and sent[t]:
+            k_sent(*args, t)
         used[t] = rem[t % RING]
     return used
 
