@@ -216,3 +216,40 @@ def test_with_the_senders_log_the_replica_follows_the_transports_re_sends(fitted
         rows[told] = out
     np.testing.assert_array_equal(rows[True], robot)
     assert np.abs(rows[False][:, 0:3] - robot[:, 0:3]).max() > 1e-5  # the copy missed the re-sends
+
+
+def test_a_regime_validation_barely_saw_takes_the_weights_of_all_the_horizons_rows():
+    # _blend's routing with a known answer: every anchor's true change is half the replica's and
+    # the ridge predicts hold, so the fit on any rows is βm = 0.5, βd = 0. The free regime (1) has
+    # fewer than MIN_ROWS anchors: it takes that pooled fit (it had been the ridge alone: 0, 1),
+    # while regime 0 (no face seen, the replica has no environment) keeps the ridge alone.
+    from lefo.predictors import mirror as mirror_mod
+
+    class Hold:  # the ridge's prediction: the held row
+        def predict_at(self, own, view, j, o, r):
+            return view[j]
+
+    model = MirrorModel(WindowSpec("human", 20), horizons=H)
+    model.direct_ = Hold()
+    rng = np.random.default_rng(3)
+    m, n = 300, 400
+    view = rng.normal(size=(n, 9))
+    j = np.arange(m)
+    pred = view[j][:, None, :] + rng.normal(size=(m, H, 9))
+    true = np.zeros((n, 9))
+    regime = np.full((m, H), 2, dtype=np.int64)
+    regime[:mirror_mod.MIN_ROWS - 1] = 1  # one anchor short, at every horizon
+    regime[-3:] = 0
+    for h in range(1, H + 1):  # each horizon its own anchors' truth: true[j + h] = hold + 0.5 Δ̂
+        true_h = view[j] + 0.5 * (pred[:, h - 1] - view[j])
+        bm, bd = model._blend(np.zeros((n, 9)), view, _with_rows(true, j + h, true_h), j, pred, regime)
+        np.testing.assert_allclose(bm[1:, h - 1], 0.5, atol=1e-12)
+        np.testing.assert_allclose(bd[1:, h - 1], 0.0, atol=1e-12)
+        np.testing.assert_array_equal(bm[0, h - 1], 0.0)
+        np.testing.assert_array_equal(bd[0, h - 1], 1.0)
+
+
+def _with_rows(a, rows, values):
+    out = a.copy()
+    out[rows] = values
+    return out

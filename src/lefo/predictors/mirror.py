@@ -167,23 +167,34 @@ class MirrorModel(Predictor):
 
         In two stages: βm shrinks the replica's change from hold toward hold
         (:func:`~lefo.predictors.gating.shrinkage`), then βd ≤ 1 − βm does the same for the ridge
-        on what the replica left. A joint least-squares mix (:func:`~lefo.predictors.gating.blend`)
+        on what the replica left. A regime with fewer than MIN_ROWS validation anchors at a
+        horizon takes the weights fitted on all of that horizon's anchors, except regime 0 (no
+        face seen: the replica has no environment), which keeps the ridge alone. A joint least-squares mix (:func:`~lefo.predictors.gating.blend`)
         splits the weight between the two where both are near exact on validation, and where the
         ridge then meets inputs outside its envelope (it holds) only βm of the replica is left:
         measured on horizontal_movement_fast, 0.61 × hold's position error against 0.02."""
         H = self.horizons
         bm = np.zeros((k_mirror.N_REGIMES, H, N_FEATURES))
-        bd = np.ones((k_mirror.N_REGIMES, H, N_FEATURES))  # too few rows: the (gated) ridge alone
+        bd = np.ones((k_mirror.N_REGIMES, H, N_FEATURES))  # too few rows in all: the (gated) ridge alone
         hold = view[j]
         for h in range(1, H + 1):
             d = self.direct_.predict_at(own, view, j, j + h - 1, j + h)
+
+            def fit(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                a, b, y = pred[sel, h - 1] - hold[sel], d[sel] - hold[sel], true[j[sel] + h] - hold[sel]
+                m = shrinkage(a, y)  # the replica first: it models the cause
+                return m, np.minimum(shrinkage(b, y - m * a), 1.0 - m)  # the ridge on the rest
+
+            pooled = fit(np.ones(len(j), dtype=bool)) if len(j) >= MIN_ROWS else (bm[0, h - 1], bd[0, h - 1])
             for g in range(k_mirror.N_REGIMES):
                 sel = regime[:, h - 1] == g
-                if sel.sum() < MIN_ROWS:
-                    continue
-                a, b, y = pred[sel, h - 1] - hold[sel], d[sel] - hold[sel], true[j[sel] + h] - hold[sel]
-                bm[g, h - 1] = shrinkage(a, y)  # the replica first: it models the cause
-                bd[g, h - 1] = np.minimum(shrinkage(b, y - bm[g, h - 1] * a), 1.0 - bm[g, h - 1])  # the ridge on the rest
+                if sel.sum() >= MIN_ROWS:
+                    bm[g, h - 1], bd[g, h - 1] = fit(sel)
+                elif g > 0:
+                    # a regime validation barely saw (free air in a dataset that holds contact) takes
+                    # the weights of all the horizon's rows; the ridge alone there had the slow
+                    # tap-and-hold's operator force at 0.31 × hold at burst 20 (0.18 with these)
+                    bm[g, h - 1], bd[g, h - 1] = pooled
         return bm, bd
 
     # --- predictions --------------------------------------------------------------------
