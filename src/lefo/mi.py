@@ -305,7 +305,7 @@ def _brute_counts(xt: np.ndarray, yt: np.ndarray, x32: np.ndarray, y32: np.ndarr
     n = xt.shape[1]
     dx = np.empty(n, np.float32)
     dy = np.empty(n, np.float32)
-    cand = np.empty(n + _BLOCK, np.int64)
+    cand = np.empty(n, np.int64)  # candidates of one point, in index order
     screen_best = np.empty(k, np.float32)
     screen_j = np.empty(k, np.int64)
     best = np.empty(k)
