@@ -278,6 +278,95 @@ def _settle_band(screen: np.ndarray, pt: np.ndarray, i: int, radius: float, lo: 
     return _settle(screen, pt, i, radius, lo, hi, strict)
 
 
+def _cut_above(v: float, tol: float) -> np.float32:
+    """A float32 cut at least v + 2·tol (rounded up: the candidates only grow)."""
+    c = np.float64(v) + 2.0 * tol
+    return np.float32(c + 2.0 * _ULP32 * c)
+
+
+def _seed_cut(dx: np.ndarray, dy: np.ndarray, neighbours: np.ndarray, tol: float) -> np.float32:
+    """The cut from the previous point's k neighbours: k points within it bound w from above."""
+    seed = np.float32(0.0)
+    for q in range(neighbours.shape[0]):
+        j = neighbours[q]
+        seed = max(seed, max(dx[j], dy[j]))  # dy[i] = inf if i is one of them: no seed then
+    return _cut_above(seed, tol)
+
+
+def _screened_candidates(dx: np.ndarray, dy: np.ndarray, cut: np.float32, tol: float, cand: np.ndarray,
+                         screen_best: np.ndarray, screen_j: np.ndarray) -> tuple[int, np.float32]:
+    """Step 2 of :func:`_brute_counts`: (m, the final cut); cand[:m] holds, in index order, every
+    j whose screened joint distance was within the running cut when the scan passed it."""
+    n = dx.shape[0]
+    full = n // _BLOCK * _BLOCK
+    screen_best[:] = np.inf
+    worst = screen_best[-1]
+    m = 0
+    for j0 in range(0, n, _BLOCK):
+        j1 = min(n, j0 + _BLOCK)
+        step = j1 - j0
+        if j0 < full:  # one vectorised test per block, then per sub-block
+            if not _any_within(dx[j0:j1], dy[j0:j1], _BLOCK, cut):
+                continue
+            step = _SUB
+        for s0 in range(j0, j1, step):
+            if step == _SUB and not _any_within(dx[s0:s0 + _SUB], dy[s0:s0 + _SUB], _SUB, cut):
+                continue
+            for j in range(s0, s0 + step):
+                w = max(dx[j], dy[j])
+                if w <= cut:
+                    cand[m] = j
+                    m += 1
+                    if w < worst:
+                        worst = _insert(screen_best, screen_j, w, j)
+                        cut = min(cut, _cut_above(worst, tol))
+    return m, cut
+
+
+def _exact_neighbours(xt: np.ndarray, yt: np.ndarray, i: int, dx: np.ndarray, dy: np.ndarray, cand: np.ndarray,
+                      m: int, cut: np.float32, best: np.ndarray, best_j: np.ndarray) -> float:
+    """Step 3 of :func:`_brute_counts`: ε_i, and the k nearest in best_j, from the candidates
+    within the final cut, on their exact joint distances in index order (ties to the lower index)."""
+    best[:] = np.inf
+    best_j[:] = -1
+    eps = np.inf
+    for q in range(m):
+        j = cand[q]
+        if max(dx[j], dy[j]) <= cut:
+            e = max(_exact_distance(xt, i, j), _exact_distance(yt, i, j))
+            if e < eps:
+                eps = _insert(best, best_j, e, j)
+    return eps
+
+
+def _marginal_counts(xt: np.ndarray, yt: np.ndarray, i: int, dx: np.ndarray, dy: np.ndarray, eps: float,
+                     neighbours: np.ndarray, estimator: int, tol_x: float, tol_y: float) -> tuple[int, int]:
+    """Step 4 of :func:`_brute_counts`: (n_x(i), n_y(i)), on the screen in one pass and the bands
+    radius ± tol decided exactly (the point itself is at distance 0 in both parts, and counted)."""
+    if estimator == 1:
+        # n_x(i) = #{j ≠ i: ‖x_i − x_j‖∞ < ε_i}, ε_i = the k-th joint distance
+        rx = ry = eps
+        strict = True
+        self_in = 1 if eps > 0 else 0
+    else:
+        # ε_x(i), ε_y(i): extents of the k neighbours; n_x(i) = #{j ≠ i: ‖x_i − x_j‖∞ ≤ ε_x(i)}
+        rx = 0.0
+        ry = 0.0
+        for q in range(neighbours.shape[0]):
+            rx = max(rx, _exact_distance(xt, i, neighbours[q]))
+            ry = max(ry, _exact_distance(yt, i, neighbours[q]))
+        strict = False
+        self_in = 1
+    lx, hx = _band(rx, tol_x)
+    ly, hy = _band(ry, tol_y)
+    bx, ux, by, uy = _screened_counts(dx, dy, lx, hx, ly, hy)
+    if ux > bx:
+        bx += _settle_band(dx, xt, i, rx, lx, hx, strict, ux - bx, neighbours)
+    if uy > by:
+        by += _settle_band(dy, yt, i, ry, ly, hy, strict, uy - by, neighbours)
+    return bx - self_in, by - self_in
+
+
 def _brute_counts(xt: np.ndarray, yt: np.ndarray, x32: np.ndarray, y32: np.ndarray, tol_x: float, tol_y: float,
                   k: int, estimator: int, start: int, stop: int, nx: np.ndarray, ny: np.ndarray) -> None:
     """KSG marginal counts of points start … stop-1 by exhaustive search (xt (dx, n), yt (dy, n)).
@@ -311,76 +400,15 @@ def _brute_counts(xt: np.ndarray, yt: np.ndarray, x32: np.ndarray, y32: np.ndarr
     best = np.empty(k)
     best_j = np.empty(k, np.int64)
     tol = max(tol_x, tol_y)
-    full = n // _BLOCK * _BLOCK
     for i in range(start, stop):
-        _screen_distances(x32, i, dx)
+        _screen_distances(x32, i, dx)  # 1.
         _screen_distances(y32, i, dy)
         dy[i] = np.inf  # keeps the point itself out of its neighbours (restored below)
-        # 2. w and the candidates within the running cut, in index order
-        screen_best[:] = np.inf
-        worst = screen_best[k - 1]
-        cut = worst
-        if i > start:  # the previous point's k neighbours bound w from above (near in a time series)
-            seed = np.float32(0.0)
-            for q in range(k):
-                seed = max(seed, max(dx[best_j[q]], dy[best_j[q]]))  # dy[i] = inf if i is one of them
-            c = np.float64(seed) + 2.0 * tol
-            cut = np.float32(c + 2.0 * _ULP32 * c)
-        m = 0
-        for j0 in range(0, n, _BLOCK):
-            j1 = min(n, j0 + _BLOCK)
-            step = j1 - j0
-            if j0 < full:  # one vectorised test per block, then per sub-block
-                if not _any_within(dx[j0:j1], dy[j0:j1], _BLOCK, cut):
-                    continue
-                step = _SUB
-            for s0 in range(j0, j1, step):
-                if step == _SUB and not _any_within(dx[s0:s0 + _SUB], dy[s0:s0 + _SUB], _SUB, cut):
-                    continue
-                for j in range(s0, s0 + step):
-                    w = max(dx[j], dy[j])
-                    if w <= cut:
-                        cand[m] = j
-                        m += 1
-                        if w < worst:
-                            worst = _insert(screen_best, screen_j, w, j)
-                            c = np.float64(worst) + 2.0 * tol
-                            cut = min(cut, np.float32(c + 2.0 * _ULP32 * c))  # rounded up: never too few
-        # 3. the exact k nearest among the candidates within the final cut
-        best[:] = np.inf
-        best_j[:] = -1
-        eps = np.inf
-        for q in range(m):
-            j = cand[q]
-            if max(dx[j], dy[j]) <= cut:
-                e = max(_exact_distance(xt, i, j), _exact_distance(yt, i, j))
-                if e < eps:
-                    eps = _insert(best, best_j, e, j)
+        cut = _seed_cut(dx, dy, best_j, tol) if i > start else np.float32(np.inf)
+        m, cut = _screened_candidates(dx, dy, cut, tol, cand, screen_best, screen_j)  # 2.
+        eps = _exact_neighbours(xt, yt, i, dx, dy, cand, m, cut, best, best_j)  # 3.
         dy[i] = 0.0
-        # 4. the counts (the point itself is at distance 0 in both parts, and counted)
-        if estimator == 1:
-            # n_x(i) = #{j ≠ i: ‖x_i − x_j‖∞ < ε_i}, ε_i = the k-th joint distance
-            rx = ry = eps
-            strict = True
-            self_in = 1 if eps > 0 else 0
-        else:
-            # ε_x(i), ε_y(i): extents of the k neighbours; n_x(i) = #{j ≠ i: ‖x_i − x_j‖∞ ≤ ε_x(i)}
-            rx = 0.0
-            ry = 0.0
-            for q in range(k):
-                rx = max(rx, _exact_distance(xt, i, best_j[q]))
-                ry = max(ry, _exact_distance(yt, i, best_j[q]))
-            strict = False
-            self_in = 1
-        lx, hx = _band(rx, tol_x)
-        ly, hy = _band(ry, tol_y)
-        bx, ux, by, uy = _screened_counts(dx, dy, lx, hx, ly, hy)
-        if ux > bx:
-            bx += _settle_band(dx, xt, i, rx, lx, hx, strict, ux - bx, best_j)
-        if uy > by:
-            by += _settle_band(dy, yt, i, ry, ly, hy, strict, uy - by, best_j)
-        nx[i] = bx - self_in
-        ny[i] = by - self_in
+        nx[i], ny[i] = _marginal_counts(xt, yt, i, dx, dy, eps, best_j, estimator, tol_x, tol_y)  # 4.
 
 
 # fast-math without "no NaNs / no infinities" (the buffers start at +inf): reassociation lets
@@ -397,6 +425,11 @@ try:  # compiled when numba is present (it is a dependency); the same code runs 
     _any_within = numba.njit(nogil=True, fastmath=_FAST, cache=True)(_any_within)
     _settle = numba.njit(nogil=True, fastmath=_FAST, cache=True)(_settle)
     _settle_band = numba.njit(nogil=True, cache=True)(_settle_band)
+    _cut_above = numba.njit(nogil=True, cache=True)(_cut_above)
+    _seed_cut = numba.njit(nogil=True, cache=True)(_seed_cut)
+    _screened_candidates = numba.njit(nogil=True, fastmath=_FAST, cache=True)(_screened_candidates)
+    _exact_neighbours = numba.njit(nogil=True, cache=True)(_exact_neighbours)
+    _marginal_counts = numba.njit(nogil=True, cache=True)(_marginal_counts)
     _brute_counts = numba.njit(nogil=True, fastmath=_FAST, cache=True)(_brute_counts)
     _HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is in requirements.txt

@@ -169,8 +169,8 @@ class MirrorModel(Predictor):
         (:func:`~lefo.predictors.gating.shrinkage`), then βd ≤ 1 − βm does the same for the ridge
         on what the replica left. A regime with fewer than MIN_ROWS validation anchors at a
         horizon takes the weights fitted on all of that horizon's anchors, except regime 0 (no
-        face seen: the replica has no environment), which keeps the ridge alone. A joint least-squares mix (:func:`~lefo.predictors.gating.blend`)
-        splits the weight between the two where both are near exact on validation, and where the
+        face seen: the replica has no environment), which keeps the ridge alone. A joint
+        least-squares mix (:func:`~lefo.predictors.gating.blend`) splits the weight between the two where both are near exact on validation, and where the
         ridge then meets inputs outside its envelope (it holds) only βm of the replica is left:
         measured on horizontal_movement_fast, 0.61 × hold's position error against 0.02."""
         H = self.horizons
@@ -193,7 +193,8 @@ class MirrorModel(Predictor):
                 elif g > 0:
                     # a regime validation barely saw (free air in a dataset that holds contact) takes
                     # the weights of all the horizon's rows; the ridge alone there had the slow
-                    # tap-and-hold's operator force at 0.31 × hold at burst 20 (0.18 with these)
+                    # tap-and-hold's operator force at 0.36 × hold at burst 20 (0.19 with these,
+                    # the full closed-loop sweep)
                     bm[g, h - 1], bd[g, h - 1] = pooled
         return bm, bd
 
