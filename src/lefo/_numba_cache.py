@@ -9,17 +9,31 @@ then silently runs the old code. Keying the whole cache folder by the content of
 The folder is ``$LEFO_NUMBA_CACHE`` if set, else ``$XDG_CACHE_HOME/lefo/numba-<hash>``
 (``~/.cache/…``), else a folder in the system's temporary directory when that is not
 writable. ``NUMBA_CACHE_DIR`` set by the user wins over all of these.
+
+Each version of the sources compiles into its own folder (about 70 MB), so the folders of
+versions no longer run are removed when a new one is made: every ``numba-<hash>`` sibling
+unused for :data:`STALE_S` (its modification time, refreshed by each process that uses it),
+except the :data:`KEEP` most recently used, which a checkout switched back to reuses.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
+import shutil
 import sys
 import tempfile
+import time
 from pathlib import Path
 
-__all__ = ["configure"]
+__all__ = ["configure", "prune"]
+
+#: Folders of other source versions unused for this long (s) are removed, ...
+STALE_S = 3 * 24 * 3600.0
+#: ... but for this many of the most recently used.
+KEEP = 4
+_NAME = re.compile(r"numba-[0-9a-f]{16}")
 
 
 def _source_hash(package: Path) -> str:
@@ -52,9 +66,38 @@ def configure() -> str | None:
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     candidates += [Path(base) / "lefo" / name, Path(tempfile.gettempdir()) / "lefo" / name]
     for folder in candidates:
+        fresh = not folder.exists()
         if _writable(folder):
+            try:
+                os.utime(folder)  # in use: not stale for the other versions' pruning
+                if fresh:
+                    prune(folder)
+            except OSError:
+                pass  # housekeeping only: the cache works without it
             os.environ["NUMBA_CACHE_DIR"] = str(folder)
             if "numba" in sys.modules:  # numba read its configuration already: tell it too
                 sys.modules["numba"].config.CACHE_DIR = str(folder)
             return str(folder)
     return None
+
+
+def prune(current: Path, now: float | None = None) -> list[Path]:
+    """Remove the ``numba-<hash>`` siblings of ``current`` unused for ``STALE_S``, keeping the
+    ``KEEP`` most recently used; returns those removed. Anything else in the folder is left,
+    and a folder that cannot be removed (another user's, in use elsewhere) is skipped."""
+    now = time.time() if now is None else now
+    others = []
+    for path in current.parent.iterdir():
+        if path != current and _NAME.fullmatch(path.name) and path.is_dir() and not path.is_symlink():
+            try:
+                others.append((path.stat().st_mtime, path))
+            except OSError:
+                continue
+    others.sort(reverse=True)
+    removed = []
+    for mtime, path in others[KEEP:]:
+        if now - mtime > STALE_S:
+            shutil.rmtree(path, ignore_errors=True)
+            if not path.exists():
+                removed.append(path)
+    return removed
