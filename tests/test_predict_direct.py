@@ -238,3 +238,35 @@ def test_k_reset_empties_the_online_gate(parts):
     st[:] = 1.0
     k_reset(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:])
     assert (st[-GATE_STATE:] == 0.0).all() and (st[:-GATE_STATE] == 1.0).all()
+
+
+def test_the_default_stride_leaves_a_fit_of_up_to_the_anchor_budget_as_it_was(parts):
+    """stride None thins only beyond MAX_TRAIN_ANCHORS / MAX_VAL_ANCHORS: below them it is stride 1."""
+    from lefo.predictors import direct
+
+    train, val, _ = parts
+    a, b = (DirectRidge(WindowSpec("human", 20), horizons=4, stride=s).fit(train, val) for s in (None, 1))
+    np.testing.assert_array_equal(a.weights_, b.weights_)
+    np.testing.assert_array_equal(a.alpha_, b.alpha_)
+    pred = DirectRidge(WindowSpec("human", 20), horizons=4)
+    assert len(train) < direct.MAX_TRAIN_ANCHORS
+    j = np.arange(25_000)
+    for most, step in ((direct.MAX_TRAIN_ANCHORS, 3), (direct.MAX_VAL_ANCHORS, 7), (25_000, 1)):
+        np.testing.assert_array_equal(pred._thinned(j, most), j[::step])  # the smallest step within the budget
+    np.testing.assert_array_equal(DirectRidge(WindowSpec("human", 20), stride=2)._thinned(j, 10), j[::2])
+    with pytest.raises(ConfigError, match="stride must be an integer >= 1 or None"):
+        DirectRidge(WindowSpec("human", 20), stride=0)
+
+
+def test_a_loss_free_fitting_run_is_cut_into_training_then_validation_with_no_row_left():
+    from lefo.conceal.loop import closed_loop_run
+    from lefo.predictors.receiver import loop_parts
+
+    ref = closed_loop_run("tapping_max_stiffness_z", None, seed=0, duration=2.0, loss="none")
+    train, val = loop_parts(ref, "robot")
+    n = len(ref.trace)
+    assert (len(train), len(val)) == (round(0.7 * n), n - round(0.7 * n))
+    np.testing.assert_array_equal(np.concatenate([train.true, val.true]), ref.receivers["robot"].true)
+    np.testing.assert_array_equal(val.view, ref.receivers["robot"].used[len(train):])
+    with pytest.raises(ConfigError, match="train_fraction must lie in"):
+        loop_parts(ref, "robot", 1.0)

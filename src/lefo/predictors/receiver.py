@@ -15,11 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DataError
+from ..errors import ConfigError, DataError
 from ..features import N_FEATURES, OTHER_SIDE
-from ..trace import SPLIT_FRACTIONS, Trace
+from ..trace import Trace
 
-__all__ = ["ReceiverPart", "joined", "loop_parts", "validation_sweep"]
+__all__ = ["ReceiverPart", "joined", "loop_parts", "validation_sweep", "LOOP_TRAIN_FRACTION"]
+
+#: The share of a loss-free fitting run's rows that train (:func:`loop_parts`); the rest validate.
+LOOP_TRAIN_FRACTION = 0.7
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,10 +86,14 @@ class ReceiverPart:
         return cls(side, run.trace.side(side)[sl], rec.used[sl], rec.true[sl], float(run.trace.sample_rate_hz))
 
 
-def loop_parts(run, side: str, fractions: tuple[float, float, float] = SPLIT_FRACTIONS) -> tuple[ReceiverPart, ReceiverPart]:
-    """The chronological training and validation parts of one side of a loss-free closed-loop run."""
-    a, b = run.trace.split_indices(fractions)
-    return ReceiverPart.from_loop(run, side, 0, a), ReceiverPart.from_loop(run, side, a, b)
+def loop_parts(run, side: str, train_fraction: float = LOOP_TRAIN_FRACTION) -> tuple[ReceiverPart, ReceiverPart]:
+    """The chronological training and validation parts of one side of a loss-free closed-loop run,
+    all of it: such a run is only fitted on (every score is on runs of other seeds), so no test part
+    is held back. The first ``train_fraction`` of the rows train, the rest validate."""
+    if not 0.0 < train_fraction < 1.0:
+        raise ConfigError(f"loop_parts: train_fraction must lie in (0, 1); got {train_fraction!r}")
+    a = int(round(len(run.trace) * train_fraction))
+    return ReceiverPart.from_loop(run, side, 0, a), ReceiverPart.from_loop(run, side, a, len(run.trace))
 
 
 def joined(train: ReceiverPart, val: ReceiverPart) -> ReceiverPart:

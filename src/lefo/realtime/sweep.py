@@ -44,17 +44,22 @@ from ..errors import ConfigError, LefoError
 from ..features import SIDES
 from ..network.transport import TransportConfig
 from ..runs import load_source
-from ..sim import list_datasets, simulate
+from ..sim import get_scenario, list_datasets, simulate
 from ..trace import Trace
 from .methods import envelope
 
-__all__ = ["FIT_SEED", "closed_loop_runner", "replay_runner", "quick_config", "full_config", "usable_methods",
+__all__ = ["FIT_SEED", "FIT_LENGTHS", "fit_duration", "closed_loop_runner", "replay_runner", "quick_config", "full_config", "usable_methods",
            "runner_for", "REPLAY_TRANSPORT", "QUICK_DATASETS"]
 
 log = logging.getLogger(__name__)
 
 #: The seed of the loss-free simulation every method is fitted on (the cells use 0, 1, …).
 FIT_SEED = 1_000_003
+#: That run is this many times the dataset's own length. The fits are data-starved at one length
+#: (10 % loss, bursts 5 and 20, 4 seeds, nine datasets, mirror / reach position 0.27 / 0.24 → 0.15 /
+#: 0.11 × hold on the operator side, 0.52 / 0.68 → 0.43 / 0.53 on the robot side, with the ridge's
+#: anchors thinned to the same count); six lengths gained nothing more on the robot side.
+FIT_LENGTHS = 3
 #: The transport column of a replay sweep: every sample is its own packet.
 REPLAY_TRANSPORT = "per-sample"
 #: The quick sweep's datasets: one of each kind (tapping, tap-and-hold, drag, free air); fitting every
@@ -133,7 +138,13 @@ def _loop_kernel(source: str, method: str, side: str, guard: float | None, view:
 @functools.lru_cache(maxsize=16)
 def _fit_loop(source: str, transport: str) -> LoopRun:
     """The loss-free closed-loop run at FIT_SEED (the dataset's own length) methods are fitted on."""
-    return closed_loop_run(source, None, seed=FIT_SEED, loss="none", transport=TransportConfig.parse(transport))
+    return closed_loop_run(source, None, seed=FIT_SEED, duration=fit_duration(source), loss="none",
+                           transport=TransportConfig.parse(transport))
+
+
+def fit_duration(source: str) -> float:
+    """Simulated seconds of the loss-free run a closed-loop sweep fits ``source``'s methods on."""
+    return FIT_LENGTHS * get_scenario(source).default_duration_s
 
 
 @functools.lru_cache(maxsize=16)
