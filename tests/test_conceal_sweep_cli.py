@@ -64,7 +64,7 @@ def test_one_fit_per_receiver_view_shared_by_transports():
     assert rs._kernel("closed-loop", ds, "kalman", "human", 0.5, transport="ack:keepalive_ms=1") is shared
     own = closed_loop_run(ds, None, seed=rs.FIT_SEED, duration=rs.fit_duration(ds), loss="none",
                           transport=TransportConfig.parse("ack:keepalive_ms=1"))
-    fresh = fit_on_loop("kalman", "human", own, 0.5)
+    fresh = fit_on_loop("kalman", "human", own, 0.5, anchor_stride=rs.FIT_LENGTHS)
     for a in ("ip", "fp", "wp"):
         np.testing.assert_array_equal(getattr(shared, a), getattr(fresh, a))
 

@@ -240,23 +240,26 @@ def test_k_reset_empties_the_online_gate(parts):
     assert (st[-GATE_STATE:] == 0.0).all() and (st[:-GATE_STATE] == 1.0).all()
 
 
-def test_the_default_stride_leaves_a_fit_of_up_to_the_anchor_budget_as_it_was(parts):
-    """stride None thins only beyond MAX_TRAIN_ANCHORS / MAX_VAL_ANCHORS: below them it is stride 1."""
-    from lefo.predictors import direct
+def test_a_parts_anchor_stride_thins_the_training_and_validation_anchors(parts):
+    import dataclasses
+
+    from lefo.predictors.receiver import ReceiverPart
 
     train, val, _ = parts
-    a, b = (DirectRidge(WindowSpec("human", 20), horizons=4, stride=s).fit(train, val) for s in (None, 1))
-    np.testing.assert_array_equal(a.weights_, b.weights_)
-    np.testing.assert_array_equal(a.alpha_, b.alpha_)
-    pred = DirectRidge(WindowSpec("human", 20), horizons=4)
-    assert len(train) < direct.MAX_TRAIN_ANCHORS
-    j = np.arange(25_000)
-    for most, step in ((direct.MAX_TRAIN_ANCHORS, 3), (direct.MAX_VAL_ANCHORS, 7), (25_000, 1)):
-        np.testing.assert_array_equal(pred._thinned(j, most), j[::step])  # the smallest step within the budget
-    np.testing.assert_array_equal(DirectRidge(WindowSpec("human", 20), stride=2)._thinned(j, 10), j[::2])
-    with pytest.raises(ConfigError, match="stride must be an integer >= 1 or None"):
-        DirectRidge(WindowSpec("human", 20), stride=0)
+    tr, va = (dataclasses.replace(ReceiverPart.from_trace(p, "human"), anchor_stride=3) for p in (train, val))
+    pred = DirectRidge(WindowSpec("human", 20), horizons=2, stride=2)
+    seen, xy = {}, pred._xy
 
+    def spy(part, j, h):
+        seen.setdefault(id(part), j.copy())
+        return xy(part, j, h)
+
+    pred._xy = spy
+    pred.fit_parts(tr, va)
+    np.testing.assert_array_equal(seen[id(tr)], pred._anchors(tr)[::6])  # its own stride × the part's
+    np.testing.assert_array_equal(seen[id(va)], pred._anchors(va)[::3])
+    with pytest.raises(ConfigError, match="anchor_stride must be an integer >= 1"):
+        dataclasses.replace(tr, anchor_stride=0)
 
 def test_a_loss_free_fitting_run_is_cut_into_training_then_validation_with_no_row_left():
     from lefo.conceal.loop import closed_loop_run

@@ -36,12 +36,13 @@ HOLD_NAME = "hold"
 
 
 def fit_on_loop(name: str, side: str, ref: LoopRun, guard: float | None = 0.5,
-                spec: WindowSpec | None = None) -> ConcealKernel:
+                spec: WindowSpec | None = None, anchor_stride: int = 1) -> ConcealKernel:
     """The kernel of method ``name`` for receiver ``side``, fitted on the loss-free run ``ref``,
-    built with the run's window ``spec`` (None: the method's own, :func:`lefo.registry.window_of`)."""
+    built with the run's window ``spec`` (None: the method's own, :func:`lefo.registry.window_of`);
+    every ``anchor_stride``-th row anchors the ridge's fits (:func:`~lefo.predictors.receiver.loop_parts`)."""
     if ref.mode != "closed-loop":
         raise ConfigError(f"fit_on_loop needs a closed-loop run; got a {ref.mode} run")
-    train, val = loop_parts(ref, side)
+    train, val = loop_parts(ref, side, anchor_stride=anchor_stride)
     lo, hi = guard_bounds(train.view, train.true, guard)
     if name == HOLD_NAME:
         return hold_kernel(side, lo, hi)

@@ -46,8 +46,6 @@ logger = logging.getLogger(__name__)
 HUMAN_OFFSETS = (0, 1, 2, 3, 5, 8)
 #: Offsets d of the robot side's "own force at row r − d" features (with ``own_rows``).
 ROBOT_OFFSETS = (1, 2, 3, 5)
-#: The most training and validation anchors a fit takes by default (evenly strided beyond them).
-MAX_TRAIN_ANCHORS, MAX_VAL_ANCHORS = 9000, 4000
 #: Ridge strengths tried, × the number of training rows (features are standardised).
 LAMBDA_GRID = tuple(10.0 ** np.arange(-6, 2))
 
@@ -105,11 +103,9 @@ class DirectRidge(Predictor):
     Args:
         spec: the run's window spec (its ``window`` is the history w, ≥ 3).
         horizons: H, the number of per-horizon models (beyond H the H-th is used).
-        stride: use every ``stride``-th training and validation row as an anchor (1: all; None,
-            the default: the smallest stride that leaves at most ``MAX_TRAIN_ANCHORS`` training
-            and ``MAX_VAL_ANCHORS`` validation anchors, which bounds the fit's time and memory
-            and, on a long recording, spreads the anchors over all of it; neighbouring rows
-            at 1 kHz are nearly the same sample).
+        stride: use every ``stride``-th training row as an anchor (1: all), on top of the parts' own
+            ``anchor_stride`` (:class:`~lefo.predictors.receiver.ReceiverPart`), which also thins
+            the validation anchors.
         margin: envelope margin (× the training range of each feature).
         own_delay: the side is fitted to see its own rows up to r − own_delay when concealing
             row r (1: the closed loop's receivers, which decide row r before storing own row r;
@@ -128,17 +124,16 @@ class DirectRidge(Predictor):
 
     name = "ridge-direct"
 
-    def __init__(self, spec: WindowSpec, horizons: int = 64, stride: int | None = None, margin: float = 0.25,
+    def __init__(self, spec: WindowSpec, horizons: int = 64, stride: int = 1, margin: float = 0.25,
                  own_delay: int = 1, own_rows: bool = True, arm_grip: float | None = None) -> None:
         super().__init__(spec)
-        for arg, val, low in (("horizons", horizons, 1), ("stride", 1 if stride is None else stride, 1)):
+        for arg, val, low in (("horizons", horizons, 1), ("stride", stride, 1)):
             if not isinstance(val, (int, np.integer)) or val < low:
-                raise ConfigError(f"{self.name}: {arg} must be an integer >= {low}" + (" or None" if arg == "stride" else "")
-                                  + f"; got {val!r}")
+                raise ConfigError(f"{self.name}: {arg} must be an integer >= {low}; got {val!r}")
         if spec.window < 3:
             raise ConfigError(f"{self.name} needs a window of at least 3 samples; got {spec.window} (use --window 20)")
         self.horizons = int(horizons)
-        self.stride = None if stride is None else int(stride)
+        self.stride = int(stride)
         self.margin = float(margin)
         if own_delay not in (0, 1):
             raise ConfigError(f"{self.name}: own_delay must be 0 or 1; got {own_delay!r}")
@@ -172,11 +167,6 @@ class DirectRidge(Predictor):
                             + (f" in {len(part.starts)} trials" if part.starts else ""))
         return j
 
-    def _thinned(self, j: np.ndarray, most: int) -> np.ndarray:
-        """Every stride-th anchor: ``stride``, or where None the smallest leaving at most ``most``."""
-        step = self.stride if self.stride is not None else max(1, -(-j.size // most))
-        return j[::step]
-
     def _xy(self, part: ReceiverPart, j, h) -> tuple[np.ndarray, np.ndarray]:
         r = j + h
         o = np.maximum(r - self.own_delay, j) if self.side == "human" or self.own_rows else j
@@ -192,8 +182,8 @@ class DirectRidge(Predictor):
     def fit_parts(self, train: ReceiverPart, val: ReceiverPart) -> "DirectRidge":
         """Fit on what a receiver had (:class:`~lefo.predictors.receiver.ReceiverPart`): features
         from its own rows and its view of the remote rows, targets the remote truth."""
-        j_tr = self._thinned(self._anchors(train), MAX_TRAIN_ANCHORS)
-        j_va = self._thinned(self._anchors(val), MAX_VAL_ANCHORS)
+        j_tr = self._anchors(train)[:: self.stride * train.anchor_stride]
+        j_va = self._anchors(val)[:: val.anchor_stride]
         if self.own_rows:  # the replica's lag: the delay of the human row's force behind the robot's
             self.replica_ = fit_lag(train.own, train.view, train.true, j_tr, self.own_delay, self.replica_)
         H, d = self.horizons, self.n_features

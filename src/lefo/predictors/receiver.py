@@ -38,8 +38,14 @@ class ReceiverPart:
     #: 0 … n − 1: no window and no horizon may reach across one. 0 among them: the part is a
     #: recording of its own, not the continuation of the part before it (see :func:`joined`).
     starts: tuple[int, ...] = ()
+    #: every ``anchor_stride``-th row anchors the fits that take this part's rows as samples
+    #: (ridge-direct's): a simulated fitting run made k times longer than needed sets k, which spreads
+    #: as many anchors over k times as many movements (rows 1 ms apart are nearly the same sample).
+    anchor_stride: int = 1
 
     def __post_init__(self) -> None:
+        if not isinstance(self.anchor_stride, (int, np.integer)) or self.anchor_stride < 1:
+            raise ConfigError(f"ReceiverPart anchor_stride must be an integer >= 1; got {self.anchor_stride!r}")
         shapes = {a: np.shape(getattr(self, a)) for a in ("own", "view", "true")}
         n = shapes["own"][0] if len(shapes["own"]) == 2 else -1
         if any(s != (n, N_FEATURES) for s in shapes.values()):
@@ -78,22 +84,27 @@ class ReceiverPart:
         return cls(side, trace.side(side), rem, rem, float(trace.sample_rate_hz), trace.segment_starts())
 
     @classmethod
-    def from_loop(cls, run, side: str, start: int = 0, stop: int | None = None) -> "ReceiverPart":
+    def from_loop(cls, run, side: str, start: int = 0, stop: int | None = None,
+                  anchor_stride: int = 1) -> "ReceiverPart":
         """Closed-loop semantics, from a :class:`~lefo.conceal.run.LoopRun` (loss-free for fitting):
         the view is what the receiver used (delayed, held between deadband updates)."""
         rec = run.receivers[side]
         sl = slice(start, stop)
-        return cls(side, run.trace.side(side)[sl], rec.used[sl], rec.true[sl], float(run.trace.sample_rate_hz))
+        return cls(side, run.trace.side(side)[sl], rec.used[sl], rec.true[sl], float(run.trace.sample_rate_hz),
+                   anchor_stride=anchor_stride)
 
 
-def loop_parts(run, side: str, train_fraction: float = LOOP_TRAIN_FRACTION) -> tuple[ReceiverPart, ReceiverPart]:
+def loop_parts(run, side: str, train_fraction: float = LOOP_TRAIN_FRACTION,
+               anchor_stride: int = 1) -> tuple[ReceiverPart, ReceiverPart]:
     """The chronological training and validation parts of one side of a loss-free closed-loop run,
     all of it: such a run is only fitted on (every score is on runs of other seeds), so no test part
-    is held back. The first ``train_fraction`` of the rows train, the rest validate."""
+    is held back. The first ``train_fraction`` of the rows train, the rest validate; both parts
+    carry ``anchor_stride`` (:class:`ReceiverPart`)."""
     if not 0.0 < train_fraction < 1.0:
         raise ConfigError(f"loop_parts: train_fraction must lie in (0, 1); got {train_fraction!r}")
     a = int(round(len(run.trace) * train_fraction))
-    return ReceiverPart.from_loop(run, side, 0, a), ReceiverPart.from_loop(run, side, a, len(run.trace))
+    return (ReceiverPart.from_loop(run, side, 0, a, anchor_stride),
+            ReceiverPart.from_loop(run, side, a, len(run.trace), anchor_stride))
 
 
 def joined(train: ReceiverPart, val: ReceiverPart) -> ReceiverPart:
@@ -102,7 +113,7 @@ def joined(train: ReceiverPart, val: ReceiverPart) -> ReceiverPart:
     where the two are one run cut in two, as a closed-loop run's parts)."""
     return ReceiverPart(train.side, np.concatenate([train.own, val.own]), np.concatenate([train.view, val.view]),
                         np.concatenate([train.true, val.true]), train.sample_rate_hz,
-                        (*train.starts, *(len(train) + s for s in val.starts)))
+                        (*train.starts, *(len(train) + s for s in val.starts)), train.anchor_stride)
 
 
 def validation_sweep(name: str, train: ReceiverPart, val: ReceiverPart, horizons: int,

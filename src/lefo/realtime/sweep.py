@@ -55,10 +55,11 @@ log = logging.getLogger(__name__)
 
 #: The seed of the loss-free simulation every method is fitted on (the cells use 0, 1, …).
 FIT_SEED = 1_000_003
-#: That run is this many times the dataset's own length. The fits are data-starved at one length
-#: (10 % loss, bursts 5 and 20, 4 seeds, nine datasets, mirror / reach position 0.27 / 0.24 → 0.15 /
-#: 0.11 × hold on the operator side, 0.52 / 0.68 → 0.43 / 0.53 on the robot side, with the ridge's
-#: anchors thinned to the same count); six lengths gained nothing more on the robot side.
+#: That run is this many times the dataset's own length, and every FIT_LENGTHS-th row anchors the
+#: ridge's fits (as many anchors as one length gives, over that many times the movements). The
+#: fits are data-starved at one length (10 % loss, bursts 5 and 20, 4 seeds, nine datasets,
+#: mirror / reach position 0.27 / 0.24 → 0.15 / 0.11 × hold on the operator side, 0.52 / 0.68 →
+#: 0.43 / 0.53 on the robot side); six lengths gained nothing more on the robot side.
 FIT_LENGTHS = 3
 #: The transport column of a replay sweep: every sample is its own packet.
 REPLAY_TRANSPORT = "per-sample"
@@ -132,7 +133,7 @@ def _view(source: str, transport: str, side: str) -> str:
 @functools.lru_cache(maxsize=256)
 def _loop_kernel(source: str, method: str, side: str, guard: float | None, view: str) -> ConcealKernel:
     """``method`` fitted on the loss-free run whose ``side`` view has digest ``view``."""
-    return fit_on_loop(method, side, _VIEWS[view], guard)
+    return fit_on_loop(method, side, _VIEWS[view], guard, anchor_stride=FIT_LENGTHS)
 
 
 @functools.lru_cache(maxsize=16)
