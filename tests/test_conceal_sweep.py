@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import io
 import json
 
@@ -169,3 +170,30 @@ def test_a_goal_line_also_gives_the_mean_where_the_signal_varies():
     assert _where_varying(rows, "force", "m", **where) == "; 0.400 over the 2 where it varies"
     assert mean_over_sources(rows, "ratio_force", method="m", **where) == (pytest.approx(0.6), 3)
     assert _where_varying(rows[2:], "force", "m", **where) == ""  # every source varies: nothing added
+
+
+def _never_rows(force_b0: float) -> list[dict]:
+    """Rows of one method on two sources, 10 % loss, burst 5, two seeds; hold's force RMSE 0 on
+    source b, seed 0, where the method's is force_b0 (ratio x / 0)."""
+    rows = []
+    for src, seed, pos, frc, rmse_f in (("a", 0, 1.02, 0.5, 0.1), ("a", 1, 1.04, 0.5, 0.1),
+                                         ("b", 0, 0.5, math.inf if force_b0 else 1.0, force_b0),
+                                         ("b", 1, 0.5, 0.5, 0.1)):
+        rows.append({"source": src, "seed": seed, "rate": 0.10, "burst": 5.0, "method": "m", "side": "human",
+                     "transport": "t", "ratio_position": pos, "ratio_velocity": 0.5, "ratio_force": frc,
+                     "rmse_position": 1e-4, "rmse_velocity": 1e-3, "rmse_force": rmse_f})
+    return rows
+
+
+def test_never_worse_names_the_cells_where_hold_was_exact_and_the_error_there():
+    from lefo.conceal.sweep import SweepResult
+    from lefo.conceal.sweep_tables import _never_worse
+
+    cfg = SweepConfig(mode="closed-loop", sources=("a", "b"), methods=("m",), rates=(0.10,), bursts=(5.0,), seeds=(0, 1))
+    sel = dict(method="m", side="human", transport="t")
+    goal = _never_worse(SweepResult(cfg, _never_rows(0.0021), [], {}, {}), sel)
+    assert not goal.passed and goal.value == pytest.approx(1.03)  # the worst finite: a's position
+    assert "(worst: a, 10% loss, burst 5, position; and 1 cell where hold was exact on a seed and the method " \
+           "was not, its RMSE there at most: force 0.0021 N)" in goal.text
+    both_exact = _never_worse(SweepResult(cfg, _never_rows(0.0), [], {}, {}), sel)  # 0 / 0: counted 1
+    assert both_exact.passed and both_exact.value == pytest.approx(1.03) and "exact" not in both_exact.text

@@ -143,16 +143,9 @@ def _side_goals(result: SweepResult, side: str, m: str, transport: str) -> list[
         if n:
             out.append(Goal(f"{side} side, {m}, {GOAL_RATE:.0%} Bernoulli loss, {g} RMSE / hold (mean of {n}) "
                             f"<= {BERNOULLI_GOAL:g}", v, v <= BERNOULLI_GOAL))
-    worst, where = -math.inf, ""
-    for rate in result.config.rates:
-        for burst in result.config.bursts:
-            for g in _GROUPS:
-                for src, v in source_means(rows, f"ratio_{g}", rate=rate, burst=burst, **sel).items():
-                    if v > worst:
-                        worst, where = v, f"{src}, {rate:.0%} loss, burst {burst:g}, {g}"
-    if where:
-        out.append(Goal(f"{side} side, {m}, never above {NEVER_WORSE:g} × hold on any source × setting × group "
-                        f"(worst: {where})", worst, worst <= NEVER_WORSE))
+    never = _never_worse(result, sel)
+    if never is not None:
+        out.append(never)
     for burst in GOAL_BURSTS:
         acc, n = mean_over_sources(rows, "accuracy", rate=GOAL_RATE, burst=burst, **sel)
         hold, _ = mean_over_sources(rows, "accuracy_hold", rate=GOAL_RATE, burst=burst, **sel)
@@ -160,6 +153,39 @@ def _side_goals(result: SweepResult, side: str, m: str, transport: str) -> list[
             out.append(Goal(f"{side} side, {m}, burst {burst:g}, LeFo accuracy of the concealed rows above hold's "
                             f"({hold:.3f})", acc, acc > hold))
     return out
+
+
+#: How the never-worse goal prints an RMSE of each group: unit and scale.
+_UNITS = {"position": ("mm", 1e3), "velocity": ("mm/s", 1e3), "force": ("N", 1.0)}
+
+
+def _never_worse(result: SweepResult, sel: dict[str, Any]) -> Goal | None:
+    """Never above NEVER_WORSE × hold on any source × setting × group: the worst finite ratio, and
+    the cells where hold was exact on a seed (RMSE 0) and the method was not (a ratio x / 0, which
+    fails the goal whatever x is), with the method's largest RMSE on such seeds, per group."""
+    rows = result.rows
+    worst, where, exact = -math.inf, "", {}
+    for rate in result.config.rates:
+        for burst in result.config.bursts:
+            for g in _GROUPS:
+                for src, v in source_means(rows, f"ratio_{g}", rate=rate, burst=burst, **sel).items():
+                    if math.isinf(v):
+                        off = [float(r[f"rmse_{g}"]) for r in _select(rows, source=src, rate=rate, burst=burst, **sel)
+                               if math.isinf(float(r[f"ratio_{g}"]))]
+                        n, top = exact.get(g, (0, 0.0))
+                        exact[g] = (n + 1, max(top, *off))
+                    elif v > worst:
+                        worst, where = v, f"{src}, {rate:.0%} loss, burst {burst:g}, {g}"
+    if not where and not exact:
+        return None
+    text = f"{sel['side']} side, {sel['method']}, never above {NEVER_WORSE:g} × hold on any source × setting × group "
+    text += f"(worst: {where}" if where else "(no finite ratio"
+    if exact:
+        cells = sum(n for n, _ in exact.values())
+        off = ", ".join(f"{g} {top * _UNITS[g][1]:.3g} {_UNITS[g][0]}" for g, (_, top) in exact.items())
+        text += (f"; and {cells} cell{'s' * (cells != 1)} where hold was exact on a seed and the method was not, "
+                 f"its RMSE there at most: {off}")
+    return Goal(text + ")", worst, worst <= NEVER_WORSE and not exact)
 
 
 def _human_goals(result: SweepResult, m: str, transport: str) -> list[Goal]:
