@@ -255,6 +255,8 @@ def test_a_parts_anchor_stride_thins_the_training_and_validation_anchors(parts):
         return xy(part, j, h)
 
     pred._xy = spy
+    from lefo.predictors import direct
+    direct._FITS.clear()  # a cached fit would not call _xy
     pred.fit_parts(tr, va)
     np.testing.assert_array_equal(seen[id(tr)], pred._anchors(tr)[::6])  # its own stride × the part's
     np.testing.assert_array_equal(seen[id(va)], pred._anchors(va)[::3])
@@ -273,3 +275,36 @@ def test_a_loss_free_fitting_run_is_cut_into_training_then_validation_with_no_ro
     np.testing.assert_array_equal(val.view, ref.receivers["robot"].used[len(train):])
     with pytest.raises(ConfigError, match="train_fraction must lie in"):
         loop_parts(ref, "robot", 1.0)
+
+
+def test_the_same_fit_on_the_same_parts_is_taken_from_the_cache_as_a_copy(parts):
+    import dataclasses
+
+    from lefo.predictors import direct
+    from lefo.predictors.receiver import ReceiverPart
+
+    train, val, _ = parts
+    tr, va = (ReceiverPart.from_trace(p, "robot") for p in (train, val))
+    direct._FITS.clear()
+    first = DirectRidge(WindowSpec("robot", 20), horizons=3).fit_parts(tr, va)
+    calls = []
+    again = DirectRidge(WindowSpec("robot", 20), horizons=3)
+    again._fit_parts = lambda *a: calls.append(a)  # would refit
+    again.fit_parts(ReceiverPart.from_trace(train, "robot"), ReceiverPart.from_trace(val, "robot"))  # equal content
+    assert calls == []
+    np.testing.assert_array_equal(again.weights_, first.weights_)
+    again.weights_[0, 0, 0] += 1.0  # a copy: the cached state and the first fit are untouched
+    assert again.weights_[0, 0, 0] != first.weights_[0, 0, 0]
+    third = DirectRidge(WindowSpec("robot", 20), horizons=3).fit_parts(tr, va)
+    np.testing.assert_array_equal(third.weights_, first.weights_)
+    # different data, or other settings: a fit of its own
+    moved = dataclasses.replace(tr, true=tr.true + np.where(np.arange(len(tr))[:, None] == 40, 1e-3, 0.0))
+    other = DirectRidge(WindowSpec("robot", 20), horizons=3)
+    other._fit_parts = lambda *a: calls.append("data")
+    other.fit_parts(moved, va)
+    wider = DirectRidge(WindowSpec("robot", 20), horizons=3, margin=0.5)
+    wider._fit_parts = lambda *a: calls.append("settings")
+    wider.fit_parts(tr, va)
+    assert calls == ["data", "settings"]
+    assert len(direct._FITS) <= direct.FIT_CACHE
+    direct._FITS.clear()  # the stubs above cached unfitted states

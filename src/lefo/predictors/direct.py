@@ -21,6 +21,8 @@ that part it is never worse than hold, per horizon and feature.
 
 from __future__ import annotations
 
+import collections
+import copy
 import logging
 
 import numpy as np
@@ -46,6 +48,9 @@ logger = logging.getLogger(__name__)
 HUMAN_OFFSETS = (0, 1, 2, 3, 5, 8)
 #: Offsets d of the robot side's "own force at row r − d" features (with ``own_rows``).
 ROBOT_OFFSETS = (1, 2, 3, 5)
+#: Fits kept for reuse (:meth:`DirectRidge.fit_parts`): the settings and the parts' digests → the fitted state.
+_FITS: "collections.OrderedDict[tuple, dict]" = collections.OrderedDict()
+FIT_CACHE = 4
 #: Ridge strengths tried, × the number of training rows (features are standardised).
 LAMBDA_GRID = tuple(10.0 ** np.arange(-6, 2))
 
@@ -181,7 +186,25 @@ class DirectRidge(Predictor):
 
     def fit_parts(self, train: ReceiverPart, val: ReceiverPart) -> "DirectRidge":
         """Fit on what a receiver had (:class:`~lefo.predictors.receiver.ReceiverPart`): features
-        from its own rows and its view of the remote rows, targets the remote truth."""
+        from its own rows and its view of the remote rows, targets the remote truth. The same
+        fit on the same parts (the methods that blend with this one each fit it) is taken from
+        a small cache of the last fits in this process, a copy of the fitted state."""
+        key = (self._settings(), train.digest(), val.digest())
+        if key in _FITS:
+            _FITS.move_to_end(key)
+            self.__dict__.update(copy.deepcopy(_FITS[key]))
+            return self
+        self._fit_parts(train, val)
+        _FITS[key] = copy.deepcopy({k: v for k, v in vars(self).items() if k.endswith("_")})  # the fitted state
+        while len(_FITS) > FIT_CACHE:
+            _FITS.popitem(last=False)
+        return self
+
+    def _settings(self) -> tuple:
+        """Everything besides the data that a fit depends on."""
+        return (self.spec, self.horizons, self.stride, self.margin, self.own_delay, self.own_rows, self.arm_grip)
+
+    def _fit_parts(self, train: ReceiverPart, val: ReceiverPart) -> None:
         j_tr = self._anchors(train)[:: self.stride * train.anchor_stride]
         j_va = self._anchors(val)[:: val.anchor_stride]
         if self.own_rows:  # the replica's lag: the delay of the human row's force behind the robot's
@@ -211,7 +234,6 @@ class DirectRidge(Predictor):
             self.alpha_[h - 1] = shrinkage(pred, yv)
         logger.info("%s (%s side): lambda/n per horizon %s, alpha mean %.2f", self.name, self.side,
                     np.round(np.log10(self.lam_.mean(axis=1)), 1), self.alpha_.mean())
-        return self
 
     @property
     def _replica_col(self) -> int:

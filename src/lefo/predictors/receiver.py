@@ -11,6 +11,7 @@ it is what the receiver actually used (:meth:`ReceiverPart.from_loop`, the close
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,6 +56,14 @@ class ReceiverPart:
             raise DataError(f"ReceiverPart segment starts must be distinct rows in 0 … {n - 1}, ascending; "
                             f"got {starts}")
         object.__setattr__(self, "starts", starts)
+
+    def digest(self) -> str:
+        """A digest of everything in the part (its arrays, rate, segments and anchor stride)."""
+        h = hashlib.sha256(f"{self.side}|{self.sample_rate_hz!r}|{self.starts}|{self.anchor_stride}".encode())
+        for a in (self.own, self.view, self.true):
+            h.update(str(a.shape).encode())
+            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+        return h.hexdigest()
 
     def within(self, rows: np.ndarray, back: int, ahead: int) -> np.ndarray:
         """(m,) bool: rows j whose rows j − back … j + ahead all lie in one segment."""
