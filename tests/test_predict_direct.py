@@ -308,3 +308,25 @@ def test_the_same_fit_on_the_same_parts_is_taken_from_the_cache_as_a_copy(parts)
     assert calls == ["data", "settings"]
     assert len(direct._FITS) <= direct.FIT_CACHE
     direct._FITS.clear()  # the stubs above cached unfitted states
+
+
+def test_fits_in_threads_share_the_cache_safely(parts):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from lefo.predictors import direct
+
+    train, val, _ = parts
+    direct._FITS.clear()
+    spans = [(0, len(train)), (50, len(train)), (100, len(train)), (0, len(train))]  # 3 distinct parts, one twice
+
+    def fit(span):
+        a, b = span
+        return DirectRidge(WindowSpec("human", 20), horizons=2).fit(train.slice(a, b), val).weights_
+
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(fit, spans * 3))
+    for i, span in enumerate(spans * 3):
+        np.testing.assert_array_equal(got[i], got[spans.index(span)])
+    assert not np.array_equal(got[0], got[1])
+    assert len(direct._FITS) == 3
+    direct._FITS.clear()

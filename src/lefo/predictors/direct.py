@@ -24,6 +24,7 @@ from __future__ import annotations
 import collections
 import copy
 import logging
+import threading
 
 import numpy as np
 import scipy.linalg
@@ -51,6 +52,7 @@ ROBOT_OFFSETS = (1, 2, 3, 5)
 #: Fits kept for reuse (:meth:`DirectRidge.fit_parts`): the settings and the parts' digests → the fitted state.
 _FITS: "collections.OrderedDict[tuple, dict]" = collections.OrderedDict()
 FIT_CACHE = 4
+_FITS_LOCK = threading.Lock()
 #: Ridge strengths tried, × the number of training rows (features are standardised).
 LAMBDA_GRID = tuple(10.0 ** np.arange(-6, 2))
 
@@ -190,14 +192,19 @@ class DirectRidge(Predictor):
         fit on the same parts (the methods that blend with this one each fit it) is taken from
         a small cache of the last fits in this process, a copy of the fitted state."""
         key = (self._settings(), train.digest(), val.digest())
-        if key in _FITS:
-            _FITS.move_to_end(key)
-            self.__dict__.update(copy.deepcopy(_FITS[key]))
+        with _FITS_LOCK:  # fits in threads of one process: one look-up or one insertion at a time
+            cached = _FITS.get(key)
+            if cached is not None:
+                _FITS.move_to_end(key)
+        if cached is not None:
+            self.__dict__.update(copy.deepcopy(cached))
             return self
         self._fit_parts(train, val)
-        _FITS[key] = copy.deepcopy({k: v for k, v in vars(self).items() if k.endswith("_")})  # the fitted state
-        while len(_FITS) > FIT_CACHE:
-            _FITS.popitem(last=False)
+        state = copy.deepcopy({k: v for k, v in vars(self).items() if k.endswith("_")})  # the fitted state
+        with _FITS_LOCK:
+            _FITS[key] = state
+            while len(_FITS) > FIT_CACHE:
+                _FITS.popitem(last=False)
         return self
 
     def _settings(self) -> tuple:
