@@ -26,11 +26,8 @@ Sizes: :func:`quick_config` (``make run``: 10 % loss, bursts 5 and 20, four data
 from __future__ import annotations
 
 import functools
-import hashlib
 import logging
-from typing import Any
 
-import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .. import registry
@@ -43,6 +40,7 @@ from ..conceal.sweep import BASELINE, DEFAULT_BURSTS, DEFAULT_RATES, SweepCell, 
 from ..errors import ConfigError, LefoError
 from ..features import SIDES
 from ..network.transport import TransportConfig
+from ..predictors.receiver import ReceiverPart
 from ..runs import load_source
 from ..sim import get_scenario, list_datasets, simulate
 from ..trace import Trace
@@ -115,11 +113,7 @@ def _view_key(ref: LoopRun, side: str) -> str:
     """A digest of everything a fit learns from on ``side``: its own rows, the remote rows as it
     held them, the remote truth. Transports whose loss-free runs agree on it (e.g. plain and ack
     with keep-alives: at 0 % loss they deliver the same updates at the same ticks) share one fit."""
-    rec = ref.receivers[side]
-    h = hashlib.sha256(side.encode())
-    for a in (ref.trace.side(side), rec.used, rec.true):
-        h.update(np.ascontiguousarray(a).tobytes())
-    key = h.hexdigest()
+    key = ReceiverPart.from_loop(ref, side).digest()
     _VIEWS.setdefault(key, ref)
     return key
 
@@ -138,7 +132,7 @@ def _loop_kernel(source: str, method: str, side: str, guard: float | None, view:
 
 @functools.lru_cache(maxsize=16)
 def _fit_loop(source: str, transport: str) -> LoopRun:
-    """The loss-free closed-loop run at FIT_SEED (the dataset's own length) methods are fitted on."""
+    """The loss-free closed-loop run at FIT_SEED (FIT_LENGTHS times the dataset's length) methods are fitted on."""
     return closed_loop_run(source, None, seed=FIT_SEED, duration=fit_duration(source), loss="none",
                            transport=TransportConfig.parse(transport))
 
