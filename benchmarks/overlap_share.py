@@ -140,6 +140,7 @@ def main() -> None:
     ap.add_argument("--datasets", nargs="+", default=None, help="default: every simulated dataset")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes, one dataset each (default 1)")
     ap.add_argument("--out", type=Path, default=None, help="write the table as Markdown here")
+    ap.add_argument("--per-dataset", action="store_true", help="also print each dataset's table")
     args = ap.parse_args()
     datasets = args.datasets or [name for name, _ in list_datasets()]
     bursts = tuple(args.bursts)
@@ -147,6 +148,10 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         parts = list(pool.map(dataset_sums, datasets, [args.method] * len(datasets), [bursts] * len(datasets),
                               [args.seeds] * len(datasets), [args.lag] * len(datasets)))
+    if args.per_dataset:
+        for name, part in zip(datasets, parts):
+            print(f"## {name}")
+            print("\n".join(table(part, args.method, bursts)))
     lines = table(merged(parts), args.method, bursts)
     took = time.perf_counter() - t0
     print("\n".join(lines))
