@@ -58,7 +58,10 @@ def test_numpy_forward_equals_torch_and_dropout_is_off():
         win = pred.spec.build(trace.human, trace.robot)
         a = pred.predict_batch(win.human, win.robot)
         b = forward_numpy(pred.export_arrays(), win.human, win.robot)
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-9)
+        # float32 layers: torch's and NumPy's sums round differently (torch's kernel and its order
+        # can change with the threads it gets), by ~1e-7 of the outputs' scale; a wrong layer,
+        # activation or dropout left on moves them by ~1e-2 of it
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6 * np.abs(b).max())
         np.testing.assert_array_equal(a, pred.predict_batch(win.human, win.robot))  # eval mode: deterministic
         arrays = pred.export_arrays()
         assert [w.shape for w in arrays["weights"]] == [(16, 2 * W * 9), (16, 16), (output_dim(side, "lefo"), 16)]
