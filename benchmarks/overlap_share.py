@@ -47,28 +47,26 @@ CLASSES = ("single", "other first", "this first")
 TRANSPORT = "ack:keepalive_ms=1"
 
 
-def run_starts(concealed: np.ndarray) -> np.ndarray:
-    """For each row, the first row of the loss run it is in (−1 where it is not concealed)."""
-    idx = np.arange(len(concealed))
-    begins = concealed & ~np.concatenate([[False], concealed[:-1]])
-    start = np.maximum.accumulate(np.where(begins, idx, -1))
-    return np.where(concealed, start, -1)
+def run_starts(horizon: np.ndarray) -> np.ndarray:
+    """For each row, the first row of the loss run it is in (−1 where it is not concealed), from a
+    receiver's ``horizon`` (k = 1, 2, … inside a loss run, 0 elsewhere: :class:`~lefo.conceal.run.ReceiverRun`)."""
+    return np.where(horizon > 0, np.arange(len(horizon)) - horizon + 1, -1)
 
 
 def classify(this: np.ndarray, other: np.ndarray, lag: int) -> np.ndarray:
-    """0 single, 1 other first, 2 this first, for every row (meaningful where ``this`` is concealed).
+    """0 single, 1 other first, 2 this first, for every row (meaningful where ``this`` conceals),
+    from the two receivers' ``horizon`` arrays.
 
-    ``other`` counts at row t when it is concealed at any of rows t − lag … t; its loss run is
-    the latest of those rows' runs."""
+    ``other`` counts at row t when it conceals at any of rows t − lag … t; its loss run is the
+    latest of those rows' runs."""
     n = len(this)
     near = np.zeros(n, dtype=bool)
     other_start = np.full(n, -1)
     starts = run_starts(other)
     for back in range(lag + 1):
-        near[back:] |= other[:n - back]
+        near[back:] |= other[:n - back] > 0
         other_start[back:] = np.maximum(other_start[back:], starts[:n - back])
-    this_start = run_starts(this)
-    out = np.where(other_start + lag <= this_start, 1, 2)
+    out = np.where(other_start + lag <= run_starts(this), 1, 2)
     return np.where(near, out, 0)
 
 
@@ -82,7 +80,7 @@ def dataset_sums(dataset: str, method: str, bursts: tuple[float, ...], seeds: in
             for side in SIDES:
                 for m, run in runs.items():
                     rec, other = run.receivers[side], run.receivers[OTHER_SIDE[side]]
-                    cls = classify(rec.concealed, other.concealed, lag)
+                    cls = classify(rec.horizon, other.horizon, lag)
                     rows = rec.concealed & rec.scored
                     for group, cols in GROUPS.items():
                         se = ((rec.used[:, cols] - rec.true[:, cols]) ** 2).sum(axis=1)

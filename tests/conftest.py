@@ -6,6 +6,9 @@ can choose its length and seed; all are deterministic for a given seed.
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 
 from lefo.trace import Trace
@@ -93,3 +96,11 @@ def magnitudes_trace(n: int = 300, seed: int = 1, name: str = "demo") -> Trace:
     return Trace(time=np.arange(n) / 1000.0, human=rng.normal(size=(n, 9)) * scale,
                  robot=rng.normal(size=(n, 9)) * scale / 3, name=name, seed=seed,
                  params={"scenario": "x", "stiffness_n_per_m": 1200.0, "nested": {"a": [1, 2]}})
+
+
+def load_script(path: Path):
+    """A script outside the package (scripts/, benchmarks/) imported as a module."""
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

@@ -3,25 +3,27 @@ its table's ratios against the squared errors they come from."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import load_script
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "overlap_share.py"
 
 
 @pytest.fixture(scope="module")
 def ov():
-    spec = importlib.util.spec_from_file_location("overlap_share", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(SCRIPT)
 
 
 def _b(s: str) -> np.ndarray:
-    return np.array([c == "1" for c in s])
+    """A receiver's ``horizon`` from a loss pattern ("1" concealed): k = 1, 2, … along each run."""
+    h = np.zeros(len(s), dtype=np.int64)
+    for t, c in enumerate(s):
+        h[t] = (h[t - 1] + 1 if t else 1) if c == "1" else 0
+    return h
 
 
 def test_run_starts(ov):
