@@ -56,3 +56,52 @@ def test_recently_used_folders_survive_pruning_however_many(tmp_path):
     current.mkdir()
     assert _numba_cache.prune(current, now=now) == []
     assert len(list(tmp_path.iterdir())) == 11
+
+
+_PROBE = ("import numpy as np, lefo, numba\n"
+          "from lefo.conceal.k_behind import behind_keep\n"
+          "behind_keep(np.zeros(5), 1.0)\n"
+          "print(lefo.__file__, sum(behind_keep.stats.cache_hits.values()), sum(behind_keep.stats.cache_misses.values()),"
+          " numba.config.CACHE_LOCATOR_CLASSES.split(',')[0])\n")
+
+
+def _probe(src: Path, cache: Path, **extra: str) -> list[str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_") and k != "PYTHONPATH"}
+    env.update(LEFO_NUMBA_CACHE=str(cache), PYTHONPATH=str(src), **extra)
+    out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, check=True)
+    return out.stdout.split()
+
+
+def test_two_copies_of_the_same_sources_share_one_compilation(tmp_path):
+    import shutil
+
+    root = Path(_numba_cache.__file__).parent
+    for name in ("a", "b"):
+        shutil.copytree(root, tmp_path / name / "lefo", ignore=shutil.ignore_patterns("__pycache__"))
+    cache = tmp_path / "cache"
+    first = _probe(tmp_path / "a", cache)
+    second = _probe(tmp_path / "b", cache)
+    # the first copy compiles, the second (another absolute path) loads what the first compiled
+    assert first == [str(tmp_path / "a" / "lefo" / "__init__.py"), "0", "1", "lefo._numba_cache.PackageLocator"]
+    assert second == [str(tmp_path / "b" / "lefo" / "__init__.py"), "1", "0", "lefo._numba_cache.PackageLocator"]
+    (folder,) = cache.iterdir()
+    assert [p.name for p in (folder / "lefo" / "conceal").iterdir() if p.suffix == ".nbi"] == [
+        "k_behind.behind_keep-56.py%d%d.nbi" % sys.version_info[:2]]
+    # an edit to the second copy makes another version: its own folder, compiled afresh
+    with open(tmp_path / "b" / "lefo" / "conceal" / "k_behind.py", "a") as fh:
+        fh.write("\n# edited\n")
+    assert _probe(tmp_path / "b", cache)[1:3] == ["0", "1"]
+    assert len(list(cache.iterdir())) == 2
+    # the user's own locators win
+    user = _probe(tmp_path / "a", tmp_path / "cache2", NUMBA_CACHE_LOCATOR_CLASSES="UserProvidedCacheLocator")
+    assert user[1:] == ["0", "1", "UserProvidedCacheLocator"]
+
+
+def test_the_package_locator_declines_files_outside_the_package(tmp_path):
+    outside = tmp_path / "mod.py"
+    outside.write_text("def f():\n    return 1\n")
+    ns: dict = {}
+    exec(compile(outside.read_text(), str(outside), "exec"), ns)
+    assert _numba_cache.PackageLocator.from_function(ns["f"], str(outside)) is None
+    inside = Path(_numba_cache.__file__)
+    assert _numba_cache.PackageLocator.from_function(_numba_cache.prune, str(inside)) is not None

@@ -14,6 +14,14 @@ Each version of the sources compiles into its own folder (about 70 MB), so the f
 versions no longer run are removed when a new one is made: every ``numba-<hash>`` sibling
 unused for :data:`STALE_S` (its modification time, refreshed by each process that uses it),
 except the :data:`KEEP` most recently used, which a checkout switched back to reuses.
+
+Inside that folder numba would file each module's kernels under a hash of the module's absolute
+path, so another copy of the same sources (an installed wheel beside the checkout, a second
+clone) compiled everything again. Since the folder already names the sources' content, lefo's
+modules are filed under their path inside the package instead (:class:`PackageLocator`, through
+numba's ``NUMBA_CACHE_LOCATOR_CLASSES`` hook, set only when lefo chose the folder and the user
+set no locators): every copy of one version shares one compilation. numba still checks each
+module's own content hash (its source stamp) before it loads a kernel.
 """
 
 from __future__ import annotations
@@ -22,18 +30,44 @@ import hashlib
 import os
 import re
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["configure", "prune"]
+from numba.core import config as numba_config
+from numba.core.caching import UserProvidedCacheLocator
+
+__all__ = ["configure", "prune", "PackageLocator"]
 
 #: Folders of other source versions unused for this long (s) are removed, ...
 STALE_S = 3 * 24 * 3600.0
 #: ... but for this many of the most recently used.
 KEEP = 4
 _NAME = re.compile(r"numba-[0-9a-f]{16}")
+#: The package's folder: the modules under it are filed by their path inside it.
+_PACKAGE = Path(__file__).resolve().parent
+#: numba's own locators, in numba's order, after lefo's (they file everything else).
+_NUMBA_LOCATORS = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator", "IPythonCacheLocator",
+                   "ZipCacheLocator")
+
+
+class PackageLocator(UserProvidedCacheLocator):
+    """numba's locator for ``NUMBA_CACHE_DIR``, but a lefo module's kernels go under its folder's
+    path inside the package (``lefo/conceal``), not a hash of its absolute path; for any other
+    file it declines, and numba's own locators take it."""
+
+    def __init__(self, py_func, py_file):
+        super().__init__(py_func, py_file)
+        rel = Path(py_file).resolve().parent.relative_to(_PACKAGE)
+        self._cache_path = os.path.join(numba_config.CACHE_DIR, "lefo", *rel.parts)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        try:
+            Path(py_file).resolve().relative_to(_PACKAGE)
+        except (ValueError, OSError):
+            return None
+        return super().from_function(py_func, py_file)
 
 
 def _source_hash(package: Path) -> str:
@@ -75,8 +109,10 @@ def configure() -> str | None:
             except OSError:
                 pass  # housekeeping only: the cache works without it
             os.environ["NUMBA_CACHE_DIR"] = str(folder)
-            if "numba" in sys.modules:  # numba read its configuration already: tell it too
-                sys.modules["numba"].config.CACHE_DIR = str(folder)
+            if not os.environ.get("NUMBA_CACHE_LOCATOR_CLASSES"):  # the user's locators win
+                os.environ["NUMBA_CACHE_LOCATOR_CLASSES"] = ",".join((f"{__name__}.PackageLocator", *_NUMBA_LOCATORS))
+            numba_config.CACHE_DIR = str(folder)  # numba read its configuration already: tell it too
+            numba_config.CACHE_LOCATOR_CLASSES = os.environ["NUMBA_CACHE_LOCATOR_CLASSES"]
             return str(folder)
     return None
 
