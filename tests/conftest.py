@@ -7,11 +7,23 @@ can choose its length and seed; all are deterministic for a given seed.
 from __future__ import annotations
 
 import importlib.util
+import os
 from pathlib import Path
 
-import numpy as np
+# One BLAS / OpenMP thread per test process, as lefo's own workers run (the suite runs two
+# processes on two cores): threads beside a second worker oversubscribe the cores, and the
+# ridge fits' 400 x 400 eigendecompositions ran 2x slower on two threads even on an idle core.
+# Set before NumPy loads its BLAS, inherited by the commands the tests start; the user's own
+# settings win.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from lefo.trace import Trace
+import numpy as np  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+threadpool_limits(1)  # where a plugin loaded NumPy before this file
+
+from lefo.trace import Trace  # noqa: E402
 
 
 def trace_of(human: np.ndarray, robot: np.ndarray, name: str = "synthetic") -> Trace:
