@@ -28,6 +28,7 @@ import threading
 
 import numpy as np
 import scipy.linalg
+from threadpoolctl import threadpool_limits
 
 from ..conceal.k_replica import SENT_STATE
 from ..conceal.k_direct import GATE_STATE, n_direct_features, n_robot_own_features, pack_direct, pack_robot_own
@@ -199,7 +200,11 @@ class DirectRidge(Predictor):
         if cached is not None:
             self.__dict__.update(copy.deepcopy(cached))
             return self
-        self._fit_parts(train, val)
+        # one BLAS thread: the fit is then the same whatever threads the caller's process has (a
+        # threaded eigendecomposition rounds differently; the sweep's workers run one thread), and
+        # faster: the 400 x 400 problems ran 2.4x slower on this machine's two threads, idle
+        with threadpool_limits(1):
+            self._fit_parts(train, val)
         state = copy.deepcopy({k: v for k, v in vars(self).items() if k.endswith("_")})  # the fitted state
         with _FITS_LOCK:
             _FITS[key] = state
