@@ -35,7 +35,12 @@ import time
 from pathlib import Path
 
 from numba.core import config as numba_config
-from numba.core.caching import UserProvidedCacheLocator
+
+try:  # numba's own locator for NUMBA_CACHE_DIR (numba.core.caching, not a public module)
+    from numba.core import caching as _caching
+    from numba.core.caching import UserProvidedCacheLocator
+except ImportError:  # another numba than the pinned one: its own locators, each copy compiles apart
+    _caching, UserProvidedCacheLocator = None, None
 
 __all__ = ["configure", "prune", "PackageLocator"]
 
@@ -46,12 +51,13 @@ KEEP = 4
 _NAME = re.compile(r"numba-[0-9a-f]{16}")
 #: The package's folder: the modules under it are filed by their path inside it.
 _PACKAGE = Path(__file__).resolve().parent
-#: numba's own locators, in numba's order, after lefo's (they file everything else).
-_NUMBA_LOCATORS = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator", "IPythonCacheLocator",
-                   "ZipCacheLocator")
+#: numba's own locators, in numba's order, after lefo's (they file everything else); the names
+#: this numba has (the hook resolves them in numba.core.caching).
+_NUMBA_LOCATORS = tuple(n for n in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator",
+                                    "IPythonCacheLocator", "ZipCacheLocator") if hasattr(_caching, n))
 
 
-class PackageLocator(UserProvidedCacheLocator):
+class PackageLocator(UserProvidedCacheLocator or object):
     """numba's locator for ``NUMBA_CACHE_DIR``, but a lefo module's kernels go under its folder's
     path inside the package (``lefo/conceal``), not a hash of its absolute path; for any other
     file it declines, and numba's own locators take it."""
@@ -109,10 +115,11 @@ def configure() -> str | None:
             except OSError:
                 pass  # housekeeping only: the cache works without it
             os.environ["NUMBA_CACHE_DIR"] = str(folder)
-            if not os.environ.get("NUMBA_CACHE_LOCATOR_CLASSES"):  # the user's locators win
+            if UserProvidedCacheLocator is not None and not os.environ.get("NUMBA_CACHE_LOCATOR_CLASSES"):
+                # (the user's locators win)
                 os.environ["NUMBA_CACHE_LOCATOR_CLASSES"] = ",".join((f"{__name__}.PackageLocator", *_NUMBA_LOCATORS))
             numba_config.CACHE_DIR = str(folder)  # numba read its configuration already: tell it too
-            numba_config.CACHE_LOCATOR_CLASSES = os.environ["NUMBA_CACHE_LOCATOR_CLASSES"]
+            numba_config.CACHE_LOCATOR_CLASSES = os.environ.get("NUMBA_CACHE_LOCATOR_CLASSES", "")
             return str(folder)
     return None
 
