@@ -332,25 +332,29 @@ def test_fits_in_threads_share_the_cache_safely(parts):
     direct._FITS.clear()
 
 
-_FIT_DIGEST = ("import hashlib, numpy as np\n"
+_FIT_DIGEST = ("import hashlib, sys, threading\n"
                "from lefo.conceal.loop import closed_loop_run\n"
                "from lefo.conceal.fitting import fit_on_loop\n"
                "run = closed_loop_run('tapping_max_stiffness_z', None, seed=7, duration=2.0, loss='none')\n"
-               "k = fit_on_loop('ridge-direct', 'human', run)\n"
-               "print(hashlib.sha256(k.fp.tobytes()).hexdigest())\n")
+               "out = []\n"
+               "def fit(): out.append(hashlib.sha256(fit_on_loop('ridge-direct', 'human', run).fp.tobytes()).hexdigest())\n"
+               "ts = [threading.Thread(target=fit) for _ in range(int(sys.argv[1]))]\n"
+               "[t.start() for t in ts]; [t.join() for t in ts]\n"
+               "print(' '.join(out))\n")
 
 
 def test_the_fit_is_the_same_whatever_blas_threads_the_process_has():
     """The ridge fits on one BLAS thread, so a process with more (a user's script, a notebook) gets
     the kernel the sweep's one-thread workers get (a threaded eigendecomposition rounds otherwise:
-    without the limit these digests differed on two threads)."""
+    without the limit these digests differed on two threads), fits in two threads at once too."""
     import os
     import subprocess
     import sys
 
     digests = []
-    for threads in ("1", "2"):
+    for threads in ("1", "2"):  # with two BLAS threads, two fits at once in two Python threads
         env = {**os.environ, "OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
-        out = subprocess.run([sys.executable, "-c", _FIT_DIGEST], env=env, capture_output=True, text=True, check=True)
-        digests.append(out.stdout.strip())
-    assert len(digests[0]) == 64 and digests[0] == digests[1]
+        out = subprocess.run([sys.executable, "-c", _FIT_DIGEST, threads], env=env, capture_output=True, text=True,
+                             check=True)
+        digests += out.stdout.split()
+    assert len(digests) == 3 and len(digests[0]) == 64 and len(set(digests)) == 1, digests

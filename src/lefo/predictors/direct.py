@@ -54,6 +54,8 @@ ROBOT_OFFSETS = (1, 2, 3, 5)
 _FITS: "collections.OrderedDict[tuple, dict]" = collections.OrderedDict()
 FIT_CACHE = 4
 _FITS_LOCK = threading.Lock()
+#: Held by a fit while it limits the process's BLAS to one thread.
+_BLAS_LOCK = threading.RLock()
 #: Ridge strengths tried, × the number of training rows (features are standardised).
 LAMBDA_GRID = tuple(10.0 ** np.arange(-6, 2))
 
@@ -202,8 +204,10 @@ class DirectRidge(Predictor):
             return self
         # one BLAS thread: the fit is then the same whatever threads the caller's process has (a
         # threaded eigendecomposition rounds differently; the sweep's workers run one thread), and
-        # faster: the 400 x 400 problems ran 2.4x slower on this machine's two threads, idle
-        with threadpool_limits(1):
+        # faster: the 400 x 400 problems ran 2.4x slower on this machine's two threads, idle. The
+        # limit is the process's, so fits in threads take turns (one thread's restoring it would
+        # otherwise let another's fit finish on more threads)
+        with _BLAS_LOCK, threadpool_limits(1):
             self._fit_parts(train, val)
         state = copy.deepcopy({k: v for k, v in vars(self).items() if k.endswith("_")})  # the fitted state
         with _FITS_LOCK:
