@@ -85,8 +85,11 @@ def test_two_copies_of_the_same_sources_share_one_compilation(tmp_path):
     assert first == [str(tmp_path / "a" / "lefo" / "__init__.py"), "0", "1", "lefo._numba_cache.PackageLocator"]
     assert second == [str(tmp_path / "b" / "lefo" / "__init__.py"), "1", "0", "lefo._numba_cache.PackageLocator"]
     (folder,) = cache.iterdir()
+    from lefo.conceal.k_behind import behind_keep
+
+    line = behind_keep.py_func.__code__.co_firstlineno  # numba's name for the index: module.function-line
     assert [p.name for p in (folder / "lefo" / "conceal").iterdir() if p.suffix == ".nbi"] == [
-        "k_behind.behind_keep-56.py%d%d.nbi" % sys.version_info[:2]]
+        "k_behind.behind_keep-%d.py%d%d.nbi" % (line, *sys.version_info[:2])]
     # an edit to the second copy makes another version: its own folder, compiled afresh
     with open(tmp_path / "b" / "lefo" / "conceal" / "k_behind.py", "a") as fh:
         fh.write("\n# edited\n")
