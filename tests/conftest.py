@@ -13,15 +13,16 @@ from pathlib import Path
 # One BLAS / OpenMP thread per test process, as lefo's own workers run (the suite runs two
 # processes on two cores): threads beside a second worker oversubscribe the cores, and the
 # ridge fits' 400 x 400 eigendecompositions ran 2x slower on two threads even on an idle core.
-# Set before NumPy loads its BLAS, inherited by the commands the tests start; the user's own
-# settings win.
+# The variables reach the commands the tests start; the user's own settings win.
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import numpy as np  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
-threadpool_limits(1)  # where a plugin loaded NumPy before this file
+# pytest's plugins load NumPy before this file, so its BLAS read none of them: limit it here
+_threads = os.environ["OMP_NUM_THREADS"]
+threadpool_limits(int(_threads) if _threads.isdigit() and int(_threads) > 0 else 1)
 
 from lefo.trace import Trace  # noqa: E402
 

@@ -1,6 +1,7 @@
 """numba's cache folder is keyed by the package's sources, so an edit can never run stale code."""
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -73,8 +74,6 @@ def _probe(src: Path, cache: Path, **extra: str) -> list[str]:
 
 
 def test_two_copies_of_the_same_sources_share_one_compilation(tmp_path):
-    import shutil
-
     root = Path(_numba_cache.__file__).parent
     for name in ("a", "b"):
         shutil.copytree(root, tmp_path / name / "lefo", ignore=shutil.ignore_patterns("__pycache__"))

@@ -1,5 +1,9 @@
 """ridge-direct: kernel against the numpy path, gating, the information boundary."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -347,10 +351,6 @@ def test_the_fit_is_the_same_whatever_blas_threads_the_process_has():
     """The ridge fits on one BLAS thread, so a process with more (a user's script, a notebook) gets
     the kernel the sweep's one-thread workers get (a threaded eigendecomposition rounds otherwise:
     without the limit these digests differed on two threads), fits in two threads at once too."""
-    import os
-    import subprocess
-    import sys
-
     digests = []
     for threads in ("1", "2"):  # with two BLAS threads, two fits at once in two Python threads
         env = {**os.environ, "OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
