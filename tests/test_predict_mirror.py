@@ -204,7 +204,7 @@ def test_with_the_senders_log_the_replica_follows_the_transports_re_sends(fitted
     rows = {}
     for told in (False, True):
         st = fitted._state()
-        k_mirror.mirror_reset(fp, st)
+        k_mirror.mirror_reset(ip, fp, st)
         c = np.zeros(9)
         out = np.zeros_like(robot)
         for j in range(len(own)):

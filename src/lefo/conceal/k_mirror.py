@@ -31,16 +31,26 @@ sender's log, which cannot diverge).
 
 Forward losses: while the transport's acknowledgements say the robot's receiver is behind on the
 operator's stream (:func:`mirror_link`, from the closed loop's ``k_link``), the robot follows its
-own concealment, not the replica's goals, until it catches up: the concealed force is
-hold + (1 − p)(blend − hold), p = exp(−(r − s)/m) the chance that it is still behind at row r
-(s the robot slot the acknowledgement is from, m the mean length of the episodes seen so far,
-from a prior of 10 slots). Without it, in the closed loop at 10 % loss, burst 20, 86–96 % of the
-replica's squared force error on tapping and drag came from the rows where the robot was behind,
-where the replica was 1.5–9 × worse than hold.
+own concealment, not the replica's goals, until it catches up. With a **shadow** (a copy of the
+robot's kernel, :mod:`lefo.conceal.k_shadow`, put in by :func:`lefo.conceal.shadow.with_shadow`)
+the replica runs that concealment itself: the robot receiver's operator rows are the sender's held
+rows lag_f rows back (kept whole, 9 features, per own row), its own rows the replica's; when an
+episode is announced from robot slot s, the replica's ticks from s − :data:`SHADOW_BACK` + 1 on are
+run again with the goal p · (the copy's concealment from the robot's last real row s −
+:data:`SHADOW_BACK`) + (1 − p) · (the sent row), p = exp(−(t − s)/m) the chance that it is still
+behind at tick t (m the mean length of the episodes seen so far, from a prior of 10 slots:
+:mod:`lefo.conceal.k_behind`); when its end is announced, from the slot it caught up on, on the sent
+rows again, the run between its real rows filled in as its receiver fills it. Without a shadow the
+concealed force leans to hold instead, hold + (1 − p)(blend − hold) (the robot's concealment keeps
+its force near what it was). Without either, in the closed loop at 10 % loss, burst 20, 86–96 % of
+the replica's squared force error on tapping and drag came from the rows where the robot was
+behind, where the replica was 1.5–9 × worse than hold.
 
-What it does not replicate (approximations): the robot's own concealment while it is behind, a
-re-send by the transport (caught up with at the next fresh contact row), the forward jitter (one fixed
-lag_f, the goal mixed with the one a row older by a fitted weight: an expectation, not the
+What it does not replicate (approximations): the robot's concealment where no acknowledgement
+announced it (a lost keep-alive, or the robot's stream lost too: the episode's start is then
+later than the robot's), the robot's backward sender log inside the copy (it copies the deadband),
+a re-send by the transport (caught up with at the next fresh contact row), the forward jitter (one
+fixed lag_f, the goal mixed with the one a row older by a fitted weight: an expectation, not the
 arrival), faces that are not axis-aligned.
 
 Concealment of row r: the replica row at r (computed from own rows ≤ r − lag_f ≤ o) and the
@@ -52,7 +62,9 @@ out = hold + βm (replica − hold) + βd (direct − hold), β fitted on valida
 ``fp`` = [envelope (ENVELOPE) | kv, v_floor m/s, cap m, k N/m, f_max N, μs, μd, hysteresis, ε m, f_on N,
 normal_ratio, dt s, cut margin m, jitter weight w, goal tolerance m | βm (3·H·9) | βd (3·H·9) | the direct block's fp];
 ``st`` = [head (ST_HEAD) | goal sent after own row q (RING·3) | proxy P[t] (RING·3) | goal G[t]
-(RING·3) | constraints NC[t] (RING) | row scratch (9) | direct scratch].
+(RING·3) | constraints NC[t] (RING) | row scratch (9) | direct scratch] (+ with a shadow: the copied
+kernel's st, then the shadow's region, :data:`SHADOW_REGION`); ``ip`` ends with the shadow's header
+(:data:`lefo.conceal.k_shadow.SHADOW_HEAD` entries, kind −1 without one).
 """
 
 from __future__ import annotations
@@ -66,10 +78,12 @@ from ..sim.proxy import proxy_step
 from .k_behind import BEHIND_STATE, behind_keep, behind_update
 from .k_direct import direct_predict
 from .k_replica import SENT_STATE, log_kept, sent_mark, was_sent
-from .kernel import ENVELOPE
+from .k_shadow import NO_SHADOW, SHADOW_HEAD, shadow_kind, shadow_predict, shadow_reset
+from .kernel import ENVELOPE, MAX_HORIZON, fill_run
 
 __all__ = ["IP_HEAD", "FP_HEAD", "RING_ROWS", "N_REGIMES", "state_size", "mirror_reset", "mirror_advance",
-           "mirror_render", "mirror_observe", "mirror_link", "mirror_sent", "mirror_predict", "REPLICA_STATE"]
+           "mirror_render", "mirror_observe", "mirror_link", "mirror_sent", "mirror_predict", "REPLICA_STATE",
+           "SHADOW_REGION", "SHADOW_BACK"]
 
 IP_HEAD = 5
 #: Start of this kind's own parameters in ``fp`` (after the guard).
@@ -105,6 +119,28 @@ _ROW = _SENT + SENT_STATE
 _DX = _ROW + 9
 #: The state a copy of the replica needs: everything before its row scratch (:mod:`lefo.conceal.k_mirror_fit`).
 REPLICA_STATE = _ROW
+# the shadow's region of st (only with a shadow, :mod:`lefo.conceal.k_shadow`), after the copied
+# kernel's own st: the robot's own rows as the replica has them (RING·9), the robot receiver's
+# operator rows (RING·9), the sender's held row after each own row q (RING·9), the replica's slip
+# state per tick (RING), the sender's last sent row (9), the episode [active, the robot's last real
+# row, the tick it caught up, fill pending], a row of scratch (9)
+_SO = 0
+_SR = _SO + 9 * RING_ROWS
+_SG = _SR + 9 * RING_ROWS
+_SS = _SG + 9 * RING_ROWS
+_SL = _SS + RING_ROWS
+_SC = _SL + 9
+_SX = _SC + 4
+#: Floats of the shadow's region.
+SHADOW_REGION = _SX + 9
+#: Rows between the robot slot whose acknowledgement first says it is behind and the robot's last
+#: real row taken for it: the slot itself lacks the update, and the robot often went stale a tick or
+#: more before (a lost keep-alive, which no acknowledgement shows). 2 against 1: the operator's force
+#: 0.375 / 0.348 → 0.373 / 0.346 × hold at bursts 5 / 20 (4-seed sweep, 10 % loss, mirror / reach).
+SHADOW_BACK = 2
+#: Whether the concealed force still leans to hold by the chance the robot is still behind when
+#: the replica follows the shadow of the robot's concealment (the lean stood in for it).
+LEAN_WITH_SHADOW = False
 
 
 def state_size(direct_scratch: int) -> int:
@@ -113,7 +149,12 @@ def state_size(direct_scratch: int) -> int:
 
 
 @nb.njit(cache=True, nogil=True)
-def mirror_reset(fp, st):  # pragma: no cover - compiled
+def mirror_reset(ip, fp, st):  # pragma: no cover - compiled
+    if shadow_kind(ip) != NO_SHADOW:
+        b = _shadow_base(ip)
+        for i in range(b, b + SHADOW_REGION):
+            st[i] = 0.0
+        shadow_reset(ip, st)
     for i in range(_ROW):
         st[i] = 0.0
     st[_QD], st[_TD], st[_SLIP] = -1.0, -1.0, 1.0
@@ -123,8 +164,21 @@ def mirror_reset(fp, st):  # pragma: no cover - compiled
         st[_CMIN + i], st[_CMAX + i] = FAR, -FAR
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _shadow_base(ip):  # pragma: no cover - compiled
+    """Where the shadow's region starts in st (after the copied kernel's st)."""
+    h = ip.shape[0] - SHADOW_HEAD
+    return ip[h + 3] + ip[h + 4]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _rows(st, a):  # pragma: no cover - compiled
+    """The ring of RING_ROWS × 9 at st[a:]."""
+    return st[a:a + 9 * RING_ROWS].reshape((RING_ROWS, 9))
+
+
 @nb.njit(cache=True, nogil=True)
-def _sender_row(fp, st, own, q):  # pragma: no cover - compiled
+def _sender_row(ip, fp, st, own, q):  # pragma: no cover - compiled
     """The forward sender at own row q: its log where the loop keeps one (:func:`mirror_sent`),
     else a copy of its deadband (loop.py's _forward_trigger); the held goal after it."""
     qq = q % own.shape[0]
@@ -144,6 +198,14 @@ def _sender_row(fp, st, own, q):  # pragma: no cover - compiled
     g = _GS + 3 * (q % RING_ROWS)
     for i in range(3):
         st[g + i] = st[_LP + i]
+    if shadow_kind(ip) != NO_SHADOW:  # the whole row the robot receiver holds after own row q
+        b = _shadow_base(ip)
+        if send:
+            for f in range(9):
+                st[b + _SL + f] = own[qq, f]
+        gq = b + _SG + 9 * (q % RING_ROWS)
+        for f in range(9):
+            st[gq + f] = st[b + _SL + f]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -159,6 +221,8 @@ def _proxy_tick(ip, fp, st, t):  # pragma: no cover - compiled
     w = fp[_E + 13]  # the forward jitter: the row sent one tick earlier is the one held with weight w
     for i in range(3):
         st[g + i] = (1.0 - w) * st[gs + i] + w * st[gs2 + i]
+    if shadow_kind(ip) != NO_SHADOW:
+        _shadow_goal(ip, fp, st, t, q, q2, w, g)
     if t == 0:  # the robot's proxy starts at the device's first position
         for i in range(3):
             st[_PX + i] = st[g + i]
@@ -167,10 +231,68 @@ def _proxy_tick(ip, fp, st, t):  # pragma: no cover - compiled
     nc, slip = proxy_step(st[_PX:_PX + 3], st[g:g + 3], planes, box, fp[_E + 5], fp[_E + 6], fp[_E + 7], fp[_E + 8],
                           st[_SLIP] != 0.0)
     st[_SLIP] = 1.0 if slip else 0.0
+    if shadow_kind(ip) != NO_SHADOW:
+        st[_shadow_base(ip) + _SS + t % RING_ROWS] = st[_SLIP]
     p = _P + 3 * (t % RING_ROWS)
     for i in range(3):
         st[p + i] = st[_PX + i]
     st[_NC + t % RING_ROWS] = nc
+
+
+@nb.njit(cache=True, nogil=True)
+def _shadow_goal(ip, fp, st, t, q, q2, w, g):  # pragma: no cover - compiled
+    """Replica tick t with a shadow: the robot receiver's operator row t is the sender's held row
+    lag_f rows earlier (mixed as the goal is); while the robot is behind (after its last real row),
+    its concealment of that row by the copied kernel, which becomes the goal (the robot's proxy
+    follows it); at the tick it caught up, the run between its real rows is filled in, as its
+    receiver fills it (:func:`lefo.conceal.kernel.fill_run`)."""
+    b = _shadow_base(ip)
+    rem = _rows(st, b + _SR)
+    tt = t % RING_ROWS
+    ga, gb = b + _SG + 9 * (q % RING_ROWS), b + _SG + 9 * (q2 % RING_ROWS)
+    for f in range(9):
+        rem[tt, f] = (1.0 - w) * st[ga + f] + w * st[gb + f]
+    c = b + _SC
+    sj = int(st[c + 1])
+    if st[c] != 0.0 and t > sj:
+        out = st[b + _SX:b + _SX + 9]
+        if t - sj < MAX_HORIZON and sj >= 0:
+            shadow_predict(ip, fp, st, _rows(st, b + _SO), rem, sj, t - 1, t, out)
+        else:  # beyond the longest horizon the robot's receiver holds its previous concealment
+            for f in range(9):
+                out[f] = rem[(t - 1) % RING_ROWS, f]
+        for f in range(9):
+            rem[tt, f] = out[f]
+        # the goal expected at t: the robot's concealment with the chance p that it is still
+        # behind (from the slot last heard; k_behind's memoryless episodes), else the sent row
+        p = 1.0 - behind_keep(st[_BEHIND:_BEHIND + BEHIND_STATE], t)
+        for i in range(3):
+            st[g + i] += p * (out[i] - st[g + i])
+    elif st[c + 3] != 0.0 and t >= st[c + 2]:
+        if sj >= 0:
+            fill_run(rem, sj, t)
+        st[c + 3] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def _shadow_own(ip, fp, st, t):  # pragma: no cover - compiled
+    """The robot's own row t as the replica has it, for the copied kernel's window."""
+    mirror_render(ip, fp, st, t, _rows(st, _shadow_base(ip) + _SO)[t % RING_ROWS])
+
+
+@nb.njit(cache=True, nogil=True)
+def _rollback(ip, st, t0):  # pragma: no cover - compiled
+    """Undo the replica's ticks after t0 (they are run again with the goals now known): the proxy
+    and its slip state back to tick t0's. Nothing when t0 is not behind the newest tick or is gone."""
+    td = int(st[_TD])
+    if t0 < 0 or td <= t0 or td - t0 >= RING_ROWS - ip[4] - 2:
+        return
+    b = _shadow_base(ip)
+    p = _P + 3 * (t0 % RING_ROWS)
+    for i in range(3):
+        st[_PX + i] = st[p + i]
+    st[_SLIP] = st[b + _SS + t0 % RING_ROWS]
+    st[_TD] = t0
 
 
 @nb.njit(cache=True, nogil=True)
@@ -183,11 +305,14 @@ def mirror_sent(st, t):  # pragma: no cover - compiled
 def mirror_advance(ip, fp, st, own, o):  # pragma: no cover - compiled
     """Run the replica over own rows up to o: the sender to row o, the proxy to tick o + lag_f."""
     for q in range(int(st[_QD]) + 1, o + 1):
-        _sender_row(fp, st, own, q)
+        _sender_row(ip, fp, st, own, q)
         st[_QD] = q
+    shadow = shadow_kind(ip) != NO_SHADOW
     for t in range(int(st[_TD]) + 1, int(st[_QD]) + ip[0] + 1):
         _proxy_tick(ip, fp, st, t)
         st[_TD] = t
+        if shadow:
+            _shadow_own(ip, fp, st, t)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -350,6 +475,13 @@ def _regoal(ip, fp, st, own, rem, j):  # pragma: no cover - compiled
                 b = _GS + 3 * (r % RING_ROWS)
                 for i in range(3):
                     st[b + i] = own[qq, i]
+            if shadow_kind(ip) != NO_SHADOW:  # the whole held row too
+                sb = _shadow_base(ip)
+                for f in range(9):
+                    st[sb + _SL + f] = own[qq, f]
+                for r in range(q, qd + 1):
+                    for f in range(9):
+                        st[sb + _SG + 9 * (r % RING_ROWS) + f] = own[qq, f]
             return
 
 
@@ -365,10 +497,23 @@ def mirror_observe(ip, fp, st, own, rem, j, o):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def mirror_link(st, behind, heard):  # pragma: no cover - compiled
+def mirror_link(ip, st, behind, heard):  # pragma: no cover - compiled
     """The transport's acknowledgements: ``behind`` = 1 while the robot's receiver is behind on the
-    operator's stream, as of robot slot ``heard`` (:mod:`lefo.conceal.k_behind`)."""
+    operator's stream, as of robot slot ``heard`` (:mod:`lefo.conceal.k_behind`). With a shadow,
+    an episode's start makes the replica run again from the robot's last real row with the robot's
+    concealment as its goal, its end from the tick the robot caught up with the sent rows."""
+    was = st[_BEHIND] != 0.0
     behind_update(st[_BEHIND:_BEHIND + BEHIND_STATE], behind, heard)
+    if shadow_kind(ip) == NO_SHADOW or (behind != 0) == was:
+        return
+    c = _shadow_base(ip) + _SC
+    if behind != 0:
+        sj = heard - SHADOW_BACK
+        st[c], st[c + 1], st[c + 3] = 1.0, sj, 0.0
+        _rollback(ip, st, sj)
+    else:
+        st[c], st[c + 2], st[c + 3] = 0.0, heard, 1.0
+        _rollback(ip, st, heard - 1)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -401,6 +546,8 @@ def mirror_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - co
     # operator's motion, and the newest real robot row may be an old one (the backward deadband
     # sends nothing in free air)
     keep = behind_keep(st[_BEHIND:_BEHIND + BEHIND_STATE], r)
+    if shadow_kind(ip) != NO_SHADOW and not LEAN_WITH_SHADOW:
+        keep = 1.0  # the replica follows the robot's own concealment: no stand-in for it
     for f in range(9):
         hold = rem[jj, f]
         d = fp[bm + f] * (c[f] - hold) + fp[bd + f] * (out[f] - hold)

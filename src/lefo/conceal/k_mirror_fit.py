@@ -14,7 +14,7 @@ __all__ = ["mirror_trace", "mirror_sweep"]
 def mirror_trace(ip, fp, st, own, rem, rows, regime):  # pragma: no cover - compiled
     """Fitting helper: a loss-free receiver over full arrays own, rem (n, 9): observe every row j
     (own rows ≤ j − 1, the closed loop's), the replica's row j into rows[j], its regime."""
-    k_mirror.mirror_reset(fp, st)
+    k_mirror.mirror_reset(ip, fp, st)
     c = st[k_mirror.REPLICA_STATE:k_mirror.REPLICA_STATE + 9]
     for j in range(rem.shape[0]):
         k_mirror.mirror_observe(ip, fp, st, own, rem, j, j - 1 if j > 0 else 0)
@@ -29,7 +29,7 @@ def mirror_sweep(ip, fp, st, st2, own, rem, first, H, pred, regime):  # pragma: 
     each anchor j = first + m, a copy of the state runs a loss from j + 1 on as the closed loop
     does (own rows ≤ r − 1 for row r): replica rows j + 1 … j + H into pred[m] (H, 9), their
     regimes into regime[m] (H,)."""
-    k_mirror.mirror_reset(fp, st)
+    k_mirror.mirror_reset(ip, fp, st)
     n = rem.shape[0]
     c = st2[k_mirror.REPLICA_STATE:k_mirror.REPLICA_STATE + 9]
     for j in range(n - H):

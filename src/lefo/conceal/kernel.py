@@ -195,7 +195,7 @@ def k_reset(kind, ip, fp, wp, st, sw, si):  # pragma: no cover - compiled
     elif kind == DIRECT_NET:
         k_dnet.dnet_reset(ip, st)
     elif kind == MIRROR:
-        k_mirror.mirror_reset(fp, st)
+        k_mirror.mirror_reset(ip, fp, st)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -216,7 +216,7 @@ def k_link(kind, ip, fp, wp, st, sw, si, behind, heard):  # pragma: no cover - c
     """The transport's word on the other direction (see the module docstring); kinds that do not
     use it do nothing."""
     if kind == MIRROR:
-        k_mirror.mirror_link(st, behind, heard)
+        k_mirror.mirror_link(ip, st, behind, heard)
 
 
 @nb.njit(cache=True, nogil=True)

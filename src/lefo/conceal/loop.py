@@ -28,6 +28,7 @@ from ..sim import LinkParams, SimResult, get_scenario
 from ..sim.runner import run
 from .kernel import ConcealKernel, hold_kernel
 from .run import LoopRun, ReceiverRun
+from .shadow import pair_kernels
 
 __all__ = ["closed_loop_run", "reference_run", "lossy_link", "WARMUP_S", "DEFAULT_TRANSPORT"]
 
@@ -64,14 +65,18 @@ def closed_loop_run(dataset: str, kernels: dict[str, ConcealKernel] | None = Non
                     duration: float | None = None, loss: str = "gilbert_elliott", loss_rate: float = 0.1,
                     burst_mean: float = 5.0, transport: TransportConfig | None = None,
                     link: LinkParams | None = None, reference: SimResult | None = None,
-                    warmup_s: float = WARMUP_S) -> LoopRun:
+                    warmup_s: float = WARMUP_S, shadow: bool = True) -> LoopRun:
     """One closed-loop run of ``dataset`` with the receivers' ``kernels`` (a side left out holds).
 
     ``reference`` may pass the loss-free run of the same (dataset, seed, duration, transport,
-    link) to save its simulation (see :func:`reference_run`)."""
+    link) to save its simulation (see :func:`reference_run`). ``shadow``: the operator's ``mirror``
+    gets a copy of the robot receiver's kernel (:func:`lefo.conceal.shadow.pair_kernels`), as both
+    ends of a session can agree on; False runs the two kernels as given."""
     scenario = get_scenario(dataset)
     transport = transport or DEFAULT_TRANSPORT
     kernels = {side: (kernels or {}).get(side) or hold_kernel(side) for side in ("human", "robot")}
+    if shadow:
+        kernels = pair_kernels(kernels)
     lossy = lossy_link(loss, loss_rate, burst_mean, link)
     if reference is None:
         reference = reference_run(dataset, seed=seed, duration=duration, transport=transport, link=link)

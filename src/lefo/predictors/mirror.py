@@ -25,7 +25,7 @@ import logging
 
 import numpy as np
 
-from ..conceal import k_mirror, k_mirror_fit
+from ..conceal import k_mirror, k_mirror_fit, k_shadow
 from ..conceal.pydriver import windows_one_step
 from ..conceal.kernel import MIRROR, RING, ConcealKernel, envelope_prefix
 from ..errors import ConfigError, DataError
@@ -100,7 +100,8 @@ class MirrorModel(Predictor):
                               p["hysteresis"], p["epsilon"], p["f_on"], p["normal_ratio"], p["dt"], p["cut_margin"], jitter, p["goal_tol"]],
                              bm.ravel(), bd.ravel(), dk.fp])
         head[3] = fp.size - dk.fp.size
-        return np.concatenate([head, dk.ip]), fp
+        no_shadow = np.array([k_shadow.NO_SHADOW] + [0] * (k_shadow.SHADOW_HEAD - 1), dtype=np.int64)
+        return np.concatenate([head, dk.ip, no_shadow]), fp
 
     def _state(self) -> np.ndarray:
         return np.zeros(k_mirror.state_size(self.direct_.kernel().st0.size))

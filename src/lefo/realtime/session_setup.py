@@ -6,7 +6,9 @@
   :data:`lefo.conceal.session.TRAINING_SEED_OFFSET`); in replay on what it held in a loss-free
   in-process replay of the recording's training and validation parts. ``lefo`` / ``mse`` come
   from a checkpoint's lean networks (:func:`lefo.conceal.k_lean.lean_kernel`). A one-sided method
-  holds on the other side. Every kernel is clipped to the guard envelope.
+  holds on the other side. Every kernel is clipped to the guard envelope. In closed loop the
+  operator's ``mirror`` carries a copy of the robot's kernel (:func:`lefo.conceal.shadow.pair_kernels`),
+  as the simulator's loop gives it.
 - :func:`closed_inputs` / :func:`replay_inputs`: the arrays each endpoint reads (its inputs file).
 - :func:`in_process`: both sides (:mod:`lefo.realtime.sides`) tick by tick in this process, with
   the channel's schedule and no sockets: what the live session computes when every packet is
@@ -30,6 +32,7 @@ from ..conceal.loop import closed_loop_run
 from ..conceal.replay import Boundary
 from ..conceal.run import LoopRun, ReceiverRun
 from ..conceal.session import TRAINING_SEED_OFFSET
+from ..conceal.shadow import pair_kernels
 from ..errors import ConfigError
 from ..features import OTHER_SIDE, SIDES
 from ..network.channel import Channel
@@ -81,7 +84,8 @@ def session_kernels(method: str, mode: str, *, models: dict[str, Any], guard: fl
                                   transport=transport, link=link)
     else:
         fit_run = held_view(fit_trace, transport, link)
-    return {side: _fit(method, side, fit_run, models, guard) for side in SIDES}
+    kernels = {side: _fit(method, side, fit_run, models, guard) for side in SIDES}
+    return pair_kernels(kernels) if mode == "closed-loop" else kernels  # as the simulator's loop pairs them
 
 
 def held_view(trace: Trace, transport: TransportConfig, link: LinkParams) -> LoopRun:
