@@ -8,7 +8,9 @@ and the simulated seconds per wall-clock second. The learned concealer is LeFo's
 paper's size (12 / 8 hidden layers of 100 ReLU units; random weights: the cost does not depend on
 what it learned), run by the lean kernel; lefo's concealers (``ridge-direct`` on both sides, and
 the best pair ``mirror`` / ``reach``) are fitted as the sweep fits them, on what each receiver held
-in a loss-free run of another seed, and read the senders' logs the loop keeps (``k_sent``).
+in a loss-free run of another seed, and read the senders' logs the loop keeps (``k_sent``);
+``mirror`` carries its shadow of ``reach`` (:func:`lefo.conceal.shadow.pair_kernels`), as in
+:func:`~lefo.conceal.loop.closed_loop_run`.
 
     .venv/bin/python benchmarks/bench_closed_loop.py [--repeat 5]
 """
@@ -26,6 +28,7 @@ import torch  # noqa: E402
 
 from lefo.conceal.fitting import fit_on_loop  # noqa: E402
 from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run, lossy_link  # noqa: E402
+from lefo.conceal.shadow import pair_kernels  # noqa: E402
 from lefo.model.nets import build_network  # noqa: E402
 from lefo.model.normalise import Normaliser  # noqa: E402
 from lefo.model.predictor import LefoPredictor  # noqa: E402
@@ -69,7 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     ref = closed_loop_run(DATASET, None, seed=100, loss="none")  # what each receiver held, loss-free
     kernels["ridge-direct"] = {s: fit_on_loop("ridge-direct", s, ref) for s in ("human", "robot")}
-    kernels["mirror / reach"] = {"human": fit_on_loop("mirror", "human", ref), "robot": fit_on_loop("reach", "robot", ref)}
+    kernels["mirror / reach, no shadow"] = {"human": fit_on_loop("mirror", "human", ref),
+                                            "robot": fit_on_loop("reach", "robot", ref)}
+    kernels["mirror / reach"] = pair_kernels(kernels["mirror / reach, no shadow"])  # as closed_loop_run pairs them
     scenario = get_scenario(DATASET)
     link = lossy_link("gilbert_elliott", 0.1, 20.0)
     bare = _best(lambda: run(scenario, 0), args.repeat)

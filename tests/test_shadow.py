@@ -121,6 +121,8 @@ def test_an_announced_episode_puts_the_replica_on_the_robots_concealment(fitted)
     assert np.abs(before[sj + 1:s1, 0:3] - robot[sj + 1:s1, 0:3]).max() > 1e-4  # the operator moved on meanwhile
     np.testing.assert_array_equal(after[sj + 1:s1, 0:3], before[sj + 1:s1, 0:3])  # the episode's rows stay
     np.testing.assert_array_equal(after[s1:end + 1, 0:3], robot[s1:end + 1, 0:3])  # caught up: the sent rows
+    # never told (a streaming receiver has no transport): the shadowed kernel is the plain one
+    np.testing.assert_array_equal(_free_air(shadowed, own_rows, rem_rows, {}, end), _free_air(plain, own_rows, rem_rows, {}, end))
 
 
 def test_pairing_and_refusals(fitted):

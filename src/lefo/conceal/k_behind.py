@@ -20,6 +20,10 @@ that dataset's pooled error; but over the full sweep the robot side's force got 
 burst 20 on contact / reach (0.68 → 0.71): the operator side's own concealer follows the robot's
 force in short episodes, so hold is the wrong guess there.
 
+The same p weighs ``mirror``'s shadow of the robot's concealer against the sent rows
+(:mod:`lefo.conceal.k_mirror`): there the replica's goal is p × the robot's concealment + (1 − p) ×
+the sent row, and the force no longer leans.
+
 State (:data:`BEHIND_STATE` entries): [behind (0/1), s (the slot heard), the slot the episode
 began, the total length of the episodes seen, their number].
 """
