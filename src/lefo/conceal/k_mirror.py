@@ -37,7 +37,7 @@ the replica runs that concealment itself: the robot receiver's operator rows are
 rows lag_f rows back (kept whole, 9 features, per own row), its own rows the replica's; when an
 episode is announced from robot slot s, the replica's ticks from s − :data:`SHADOW_BACK` + 1 on are
 run again with the goal p · (the copy's concealment from the robot's last real row s −
-:data:`SHADOW_BACK`) + (1 − p) · (the sent row), p = exp(−(t − s)/m) the chance that it is still
+:data:`SHADOW_BACK`) + (1 − p) · (the sent row), p = exp(−max(t − s, 0)/m) the chance it is still
 behind at tick t (m the mean length of the episodes seen so far, from a prior of 10 slots:
 :mod:`lefo.conceal.k_behind`); when its end is announced, from the slot it caught up on, on the sent
 rows again, the run between its real rows filled in as its receiver fills it. Without a shadow the
@@ -138,9 +138,6 @@ SHADOW_REGION = _SX + 9
 #: more before (a lost keep-alive, which no acknowledgement shows). 2 against 1: the operator's force
 #: 0.375 / 0.348 → 0.373 / 0.346 × hold at bursts 5 / 20 (4-seed sweep, 10 % loss, mirror / reach).
 SHADOW_BACK = 2
-#: Whether the concealed force still leans to hold by the chance the robot is still behind when
-#: the replica follows the shadow of the robot's concealment (the lean stood in for it).
-LEAN_WITH_SHADOW = False
 
 
 def state_size(direct_scratch: int) -> int:
@@ -243,9 +240,10 @@ def _proxy_tick(ip, fp, st, t):  # pragma: no cover - compiled
 def _shadow_goal(ip, fp, st, t, q, q2, w, g):  # pragma: no cover - compiled
     """Replica tick t with a shadow: the robot receiver's operator row t is the sender's held row
     lag_f rows earlier (mixed as the goal is); while the robot is behind (after its last real row),
-    its concealment of that row by the copied kernel, which becomes the goal (the robot's proxy
-    follows it); at the tick it caught up, the run between its real rows is filled in, as its
-    receiver fills it (:func:`lefo.conceal.kernel.fill_run`)."""
+    its concealment of that row by the copied kernel, and the goal moves to it by the chance p
+    that the robot is still behind (its proxy follows its concealment); at the tick it caught up,
+    the run between its real rows is filled in, as its receiver fills it
+    (:func:`lefo.conceal.kernel.fill_run`)."""
     b = _shadow_base(ip)
     rem = _rows(st, b + _SR)
     tt = t % RING_ROWS
@@ -546,8 +544,8 @@ def mirror_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - co
     # operator's motion, and the newest real robot row may be an old one (the backward deadband
     # sends nothing in free air)
     keep = behind_keep(st[_BEHIND:_BEHIND + BEHIND_STATE], r)
-    if shadow_kind(ip) != NO_SHADOW and not LEAN_WITH_SHADOW:
-        keep = 1.0  # the replica follows the robot's own concealment: no stand-in for it
+    if shadow_kind(ip) != NO_SHADOW:
+        keep = 1.0  # the replica follows the robot's own concealment: the lean stood in for it
     for f in range(9):
         hold = rem[jj, f]
         d = fp[bm + f] * (c[f] - hold) + fp[bd + f] * (out[f] - hold)
