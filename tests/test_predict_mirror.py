@@ -17,6 +17,8 @@ from lefo.sim import LinkParams, get_scenario
 from lefo.sim.runner import run
 from lefo.windows import WindowSpec
 
+from _conceal_driver import conceal_past
+
 H = 8
 #: One tick each way, no jitter: the robot holds the human's sent row from the next tick on.
 STEADY = LinkParams(forward=ChannelConfig(delay_ms=1.0), backward=ChannelConfig(delay_ms=1.0))
@@ -90,20 +92,7 @@ def test_nothing_beyond_own_o_and_remote_j_is_read(fitted):
     moved = 0
     for j in (900, 1400, 2100):
         st0, own, rem = run_to(kern, own_rows, rem_rows, j)
-        outs = []
-        for noisy in (False, True):
-            st, o_ring, r_ring = st0.copy(), own.copy(), rem.copy()
-            out, got = np.zeros(9), []
-            for r in range(j + 1, j + 30):
-                o = r - 1
-                o_ring[o % RING] = own_rows[o]
-                for q in range(o + 1, o + 60):  # rows the receiver does not have: truth or noise
-                    o_ring[q % RING] = rng.normal(size=9) if noisy else own_rows[q]
-                for q in range(j + 1, j + 60):
-                    r_ring[q % RING] = rng.normal(size=9) if noisy else rem_rows[q]
-                k_predict(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], o_ring, r_ring, j, o, r, out)
-                got.append(out.copy())
-            outs.append(np.array(got))
+        outs = [conceal_past(kern, st0, own, rem, own_rows, rem_rows, j, rng, noisy) for noisy in (False, True)]
         np.testing.assert_array_equal(outs[0], outs[1])
         moved += np.any(outs[0] != rem_rows[j])
     assert moved == 3  # it does conceal (not hold) in these runs

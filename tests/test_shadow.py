@@ -5,7 +5,6 @@ still behind (a closed form with a holding robot, in free air where the replica 
 
 import numpy as np
 import pytest
-
 from lefo.conceal import k_behind, k_mirror, k_shadow
 from lefo.conceal.kernel import DIRECT, MIRROR, REACH, RING, ConcealKernel, hold_kernel, k_link, k_observe, k_predict, k_reset
 from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run
@@ -20,6 +19,8 @@ from lefo.realtime.kernel_file import load_kernel, save_kernel
 from lefo.sim import LinkParams, get_scenario
 from lefo.sim.runner import run
 from lefo.windows import WindowSpec
+
+from _conceal_driver import conceal_past
 
 H = 8
 #: One tick each way, no jitter: the robot holds the human's sent row from the next tick on.
@@ -187,20 +188,7 @@ def _told_behind(kern, own_rows, rem_rows, j0):
             own[t % RING], rem[t % RING] = own_rows[t], rem_rows[t]
             k_observe(*args, st0, sw, si, own, rem, t, max(t - 1, 0))
         k_link(*args, st0, sw, si, 1, j - 1)  # the robot behind since slot j − 1
-        outs = []
-        for noisy in (False, True):
-            st, o_ring, r_ring = st0.copy(), own.copy(), rem.copy()
-            out, got = np.zeros(9), []
-            for r in range(j + 1, j + 30):
-                o = r - 1
-                o_ring[o % RING] = own_rows[o]
-                for q in range(o + 1, o + 60):
-                    o_ring[q % RING] = rng.normal(size=9) if noisy else own_rows[q]
-                for q in range(j + 1, j + 60):
-                    r_ring[q % RING] = rng.normal(size=9) if noisy else rem_rows[q]
-                k_predict(*args, st, sw, si, o_ring, r_ring, j, o, r, out)
-                got.append(out.copy())
-            outs.append(np.array(got))
+        outs = [conceal_past(kern, st0, own, rem, own_rows, rem_rows, j, rng, noisy) for noisy in (False, True)]
         np.testing.assert_array_equal(outs[0], outs[1])
         moved += np.any(outs[0] != rem_rows[j])
         first = outs[0] if first is None else first

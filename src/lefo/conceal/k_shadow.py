@@ -9,8 +9,9 @@ that kernel on those rows and the replica's proxy follows the result (:mod:`lefo
 
 The kinds it can run are the robot side's stateless-between-losses ones: ``DIRECT`` (the ridge,
 robot side, with or without its own rows) and ``REACH`` (the minimum-jerk segment blended with
-that ridge), then the robot kernel's own guard, exactly as :func:`lefo.conceal.kernel.k_predict`
-does; ``HOLD`` holds. The robot's backward sender log is not known on the operator side, so the
+that ridge), then the robot kernel's own guard, through the same code as
+:func:`lefo.conceal.kernel.k_predict` (:func:`~lefo.conceal.kernel.predict_direct_or_hold`);
+``HOLD`` holds. The robot's backward sender log is not known on the operator side, so the
 copy's display replica (:mod:`lefo.conceal.k_replica`) runs its deadband copy instead.
 
 The block sits at the end of the mirror kernel's ``ip``: [kind, ip offset, fp offset, st offset,
@@ -22,9 +23,9 @@ from __future__ import annotations
 
 import numba as nb
 
-from .k_direct import direct_predict, direct_reset
-from .k_reach import reach_predict, reach_reset
-from .kernel import DIRECT, HOLD, REACH, guard_clip
+from .k_direct import direct_reset
+from .k_reach import reach_reset
+from .kernel import DIRECT, HOLD, REACH, predict_direct_or_hold
 
 __all__ = ["SHADOW_HEAD", "NO_SHADOW", "SHADOW_KINDS", "shadow_kind", "shadow_reset", "shadow_predict"]
 
@@ -60,18 +61,5 @@ def shadow_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - co
     """The robot receiver's concealment of its remote (operator) row r from real rows ≤ j of
     ``rem`` and its own rows ≤ o of ``own``, into out (9,), as its kernel computes it."""
     h = ip.shape[0] - SHADOW_HEAD
-    kind = ip[h]
-    sip = ip[ip[h + 1]:h]
-    sfp = fp[ip[h + 2]:]
-    sst = st[ip[h + 3]:ip[h + 3] + ip[h + 4]]
-    if kind == DIRECT:
-        direct_predict(sip, sfp, own, rem, j, o, r, sst, out)  # the robot side's gate is always open
-        guard_clip(sfp, rem, j, out)
-        return
-    if kind == REACH:
-        reach_predict(sip, sfp, sst, own, rem, j, o, r, out)
-        guard_clip(sfp, rem, j, out)
-        return
-    jj = j % rem.shape[0]
-    for f in range(out.shape[0]):
-        out[f] = rem[jj, f]
+    predict_direct_or_hold(ip[h], ip[ip[h + 1]:h], fp[ip[h + 2]:], st[ip[h + 3]:ip[h + 3] + ip[h + 4]], own, rem, j, o,
+                           r, out)

@@ -56,7 +56,7 @@ from ..errors import ConfigError
 from ..features import N_FEATURES
 
 __all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict", "k_link", "k_sent",
-           "hold_kernel", "ENVELOPE", "guard_clip", "fill_run"]
+           "hold_kernel", "ENVELOPE", "guard_clip", "fill_run", "predict_direct_or_hold"]
 
 #: Rows each ring buffer keeps (a power of two).
 RING = 512
@@ -242,17 +242,8 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
     if kind == LEAN:
         k_lean.lean_predict(ip, fp, wp, st, sw, si, own, rem, j, o, r, out)
         return
-    if kind == DIRECT:
-        if k_direct.direct_predict(ip, fp, own, rem, j, o, r, st, out) == 0:
-            k_direct.direct_gate(st, rem, j, out)
-        guard_clip(fp, rem, j, out)
-        return
     if kind == CONTACT:
         k_contact.contact_predict(ip, fp, st, own, rem, j, o, r, out)
-        guard_clip(fp, rem, j, out)
-        return
-    if kind == REACH:
-        k_reach.reach_predict(ip, fp, st, own, rem, j, o, r, out)
         guard_clip(fp, rem, j, out)
         return
     if kind == DIRECT_NET:
@@ -263,8 +254,25 @@ def k_predict(kind, ip, fp, wp, st, sw, si, own, rem, j, o, r, out):  # pragma: 
         k_mirror.mirror_predict(ip, fp, st, own, rem, j, o, r, out)
         guard_clip(fp, rem, j, out)
         return
+    predict_direct_or_hold(kind, ip, fp, st, own, rem, j, o, r, out)
+
+
+@nb.njit(cache=True, nogil=True)
+def predict_direct_or_hold(kind, ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - compiled
+    """:func:`k_predict` for DIRECT and REACH, and HOLD for every other kind (the fallback: no
+    change, inside any guard); ``mirror``'s copy of the robot's kernel runs it too
+    (:mod:`lefo.conceal.k_shadow`), which cannot call k_predict (it is called from it)."""
+    if kind == DIRECT:
+        if k_direct.direct_predict(ip, fp, own, rem, j, o, r, st, out) == 0:
+            k_direct.direct_gate(st, rem, j, out)
+        guard_clip(fp, rem, j, out)
+        return
+    if kind == REACH:
+        k_reach.reach_predict(ip, fp, st, own, rem, j, o, r, out)
+        guard_clip(fp, rem, j, out)
+        return
     jj = j % RING
-    for f in range(out.shape[0]):  # HOLD, and the fallback of every kind (no change: inside any guard)
+    for f in range(out.shape[0]):
         out[f] = rem[jj, f]
 
 
