@@ -247,21 +247,22 @@ def test_k_reset_empties_the_online_gate(parts):
 def test_a_parts_anchor_stride_thins_the_training_and_validation_anchors(parts):
     import dataclasses
 
+    from lefo.predictors import direct
     from lefo.predictors.receiver import ReceiverPart
 
     train, val, _ = parts
     tr, va = (dataclasses.replace(ReceiverPart.from_trace(p, "human"), anchor_stride=3) for p in (train, val))
     pred = DirectRidge(WindowSpec("human", 20), horizons=2, stride=2)
-    seen, xy = {}, pred._xy
+    seen, of_part = {}, direct.HorizonFeatures.of_part
 
-    def spy(part, j, h):
+    def spy(pred, part, j):
         seen.setdefault(id(part), j.copy())
-        return xy(part, j, h)
+        return of_part(pred, part, j)
 
-    pred._xy = spy
-    from lefo.predictors import direct
-    direct._FITS.clear()  # a cached fit would not call _xy
-    pred.fit_parts(tr, va)
+    direct._FITS.clear()  # a cached fit would not build the features
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(direct.HorizonFeatures, "of_part", spy)
+        pred.fit_parts(tr, va)
     np.testing.assert_array_equal(seen[id(tr)], pred._anchors(tr)[::6])  # its own stride × the part's
     np.testing.assert_array_equal(seen[id(va)], pred._anchors(va)[::3])
     with pytest.raises(ConfigError, match="anchor_stride must be an integer >= 1"):

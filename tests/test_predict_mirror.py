@@ -214,9 +214,9 @@ def test_a_regime_validation_barely_saw_takes_the_weights_of_all_the_horizons_ro
     # while regime 0 (no face seen, the replica has no environment) keeps the ridge alone.
     from lefo.predictors import mirror as mirror_mod
 
-    class Hold:  # the ridge's prediction: the held row
-        def predict_at(self, own, view, j, o, r):
-            return view[j]
+    class Hold:  # the ridge's prediction at every horizon: the held row
+        def predict_horizons(self, own, view, j, own_delay=None):
+            return lambda h: view[j]
 
     model = MirrorModel(WindowSpec("human", 20), horizons=H)
     model.direct_ = Hold()

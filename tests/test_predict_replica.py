@@ -13,7 +13,7 @@ from lefo.conceal.replay import Boundary, replay_run
 from lefo.errors import ConfigError
 from lefo.network.deadband import apply_deadband
 from lefo.network.transport import CURRENT, TransportConfig
-from lefo.predictors.direct import DirectRidge
+from lefo.predictors.direct import DirectRidge, HorizonFeatures, features_at
 from lefo.predictors.gating import consistent_gain
 from lefo.predictors.receiver import ReceiverPart, loop_parts
 from lefo.predictors.replica import LAGS, ReplicaParams, fit_lag, replica_features
@@ -385,3 +385,52 @@ def test_the_reference_receiver_told_what_was_sent_follows_the_same_closed_form(
     assert not np.allclose(used[200:240, 6:9], blind[200:240, 6:9])
     with pytest.raises(ConfigError, match="one flag per row"):
         receive(pred.kernel(), own, view, lost, sent=sent[:-1])
+
+
+@pytest.mark.parametrize("case", ["robot, fitted replica", "robot, arm response", "human", "robot, no own rows"])
+def test_the_fits_horizon_features_are_features_at_bit_for_bit(fitted, case):
+    """The fit builds what does not depend on the horizon once (HorizonFeatures); each horizon's
+    features must be exactly what features_at computes for it."""
+    pred, train, _ = fitted
+    if case == "robot, arm response":
+        pred = DirectRidge(WindowSpec("robot", 20), horizons=10, arm_grip=0.5)
+    elif case == "robot, no own rows":
+        pred = DirectRidge(WindowSpec("robot", 20), horizons=10, own_rows=False)
+    part = train
+    if case == "human":
+        pred = DirectRidge(WindowSpec("human", 20), horizons=10)
+        ref = closed_loop_run("tapping_max_stiffness_z", None, seed=0, duration=10.0, loss="none",
+                              transport=TransportConfig.parse("ack:keepalive_ms=1"))
+        part = loop_parts(ref, "human")[0]
+    j = part.anchors(20, pred.horizons)[::7]
+    feats = HorizonFeatures.of_part(pred, part, j)
+    for h in range(1, pred.horizons + 1):
+        r = j + h
+        o = np.maximum(r - pred.own_delay, j) if pred.side == "human" or pred.own_rows else j
+        x, y = feats.at(h)
+        want = features_at(part.own, part.view, j, o, r, 20, pred.offsets, pred.replica_)
+        assert x.shape == want.shape and np.array_equal(x, want), h
+        assert np.array_equal(y, part.true[r] - part.view[j])
+
+
+@pytest.mark.parametrize("side, own_delay", [("robot", None), ("human", 1), ("human", 0)])
+def test_predictions_at_every_horizon_are_predict_at_bit_for_bit(fitted, side, own_delay):
+    """The blended methods' fits read every horizon at the same anchors (predict_horizons); it
+    must give what predict_at gives for each horizon, with the receiver's own rows."""
+    pred, part, val = fitted
+    if side == "human":
+        ref = closed_loop_run("tapping_max_stiffness_z", None, seed=0, duration=10.0, loss="none",
+                              transport=TransportConfig.parse("ack:keepalive_ms=1"))
+        part, val = loop_parts(ref, "human")
+        pred = DirectRidge(WindowSpec("human", 20), horizons=10).fit_parts(part, val)
+    delay = pred.own_delay if own_delay is None else own_delay
+    j = np.concatenate([[5], part.anchors(20, pred.horizons)[::11]])  # one anchor without a full window: hold
+    at = pred.predict_horizons(part.own, part.view, j, own_delay=own_delay)
+    moved = 0
+    for h in range(1, pred.horizons + 1):
+        o = np.maximum(j + h - delay, j) if side == "human" or pred.own_rows else j
+        want = pred.predict_at(part.own, part.view, j, o, j + h)
+        got = at(h)
+        assert np.array_equal(got, want), h
+        moved += int(np.sum(got != part.view[j]))
+    assert moved > 100

@@ -126,9 +126,9 @@ class ContactModel(Predictor):
         if conf.sum() >= 10:
             j = first + np.flatnonzero(conf)
             hold = view[j]
+            direct = self.direct_.predict_horizons(own, view, j, own_delay=self.own_delay)
             for h in range(1, H + 1):
-                o = np.maximum(j + h - self.own_delay, j)
-                d = self.direct_.predict_at(own, view, j, o, j + h)
+                d = direct(h)
                 bc, bd = blend(pred[conf, h - 1] - hold, d - hold, true[j + h] - hold)
                 bd = np.where((bc == 0) & (bd == 0), 1.0, bd)  # no consistent mix: the (gated) ridge alone
                 self.beta_c_[h - 1, _GROUPS] = bc[list(_GROUPS)]

@@ -40,9 +40,9 @@ from ..windows import WindowSpec
 from .base import Predictor
 from .gating import Envelope, shrinkage
 from .receiver import ReceiverPart
-from .replica import ReplicaParams, fit_lag, replica_features
+from .replica import ReplicaParams, fit_lag, replica_features, replica_force
 
-__all__ = ["DirectRidge", "direct_features", "features_at", "horizon_groups", "register_methods"]
+__all__ = ["DirectRidge", "HorizonFeatures", "direct_features", "features_at", "horizon_groups", "register_methods"]
 
 logger = logging.getLogger(__name__)
 
@@ -96,6 +96,66 @@ def features_at(own: np.ndarray, rem: np.ndarray, j: np.ndarray, o: np.ndarray, 
         return x
     own_force = (own[q][:, :, 6:9] - own[b][:, None, 6:9]).reshape(j.size, -1) if offsets else np.zeros((j.size, 0))
     return np.concatenate([x, own_force, replica_features(own, rem, j, o, r, replica)], axis=1)
+
+
+class HorizonFeatures:
+    """The features of :func:`features_at` and the targets at anchors ``j`` of one part, for the
+    concealment of rows j + h, h = 1 … ``horizons``, as :meth:`DirectRidge.fit_parts` reads them
+    (own rows up to o = max(j + h − own_delay, j), or j; so b = min(j, o) = j).
+
+    What does not depend on h is built once: the window blocks, and the replica's display along
+    each anchor's whole path (its value at row j + h is the same whichever later row is
+    concealed: the deadband's sends up to j + h and the rows visible to it do not depend on the
+    rows after, where the replica's lag ≥ own_delay, as it always is: lag ≥ 1 ≥ own_delay). :meth:`at` then gives, bit for bit, what
+    :func:`features_at` gives for that horizon (tested); the per-horizon calls had made the
+    replica's fit quadratic in H."""
+
+    def __init__(self, pred: "DirectRidge", own: np.ndarray, view: np.ndarray, j: np.ndarray,
+                 true: np.ndarray | None = None, own_delay: int | None = None) -> None:
+        self.own, self.view, self.true, self.j = own, view, true, np.asarray(j, dtype=np.int64)
+        self.window, self.offsets, self.replica = pred.spec.window, pred.offsets, pred.replica_
+        self.own_delay = pred.own_delay if own_delay is None else int(own_delay)
+        self.reads_own = pred.side == "human" or pred.own_rows
+        w, j = self.window, self.j
+        rem_hist = view[j[:, None] + np.arange(-w + 1, 1)]
+        own_hist = own[j[:, None] + np.arange(-w + 2, 1)]
+        self.static = direct_features(rem_hist, own_hist, None)
+        self.force = None
+        if (self.replica is not None and not self.replica.grips and self.replica.lag >= self.own_delay
+                and j.size and int(j.max()) + pred.horizons < len(own)):
+            r = j + pred.horizons  # (with an arm response: per horizon)
+            self.force = replica_force(own, view, j, self.own_bound(r), r, self.replica)
+
+    @classmethod
+    def of_part(cls, pred: "DirectRidge", part: ReceiverPart, j: np.ndarray) -> "HorizonFeatures":
+        """Features and targets of a fitting part's anchors."""
+        return cls(pred, part.own, part.view, j, part.true)
+
+    def own_bound(self, r: np.ndarray) -> np.ndarray:
+        """The newest own row o the receiver reads when concealing rows r."""
+        return np.maximum(r - self.own_delay, self.j) if self.reads_own else self.j
+
+    def at(self, h: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """(x, y): the features of the concealment of rows j + h, and its targets (None without
+        the truth)."""
+        own, view, j = self.own, self.view, self.j
+        r = j + h
+        o = self.own_bound(r)
+        y = None if self.true is None else self.true[r] - view[j]
+        if self.replica is None and not self.offsets:
+            return self.static, y
+        q = np.clip(r[:, None] - np.asarray(self.offsets or (0,))[None, :], j[:, None], o[:, None])
+        own_q = own[q]
+        if self.replica is None:
+            dyn = (own_q[:, :, 0:6] - own[j][:, None, 0:6]).reshape(j.size, -1)
+            return np.concatenate([self.static, dyn], axis=1), y
+        own_force = ((own_q[:, :, 6:9] - own[j][:, None, 6:9]).reshape(j.size, -1) if self.offsets
+                     else np.zeros((j.size, 0)))
+        if self.force is None:
+            rep = replica_features(own, view, j, o, r, self.replica)
+        else:
+            rep = self.force[np.arange(j.size), h] - view[j, 6:9]
+        return np.concatenate([self.static, own_force, rep], axis=1), y
 
 
 def horizon_groups(j: np.ndarray, o: np.ndarray, r: np.ndarray, horizons: int, window: int):
@@ -177,12 +237,6 @@ class DirectRidge(Predictor):
                             + (f" in {len(part.starts)} trials" if part.starts else ""))
         return j
 
-    def _xy(self, part: ReceiverPart, j, h) -> tuple[np.ndarray, np.ndarray]:
-        r = j + h
-        o = np.maximum(r - self.own_delay, j) if self.side == "human" or self.own_rows else j
-        x = features_at(part.own, part.view, j, o, r, self.spec.window, self.offsets, self.replica_)
-        return x, part.true[r] - part.view[j]
-
     def fit(self, train: Trace, val: Trace | None = None) -> "DirectRidge":
         if not isinstance(train, Trace) or not isinstance(val, Trace):
             raise DataError(f"{self.name}.fit needs the training and validation parts as lefo Traces "
@@ -231,9 +285,10 @@ class DirectRidge(Predictor):
         self.alpha_ = np.zeros((H, N_FEATURES))
         self.lam_ = np.zeros((H, N_FEATURES))
         env = None
+        f_tr, f_va = HorizonFeatures.of_part(self, train, j_tr), HorizonFeatures.of_part(self, val, j_va)
         for h in range(1, H + 1):
-            x, y = self._xy(train, j_tr, h)
-            xv, yv = self._xy(val, j_va, h)
+            x, y = f_tr.at(h)
+            xv, yv = f_va.at(h)
             e = Envelope.of(x, self.margin)
             env = e if env is None else env.union(e)
             if self.own_rows:
@@ -243,7 +298,7 @@ class DirectRidge(Predictor):
         self.envelope_ = env
         self.replica_alpha_ = np.zeros((H, 3))
         for h in range(1, H + 1):  # the shrinkage of the gated model: rows outside the envelope are hold
-            xv, yv = self._xy(val, j_va, h)
+            xv, yv = f_va.at(h)
             if self.own_rows:  # the replica alone, the force's fallback outside the envelope
                 self.replica_alpha_[h - 1] = shrinkage(xv[:, self._replica_col + np.arange(3)], yv[:, 6:9])
             pred = np.where(env.inside(xv)[:, None], xv @ self.weights_[h - 1] + self.bias_[h - 1], 0.0)
@@ -303,13 +358,38 @@ class DirectRidge(Predictor):
         out = rem[j].astype(np.float64)
         for k, sel in horizon_groups(j, o, r, self.horizons, self.spec.window):
             x = features_at(own, rem, j[sel], o[sel], r[sel], self.spec.window, self.offsets, self.replica_)
-            inside = self.envelope_.inside(x)
-            delta = self.alpha_[k] * (x @ self.weights_[k] + self.bias_[k])
-            out[sel[inside]] += delta[inside]
-            if self.own_rows:  # outside: the force follows the replica alone
-                rep = self.replica_alpha_[k] * x[:, self._replica_col + np.arange(3)]
-                out[sel[~inside], 6:9] += rep[~inside]
+            self._add_delta(out, sel, k, x)
         return out
+
+    def predict_horizons(self, own: np.ndarray, rem: np.ndarray, j, own_delay: int | None = None):
+        """A function h ↦ (m, 9) concealments of rows j + h, h = 1 … H, by the loop receiver's
+        rule for its own rows (o = max(j + h − own_delay, j), or j; ``own_delay`` defaults to the
+        fit's): what :meth:`predict_at` gives for them, bit for bit (tested), with the features
+        that do not depend on h built once (:class:`HorizonFeatures`). The blended methods' fits
+        read every horizon at the same anchors."""
+        j = np.atleast_1d(np.asarray(j, dtype=np.int64))
+        feats = HorizonFeatures(self, own, rem, j, own_delay=own_delay)
+
+        def at(h: int) -> np.ndarray:
+            r = j + h
+            o = feats.own_bound(r)
+            out = rem[j].astype(np.float64)
+            for k, sel in horizon_groups(j, o, r, self.horizons, self.spec.window):
+                x = feats.at(h)[0]
+                x = x if sel.size == j.size else x[sel]
+                self._add_delta(out, sel, k, x)
+            return out
+
+        return at
+
+    def _add_delta(self, out: np.ndarray, sel: np.ndarray, k: int, x: np.ndarray) -> None:
+        """out[sel] += the gated model k's change from hold on features x (of rows sel)."""
+        inside = self.envelope_.inside(x)
+        delta = self.alpha_[k] * (x @ self.weights_[k] + self.bias_[k])
+        out[sel[inside]] += delta[inside]
+        if self.own_rows:  # outside: the force follows the replica alone
+            rep = self.replica_alpha_[k] * x[:, self._replica_col + np.arange(3)]
+            out[sel[~inside], 6:9] += rep[~inside]
 
     def predict_batch(self, human_win: np.ndarray, robot_win: np.ndarray) -> np.ndarray:
         w = self.spec.window

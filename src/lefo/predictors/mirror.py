@@ -178,8 +178,9 @@ class MirrorModel(Predictor):
         bm = np.zeros((k_mirror.N_REGIMES, H, N_FEATURES))
         bd = np.ones((k_mirror.N_REGIMES, H, N_FEATURES))  # too few rows in all: the (gated) ridge alone
         hold = view[j]
+        direct = self.direct_.predict_horizons(own, view, j, own_delay=1)  # own rows up to j + h − 1
         for h in range(1, H + 1):
-            d = self.direct_.predict_at(own, view, j, j + h - 1, j + h)
+            d = direct(h)
 
             def fit(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 a, b, y = pred[sel, h - 1] - hold[sel], d[sel] - hold[sel], true[j[sel] + h] - hold[sel]

@@ -106,9 +106,9 @@ class ReachModel(Predictor):
         j = first + np.flatnonzero(keep)
         pred = pred[keep]
         hold = view[j]
+        direct = self.direct_.predict_horizons(own, view, j)  # own rows as the loop's receiver reads them
         for h in range(1, H + 1):
-            o = np.maximum(j + h - self.direct_.own_delay, j) if self.direct_.own_rows else j  # as the loop's receiver
-            d = self.direct_.predict_at(own, view, j, o, j + h)
+            d = direct(h)
             bm, bd = blend(pred[:, h - 1], (d - hold)[:, :6], (true[j + h] - hold)[:, :6])
             bd = np.where((bm == 0) & (bd == 0), 1.0, bd)  # no consistent mix: the (gated) ridge alone
             self.beta_m_[h - 1, :6], self.beta_d_[h - 1, :6] = bm, bd
