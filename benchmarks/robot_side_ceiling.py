@@ -11,6 +11,11 @@ row the robot held at a), from two inputs:
 - **clean**: the operator's own last ``--window`` rows, one link delay before a (what the
   operator side has and could send with each update), and the robot's own force.
 
+- **forecast** (``--forecast``): the view, plus what the operator side could put in each update
+  it sends: its own forecast of its position k rows after the update's slot, k in
+  :data:`FORECAST_K`, from its clean window there (a ridge fitted on the training seed's clean
+  rows), and the update's age in rows. The robot reads it from the update it holds.
+
 ``--far`` adds the increments at lags beyond the window (a longer context at few more features).
 Each is a scikit-learn ridge on standardised increments (regularisation by RidgeCV's efficient
 leave-one-out on the training seed). Printed: RMSE / hold of the operator's position at h = 5
@@ -34,6 +39,8 @@ from lefo.conceal.loop import closed_loop_run
 from lefo.sim import list_datasets
 
 HORIZONS = (5, 20)
+#: Rows after an update's slot at which ``--forecast`` has the operator side forecast itself.
+FORECAST_K = (2, 5, 10, 20, 40)
 ALPHAS = tuple(10.0 ** np.arange(-4, 4))
 
 
@@ -52,7 +59,35 @@ def arrays(dataset: str, seed: int, window: int, delay: int, stride: int,
     view, true, own = rec.used, rec.true, run.trace.robot
     a = np.arange(600, len(true) - max(HORIZONS) - 1, stride)
     return {"xv": features(view, own, a, window, far), "xc": features(true, own, a - delay, window, far),
-            "bv": view[a, 0:3], "bc": true[a - delay, 0:3], "true": true, "a": a}
+            "bv": view[a, 0:3], "bc": true[a - delay, 0:3], "true": true, "a": a, "view": view, "own": own}
+
+
+def held_slots(view: np.ndarray, true: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The slot of the operator row the robot held at each row a (loss-free: the newest update
+    that arrived, an operator row exactly; the human rows carry the displayed force, so a match
+    is that row)."""
+    u = np.empty(len(a), dtype=np.int64)
+    for m, t in enumerate(a):
+        s = t - 1
+        while not np.array_equal(true[s], view[t]):
+            s -= 1
+        u[m] = s
+    return u
+
+
+def add_forecast(train: dict, test: dict, window: int) -> None:
+    """``xf``: the view's features, the operator's own forecast at the held update's slot
+    (positions k rows on, k in FORECAST_K, a ridge per k on the training seed's clean rows) and
+    the update's age."""
+    true, own = train["true"], train["own"]
+    s = np.arange(600, len(true) - max(FORECAST_K) - 1, 2)
+    xs = features(true, own, s, window)
+    models = [make_pipeline(StandardScaler(), RidgeCV(alphas=ALPHAS)).fit(xs, true[s + k, 0:3] - true[s, 0:3])
+              for k in FORECAST_K]
+    for d in (train, test):
+        u = held_slots(d["view"], d["true"], d["a"])
+        xu = features(d["true"], d["own"], u, window)
+        d["xf"] = np.concatenate([d["xv"]] + [m.predict(xu) for m in models] + [(d["a"] - u)[:, None]], axis=1)
 
 
 def ratio(train: dict, test: dict, h: int, x: str, base: str) -> float:
@@ -70,29 +105,40 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=2, help="every stride-th anchor row (default 2)")
     ap.add_argument("--far", type=int, nargs="*", default=[], help="lags (rows) beyond the window whose increments "
                     "are features too, e.g. 25 30 40 50 60 80 100 125 (default none)")
+    ap.add_argument("--forecast", action="store_true", help="also the view plus the operator's own forecast "
+                    "carried by each update (the 'forecast' columns)")
     ap.add_argument("--out", type=Path, default=None, help="write the table as Markdown here")
     args = ap.parse_args()
     if any(not args.window <= f < 600 for f in args.far):
         ap.error(f"--far: lags must lie in [--window, 600) rows (the first anchor is row 600); got {args.far}")
     t0 = time.perf_counter()
     rows = []
+    names = ("view", "clean") + (("forecast",) if args.forecast else ())
+    columns = [f"h = {h}, {n}" for h in HORIZONS for n in names]
     for name, _ in list_datasets():
         far = tuple(args.far)
         tr = arrays(name, 101, args.window, args.delay, args.stride, far)
         te = arrays(name, 102, args.window, args.delay, args.stride, far)
-        r = [ratio(tr, te, h, x, b) for h in HORIZONS for x, b in (("xv", "bv"), ("xc", "bc"))]
+        inputs = [("xv", "bv"), ("xc", "bc")]
+        if args.forecast:
+            add_forecast(tr, te, args.window)
+            inputs.append(("xf", "bv"))
+        r = [ratio(tr, te, h, x, b) for h in HORIZONS for x, b in inputs]
         rows.append((name, r))
-        print(f"{name:36s} h=5 view {r[0]:.2f} clean {r[1]:.2f} | h=20 view {r[2]:.2f} clean {r[3]:.2f}", flush=True)
+        print(f"{name:36s} " + " | ".join(f"{c} {v:.3f}" for c, v in zip(columns, r)), flush=True)
     mean = np.mean([r for _, r in rows], axis=0)
-    print(f"{'mean':36s} h=5 view {mean[0]:.2f} clean {mean[1]:.2f} | h=20 view {mean[2]:.2f} clean {mean[3]:.2f}"
-          f"  ({time.perf_counter() - t0:.0f} s)")
+    print(f"{'mean':36s} " + " | ".join(f"{c} {v:.3f}" for c, v in zip(columns, mean))
+          + f"  ({time.perf_counter() - t0:.0f} s)")
     if args.out:
         lines = [f"<!-- PYTHONPATH=src OMP_NUM_THREADS=1 python benchmarks/robot_side_ceiling.py --window {args.window} "
-                 f"--delay {args.delay} --stride {args.stride}" + (f" --far {' '.join(map(str, args.far))}" if args.far else "") + " -->",
+                 f"--delay {args.delay} --stride {args.stride}" + (f" --far {' '.join(map(str, args.far))}" if args.far else "")
+                 + (" --forecast" if args.forecast else "") + " -->",
                  "Operator position h rows ahead, RMSE / hold's (the row the robot held), loss-free closed loop, "
                  "fitted on seed 101, scored on seed 102; ridge from the robot's view or from the operator's own "
-                 "clean rows one link delay back.", "",
-                 "| dataset | h = 5, view | h = 5, clean | h = 20, view | h = 20, clean |", "| --- | --- | --- | --- | --- |"]
+                 "clean rows one link delay back" + ("; forecast: the view plus the operator's own forecast "
+                 f"at k = {', '.join(map(str, FORECAST_K))} rows after each update's slot, carried by the update"
+                 if args.forecast else "") + ".", "",
+                 "| dataset | " + " | ".join(columns) + " |", "| --- " * (len(columns) + 1) + "|"]
         lines += [f"| {n} | " + " | ".join(f"{v:.2f}" for v in r) + " |" for n, r in rows]
         lines.append("| **mean** | " + " | ".join(f"**{v:.2f}**" for v in mean) + " |")
         args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
