@@ -16,6 +16,10 @@ row the robot held at a), from two inputs:
   :data:`FORECAST_K`, from its clean window there (a ridge fitted on the training seed's clean
   rows), and the update's age in rows. The robot reads it from the update it holds.
 
+- **period** (``--period``): the view, plus the last cycle as a template: the received position's
+  increments from row a − T to a − T + h and to a − T + h/2 + 1, T the period of the received
+  velocity (its autocorrelation's peak over 0.2–2 s on the training seed).
+
 ``--far`` adds the increments at lags beyond the window (a longer context at few more features).
 Each is a scikit-learn ridge on standardised increments (regularisation by RidgeCV's efficient
 leave-one-out on the training seed). Printed: RMSE / hold of the operator's position at h = 5
@@ -90,6 +94,23 @@ def add_forecast(train: dict, test: dict, window: int) -> None:
         d["xf"] = np.concatenate([d["xv"]] + [m.predict(xu) for m in models] + [(d["a"] - u)[:, None]], axis=1)
 
 
+def period_rows(view: np.ndarray, lo: int = 200, hi: int = 2000) -> tuple[int, float]:
+    """(T, r): the lag in [lo, hi) rows where the received velocity's autocorrelation peaks."""
+    v = view[:, 3:6] - view[:, 3:6].mean(0)
+    ac = np.array([np.sum(v[t:] * v[:-t]) for t in range(lo, hi)]) / np.sum(v * v)
+    return lo + int(np.argmax(ac)), float(ac.max())
+
+
+def add_period(train: dict, test: dict, h: int, period: int) -> None:
+    """``xp``: the view's features and the last cycle's position increments, as a template of
+    the h rows to come."""
+    for d in (train, test):
+        a, v = d["a"], d["view"]
+        b = a - period
+        tmpl = [v[b + k, 0:3] - v[b, 0:3] for k in (h, h // 2 + 1)]
+        d["xp"] = np.concatenate([d["xv"]] + tmpl, axis=1)
+
+
 def ratio(train: dict, test: dict, h: int, x: str, base: str) -> float:
     model = make_pipeline(StandardScaler(), RidgeCV(alphas=ALPHAS))
     model.fit(train[x], train["true"][train["a"] + h, 0:3] - train[base])
@@ -107,13 +128,15 @@ def main() -> None:
                     "are features too, e.g. 25 30 40 50 60 80 100 125 (default none)")
     ap.add_argument("--forecast", action="store_true", help="also the view plus the operator's own forecast "
                     "carried by each update (the 'forecast' columns)")
+    ap.add_argument("--period", action="store_true", help="also the view plus the last cycle as a template "
+                    "(the 'period' columns)")
     ap.add_argument("--out", type=Path, default=None, help="write the table as Markdown here")
     args = ap.parse_args()
     if any(not args.window <= f < 600 for f in args.far):
         ap.error(f"--far: lags must lie in [--window, 600) rows (the first anchor is row 600); got {args.far}")
     t0 = time.perf_counter()
     rows = []
-    names = ("view", "clean") + (("forecast",) if args.forecast else ())
+    names = ("view", "clean") + (("forecast",) if args.forecast else ()) + (("period",) if args.period else ())
     columns = [f"h = {h}, {n}" for h in HORIZONS for n in names]
     for name, _ in list_datasets():
         far = tuple(args.far)
@@ -123,7 +146,15 @@ def main() -> None:
         if args.forecast:
             add_forecast(tr, te, args.window)
             inputs.append(("xf", "bv"))
-        r = [ratio(tr, te, h, x, b) for h in HORIZONS for x, b in inputs]
+        r = []
+        if args.period:
+            period, peak = period_rows(tr["view"])
+            print(f"{name}: period {period} rows (autocorrelation {peak:.2f})", flush=True)
+        for h in HORIZONS:
+            r += [ratio(tr, te, h, x, b) for x, b in inputs]
+            if args.period:
+                add_period(tr, te, h, period)
+                r.append(ratio(tr, te, h, "xp", "bv"))
         rows.append((name, r))
         print(f"{name:36s} " + " | ".join(f"{c} {v:.3f}" for c, v in zip(columns, r)), flush=True)
     mean = np.mean([r for _, r in rows], axis=0)
@@ -132,12 +163,13 @@ def main() -> None:
     if args.out:
         lines = [f"<!-- PYTHONPATH=src OMP_NUM_THREADS=1 python benchmarks/robot_side_ceiling.py --window {args.window} "
                  f"--delay {args.delay} --stride {args.stride}" + (f" --far {' '.join(map(str, args.far))}" if args.far else "")
-                 + (" --forecast" if args.forecast else "") + " -->",
+                 + (" --forecast" if args.forecast else "") + (" --period" if args.period else "") + " -->",
                  "Operator position h rows ahead, RMSE / hold's (the row the robot held), loss-free closed loop, "
                  "fitted on seed 101, scored on seed 102; ridge from the robot's view or from the operator's own "
                  "clean rows one link delay back" + ("; forecast: the view plus the operator's own forecast "
                  f"at k = {', '.join(map(str, FORECAST_K))} rows after each update's slot, carried by the update"
-                 if args.forecast else "") + ".", "",
+                 if args.forecast else "") + ("; period: the view plus the last cycle's increments (T rows "
+                 "back, T the received velocity's autocorrelation peak)" if args.period else "") + ".", "",
                  "| dataset | " + " | ".join(columns) + " |", "| --- " * (len(columns) + 1) + "|"]
         lines += [f"| {n} | " + " | ".join(f"{v:.2f}" for v in r) + " |" for n, r in rows]
         lines.append("| **mean** | " + " | ".join(f"**{v:.2f}**" for v in mean) + " |")
