@@ -166,18 +166,18 @@ def test_while_the_robot_is_behind_it_leans_to_hold_by_the_chance_it_still_is(fi
         free = conceal(st0.copy(), r)
         assert np.abs(free - hold).max() > 1e-6
         st = st0.copy()
-        k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], 1, j - 2)  # behind since slot j − 2
+        k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], 1, j - 2, -1)  # behind since slot j − 2
         keep = np.r_[np.ones(6), np.full(3, 1.0 - np.exp(-(r - (j - 2)) / k_behind.BEHIND_PRIOR))]
         assert np.abs(free[6:9] - hold[6:9]).max() > 1e-6
         np.testing.assert_allclose(conceal(st, r), hold + keep * (free - hold), rtol=0, atol=1e-12)
         st = st0.copy()  # one episode of 40 slots seen: m = (10 · 2 + 40) / 3 = 20
         for behind, slot in ((1, j - 100), (0, j - 60), (1, j - 2)):
-            k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], behind, slot)
+            k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], behind, slot, -1)
         keep = np.r_[np.ones(6), np.full(3, 1.0 - np.exp(-(r - (j - 2)) / 20.0))]
         np.testing.assert_allclose(conceal(st, r), hold + keep * (free - hold), rtol=0, atol=1e-12)
         st = st0.copy()  # caught up: the blend again
         for behind, slot in ((1, j - 30), (0, j - 1)):
-            k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], behind, slot)
+            k_link(kern.kind, kern.ip, kern.fp, kern.wp, st, *kern.buffers()[1:], behind, slot, -1)
         np.testing.assert_array_equal(conceal(st, r), free)
 
 

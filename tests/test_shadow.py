@@ -6,7 +6,8 @@ still behind (a closed form with a holding robot, in free air where the replica 
 import numpy as np
 import pytest
 from lefo.conceal import k_behind, k_mirror, k_shadow
-from lefo.conceal.kernel import DIRECT, MIRROR, REACH, RING, ConcealKernel, hold_kernel, k_link, k_observe, k_predict, k_reset
+from lefo.conceal.kernel import (DIRECT, MIRROR, REACH, RING, ConcealKernel, hold_kernel, k_link, k_observe, k_predict,
+                                 k_reset, k_sent)
 from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run
 from lefo.conceal.shadow import has_shadow, pair_kernels, with_shadow
 from lefo.errors import ConfigError
@@ -74,9 +75,10 @@ def test_the_copy_computes_what_the_robots_kernel_computes(fitted, tapping, name
     assert (moved > 0) == (name != "hold")
 
 
-def _free_air(kernel, own_rows, rem_rows, events, upto):
+def _free_air(kernel, own_rows, rem_rows, events, upto, sent=None):
     """A receiver that got every robot row (own rows ≤ t − 1 when row t arrived), told by k_link at
-    the given ticks; the replica's robot rows 0 … upto rendered as they stand at the end."""
+    the given ticks (and, with ``sent``, by k_sent of the own rows its sender sent); the replica's
+    robot rows 0 … upto rendered as they stand at the end."""
     st, sw, si = kernel.buffers()
     args = (kernel.kind, kernel.ip, kernel.fp, kernel.wp, st, sw, si)
     k_reset(*args)
@@ -86,6 +88,8 @@ def _free_air(kernel, own_rows, rem_rows, events, upto):
             k_link(*args, *events[t])
         own[t % RING], rem[t % RING] = own_rows[t], rem_rows[t]
         k_observe(*args, own, rem, t, max(t - 1, 0))
+        if sent is not None and sent[t]:
+            k_sent(*args, t)
     c, rows = np.zeros(9), np.zeros((upto + 1, 9))
     for t in range(upto - RING + 40, upto + 1):
         k_mirror.mirror_render(kernel.ip, kernel.fp, st, t, c)
@@ -108,7 +112,7 @@ def test_an_announced_episode_puts_the_replica_on_the_robots_concealment(fitted)
     res = run(get_scenario("horizontal_movement_fast"), 3, 2.0, link=STEADY, transport=DEFAULT_TRANSPORT)
     own_rows, rem_rows, robot = res.trace.human, res.used_human, res.trace.robot
     s, s1, end = 1500, 1530, 1540  # behind from slot s, caught up at s1; the loop at s + 2 when told
-    events = {s + 2: (1, s), s1 + 2: (0, s1)}
+    events = {s + 2: (1, s, -1), s1 + 2: (0, s1, -1)}
     before = _free_air(shadowed, own_rows, rem_rows, {k: v for k, v in events.items() if k < s1}, s1)
     after = _free_air(shadowed, own_rows, rem_rows, events, end)
     np.testing.assert_array_equal(_free_air(plain, own_rows, rem_rows, events, end)[1200:s + 1], robot[1200:s + 1])
@@ -124,6 +128,44 @@ def test_an_announced_episode_puts_the_replica_on_the_robots_concealment(fitted)
     np.testing.assert_array_equal(after[s1:end + 1, 0:3], robot[s1:end + 1, 0:3])  # caught up: the sent rows
     # never told (a streaming receiver has no transport): the shadowed kernel is the plain one
     np.testing.assert_array_equal(_free_air(shadowed, own_rows, rem_rows, {}, end), _free_air(plain, own_rows, rem_rows, {}, end))
+
+
+def test_an_episode_announced_late_starts_where_the_first_update_after_the_acknowledged_one_was_lost(fitted):
+    """The word "behind" can come late: the backward stream was lost too, and the first slot heard
+    saying so is long after the forward loss began. The acknowledgement names the newest update
+    the robot held; the sender's log says which own row u was the next one sent. That update was
+    lost, so the robot's last real row is taken as u + lag_f − 1 (lag_f = 1 here), the earlier of
+    that and heard − SHADOW_BACK; told promptly, the start is heard − SHADOW_BACK as before."""
+    mirror, _ = fitted
+    ip, fp = mirror._pack(1, 1200.0, 8.0, 1.0, 0.7)  # the simulator's material, no jitter weight
+    plain = ConcealKernel(name="mirror", side="human", kind=MIRROR, window=20, ip=ip, fp=fp,
+                          wp=np.zeros(1, dtype=np.float32), st0=mirror._state())
+    shadowed = with_shadow(plain, hold_kernel("robot"))
+    res = run(get_scenario("horizontal_movement_fast"), 3, 2.0, link=STEADY, transport=DEFAULT_TRANSPORT)
+    own_rows, rem_rows, robot = res.trace.human, res.used_human, res.trace.robot
+    sent = np.asarray(res.sent_forward, dtype=bool)
+    s0, heard, end = 1500, 1525, 1530  # the robot holds the newest update by s0; told at heard
+    acked = int(np.flatnonzero(sent[:s0 + 1])[-1])
+    u = int(np.flatnonzero(sent[acked + 1:])[0]) + acked + 1  # the first update after it
+    assert u < heard - k_mirror.SHADOW_BACK - 5
+    late = _free_air(shadowed, own_rows, rem_rows, {heard + 2: (1, heard, acked)}, end, sent)
+    sj = u + ip[0] - 1
+    np.testing.assert_array_equal(late[1200:sj + 1], _free_air(plain, own_rows, rem_rows, {}, end, sent)[1200:sj + 1])
+    held = robot[sj, 0:3]  # the robot's goal at sj is its proxy (free air)
+    t = np.arange(sj + 1, end + 1)
+    p = np.exp(-np.maximum(t - heard, 0) / k_behind.BEHIND_PRIOR)[:, None]
+    np.testing.assert_allclose(late[sj + 1:end + 1, 0:3], robot[t, 0:3] + p * (held - robot[t, 0:3]), rtol=0,
+                               atol=1e-15)
+    assert np.abs(late[sj + 1:heard, 0:3] - robot[sj + 1:heard, 0:3]).max() > 1e-4  # the operator moved on
+    # told promptly (the first update after the acknowledged one is not older): heard − SHADOW_BACK
+    acked_now = int(np.flatnonzero(sent[:heard - k_mirror.SHADOW_BACK + 1])[-1])
+    prompt = _free_air(shadowed, own_rows, rem_rows, {heard + 2: (1, heard, acked_now)}, end, sent)
+    sj = heard - k_mirror.SHADOW_BACK
+    held = robot[sj, 0:3]
+    t = np.arange(sj + 1, end + 1)
+    p = np.exp(-np.maximum(t - heard, 0) / k_behind.BEHIND_PRIOR)[:, None]
+    np.testing.assert_allclose(prompt[sj + 1:end + 1, 0:3], robot[t, 0:3] + p * (held - robot[t, 0:3]), rtol=0,
+                               atol=1e-15)
 
 
 def test_pairing_and_refusals(fitted):
@@ -187,7 +229,7 @@ def _told_behind(kern, own_rows, rem_rows, j0):
         for t in range(j + 1):
             own[t % RING], rem[t % RING] = own_rows[t], rem_rows[t]
             k_observe(*args, st0, sw, si, own, rem, t, max(t - 1, 0))
-        k_link(*args, st0, sw, si, 1, j - 1)  # the robot behind since slot j − 1
+        k_link(*args, st0, sw, si, 1, j - 1, -1)  # the robot behind since slot j − 1
         outs = [conceal_past(kern, st0, own, rem, own_rows, rem_rows, j, rng, noisy) for noisy in (False, True)]
         np.testing.assert_array_equal(outs[0], outs[1])
         moved += np.any(outs[0] != rem_rows[j])

@@ -83,7 +83,7 @@ from .kernel import ENVELOPE, MAX_HORIZON, fill_run
 
 __all__ = ["IP_HEAD", "FP_HEAD", "RING_ROWS", "N_REGIMES", "state_size", "mirror_reset", "mirror_advance",
            "mirror_render", "mirror_observe", "mirror_link", "mirror_sent", "mirror_predict", "REPLICA_STATE",
-           "SHADOW_REGION", "SHADOW_BACK"]
+           "SHADOW_REGION", "SHADOW_BACK", "LATE_REACH"]
 
 IP_HEAD = 5
 #: Start of this kind's own parameters in ``fp`` (after the guard).
@@ -138,6 +138,9 @@ SHADOW_REGION = _SX + 9
 #: more before (a lost keep-alive, which no acknowledgement shows). 2 against 1: the operator's force
 #: 0.375 / 0.348 → 0.373 / 0.346 × hold at bursts 5 / 20 (4-seed sweep, 10 % loss, mirror / reach).
 SHADOW_BACK = 2
+#: The furthest back (slots before the one heard) a late episode's start is looked for in the
+#: sender's log: within the rings the replica can roll back over.
+LATE_REACH = 200
 
 
 def state_size(direct_scratch: int) -> int:
@@ -495,11 +498,18 @@ def mirror_observe(ip, fp, st, own, rem, j, o):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def mirror_link(ip, st, behind, heard):  # pragma: no cover - compiled
+def mirror_link(ip, st, behind, heard, acked):  # pragma: no cover - compiled
     """The transport's acknowledgements: ``behind`` = 1 while the robot's receiver is behind on the
-    operator's stream, as of robot slot ``heard`` (:mod:`lefo.conceal.k_behind`). With a shadow,
-    an episode's start makes the replica run again from the robot's last real row with the robot's
-    concealment as its goal, its end from the tick the robot caught up with the sent rows."""
+    operator's stream, as of robot slot ``heard``, when it held update ``acked`` (the slot of the
+    operator's newest update it had; :mod:`lefo.conceal.k_behind`). With a shadow, an episode's
+    start makes the replica run again from the robot's last real row with the robot's concealment
+    as its goal, its end from the tick the robot caught up with the sent rows.
+
+    The robot's last real row: :data:`SHADOW_BACK` slots before the first slot saying "behind",
+    or, where that word came late (the backward stream was lost too), the tick before the first
+    update after ``acked`` would have reached it, u + lag_f − 1 (the sender's log says which own
+    row u that was), when that is earlier: the update was lost, and the robot could not have been
+    current on it after."""
     was = st[_BEHIND] != 0.0
     behind_update(st[_BEHIND:_BEHIND + BEHIND_STATE], behind, heard)
     if shadow_kind(ip) == NO_SHADOW or (behind != 0) == was:
@@ -507,6 +517,13 @@ def mirror_link(ip, st, behind, heard):  # pragma: no cover - compiled
     c = _shadow_base(ip) + _SC
     if behind != 0:
         sj = heard - SHADOW_BACK
+        log = st[_SENT:_SENT + SENT_STATE]
+        if acked >= 0 and log_kept(log):
+            lo = max(acked + 1, heard - LATE_REACH)
+            for q in range(lo, sj - ip[0] + 1):  # u + lag_f − 1 < sj
+                if was_sent(log, q):
+                    sj = q + ip[0] - 1
+                    break
         st[c], st[c + 1], st[c + 3] = 1.0, sj, 0.0
         _rollback(ip, st, sj)
     else:

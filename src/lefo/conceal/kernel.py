@@ -23,7 +23,8 @@ module):
 - :func:`k_link` — what the transport's acknowledgements say at this tick: ``behind`` = 1 when
   the remote receiver, as of ``heard`` (the newest slot heard from it), did not hold an update of
   this side's stream that it should have had by then (a loss in the other direction: the remote
-  side is concealing this side's stream). Called by the closed loop's receivers before each
+  side is concealing this side's stream), and ``acked`` the newest update of this side's
+  stream it held then (the slot of that update; −1: none yet). Called by the closed loop's receivers before each
   ``k_observe`` / ``k_predict``; a replay has no transport and never calls it (0);
 - :func:`k_sent` — this side's co-located sender has just sent own row ``t`` in a data packet
   (a deadband update or a re-send; each carries its slot's row). Called by both sides of the
@@ -212,11 +213,11 @@ def k_observe(kind, ip, fp, wp, st, sw, si, own, rem, j, o):  # pragma: no cover
 
 
 @nb.njit(cache=True, nogil=True)
-def k_link(kind, ip, fp, wp, st, sw, si, behind, heard):  # pragma: no cover - compiled
+def k_link(kind, ip, fp, wp, st, sw, si, behind, heard, acked):  # pragma: no cover - compiled
     """The transport's word on the other direction (see the module docstring); kinds that do not
     use it do nothing."""
     if kind == MIRROR:
-        k_mirror.mirror_link(ip, st, behind, heard)
+        k_mirror.mirror_link(ip, st, behind, heard, acked)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -83,7 +83,7 @@ def _receiver_tick(t, tp, slack, rx, hold, kind, ip, fp, wp, st, sw, si, own, re
     row for t (held or concealed) into ``used``; returns the newest real row. ``tx``/``upd_tx``/
     ``lag_tx``: the co-located sender, its header updates and its direction's largest delay, from
     which the concealer learns whether the remote side is behind on this side's stream (``k_link``)."""
-    k_link(kind, ip, fp, wp, st, sw, si, _remote_behind(rx, tx, upd_tx, lag_tx), rx[R_HEARD])
+    k_link(kind, ip, fp, wp, st, sw, si, _remote_behind(rx, tx, upd_tx, lag_tx), rx[R_HEARD], tx[S_ACKED])
     state_out[t] = rx_state(t, tp, slack, rx)
     held_out[t] = rx[0]
     real = _receive_row(t, state_out[t], hold, kind, ip, fp, wp, st, sw, si, own, rem, real, out)
