@@ -106,9 +106,10 @@ class HorizonFeatures:
     What does not depend on h is built once: the window blocks, and the replica's display along
     each anchor's whole path (its value at row j + h is the same whichever later row is
     concealed: the deadband's sends up to j + h and the rows visible to it do not depend on the
-    rows after, where the replica's lag ≥ own_delay, as it always is: lag ≥ 1 ≥ own_delay). :meth:`at` then gives, bit for bit, what
-    :func:`features_at` gives for that horizon (tested); the per-horizon calls had made the
-    replica's fit quadratic in H."""
+    rows after, since the replica's lag ≥ 1 ≥ own_delay). :meth:`at` then gives, bit for bit,
+    what :func:`features_at` gives for that horizon (tested); the per-horizon calls had made the
+    replica's fit quadratic in H. With an arm response (``grips``) the replica is still built per
+    horizon."""
 
     def __init__(self, pred: "DirectRidge", own: np.ndarray, view: np.ndarray, j: np.ndarray,
                  true: np.ndarray | None = None, own_delay: int | None = None) -> None:
@@ -374,10 +375,9 @@ class DirectRidge(Predictor):
             r = j + h
             o = feats.own_bound(r)
             out = rem[j].astype(np.float64)
-            for k, sel in horizon_groups(j, o, r, self.horizons, self.spec.window):
-                x = feats.at(h)[0]
-                x = x if sel.size == j.size else x[sel]
-                self._add_delta(out, sel, k, x)
+            x = feats.at(h)[0]
+            for k, sel in horizon_groups(j, o, r, self.horizons, self.spec.window):  # one model k for all rows
+                self._add_delta(out, sel, k, x if sel.size == j.size else x[sel])
             return out
 
         return at
