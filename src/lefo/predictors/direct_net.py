@@ -44,7 +44,7 @@ from ..model.trainer import SideTrainer
 from ..trace import Trace
 from ..windows import WindowSpec
 from .base import Predictor
-from .direct import DirectRidge, features_at, horizon_groups
+from .direct import DirectRidge, HorizonFeatures, features_at, horizon_groups
 from .gating import shrinkage
 from .receiver import ReceiverPart
 
@@ -118,12 +118,11 @@ class DirectNet(Predictor):
         skip, y = np.empty((j.size, H, N_FEATURES)), np.empty((j.size, H, N_FEATURES))
         inside = np.empty((j.size, H), dtype=bool)
         x0 = None
+        feats = HorizonFeatures.of_part(self.ridge, part, j)  # the ridge's features, built once where they can be
         for h in range(1, H + 1):
-            r = j + h
-            x = features_at(part.own, part.view, j, self._own_bound(j, r), r, w, self.offsets, self.ridge.replica_)
+            x, y[:, h - 1] = feats.at(h)
             x0 = x[:, :self.d0] if x0 is None else x0
             skip[:, h - 1] = x @ self.ridge.weights_[h - 1] + self.ridge.bias_[h - 1]
-            y[:, h - 1] = part.true[r] - part.view[j]
             inside[:, h - 1] = self.ridge.envelope_.inside(x)
         return {"x0": x0, "skip": skip, "y": y, "inside": inside}
 
