@@ -204,3 +204,24 @@ def test_registered_out_of_the_default_sweep_and_validated(parts):
     tr, va = ReceiverPart.from_trace(train, "robot"), ReceiverPart.from_trace(val, "robot")
     with pytest.raises(ConfigError, match="skip must be a fitted DirectRidge"):
         DirectNet(WindowSpec("robot", 20), horizons=H, config=QUICK).fit_parts(tr, va, skip=DirectRidge(WindowSpec("robot", 20), horizons=4))
+
+
+@pytest.mark.parametrize("side", ["human", "robot"])
+def test_the_training_rows_are_the_ridges_features_at_every_horizon(parts, side):
+    """The training rows read the ridge's features through HorizonFeatures (built once where they
+    can be); they must be what features_at gives horizon by horizon, bit for bit."""
+    from lefo.predictors.receiver import ReceiverPart
+
+    train, val, _ = parts
+    net = DirectNet(WindowSpec(side, 20), horizons=H, config=QUICK)
+    tr, va = ReceiverPart.from_trace(train, side), ReceiverPart.from_trace(val, side)
+    net.ridge.fit_parts(tr, va)
+    rows = net._rows(tr, 1)
+    j = tr.anchors(20, H)
+    for h in range(1, H + 1):
+        r = j + h
+        x = features_at(tr.own, tr.view, j, net._own_bound(j, r), r, 20, net.offsets, net.ridge.replica_)
+        np.testing.assert_array_equal(rows["skip"][:, h - 1], x @ net.ridge.weights_[h - 1] + net.ridge.bias_[h - 1])
+        np.testing.assert_array_equal(rows["y"][:, h - 1], tr.true[r] - tr.view[j])
+        np.testing.assert_array_equal(rows["inside"][:, h - 1], net.ridge.envelope_.inside(x))
+    np.testing.assert_array_equal(rows["x0"], x[:, :net.d0])
