@@ -23,15 +23,6 @@ from lefo.sim import list_datasets
 ELAPSED = (0, 5, 10, 20, 40, 60)
 
 
-def run_lengths(concealed: np.ndarray) -> np.ndarray:
-    """Lengths of the runs of True in a boolean row mask."""
-    idx = np.flatnonzero(concealed)
-    if idx.size == 0:
-        return np.zeros(0, dtype=np.int64)
-    starts, ends = idx[np.r_[True, np.diff(idx) > 1]], idx[np.r_[np.diff(idx) > 1, True]]
-    return ends - starts + 1
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--source", choices=[n for n, _ in list_datasets()], default="tapping_max_stiffness_z")
@@ -42,9 +33,8 @@ def main() -> None:
     if not 0.0 < args.rate < 1.0 or args.burst <= 1.0 or args.seeds < 1:
         ap.error(f"--rate must lie in (0, 1), --burst be > 1 and --seeds >= 1; got {args.rate}, {args.burst}, {args.seeds}")
     lengths = np.concatenate([
-        run_lengths(closed_loop_run(args.source, None, seed=seed, loss="gilbert_elliott", loss_rate=args.rate,
-                                    burst_mean=args.burst, transport=TransportConfig.parse(DEFAULT_TRANSPORT.spec))
-                    .receivers["robot"].concealed)
+        closed_loop_run(args.source, None, seed=seed, loss="gilbert_elliott", loss_rate=args.rate, burst_mean=args.burst,
+                        transport=TransportConfig.parse(DEFAULT_TRANSPORT.spec)).receivers["robot"].loss_runs()[1]
         for seed in range(args.seeds)])
     print(f"{args.source}, {args.rate:.0%} loss, mean burst {args.burst:g}, {args.seeds} seeds: {lengths.size} runs, "
           f"mean length {lengths.mean():.1f} rows, median {np.median(lengths):.0f}")

@@ -57,10 +57,13 @@ def main() -> None:
     idx = np.flatnonzero(rec.concealed & rec.scored)
     if idx.size == 0:
         return
-    starts, ends = idx[np.r_[True, np.diff(idx) > 1]], idx[np.r_[np.diff(idx) > 1, True]]
+    starts, lengths = rec.loss_runs()
+    first = int(idx[0])  # the scored rows: those after the warm-up
     total = err[args.method][idx].sum()
     listed = []
-    for s, e in zip(starts, ends):
+    for s, e in zip(np.maximum(starts, first), starts + lengths - 1):
+        if e < s:
+            continue
         sl = slice(s, e + 1)
         listed.append((err[args.method][sl].sum() / total, s, e - s + 1, rec_o.concealed[max(s - 2, 0):e + 1].mean(),
                        np.sqrt(err[args.method][sl].mean()), np.sqrt(err["hold"][sl].mean()),

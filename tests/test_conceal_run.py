@@ -46,3 +46,10 @@ def test_loop_run_needs_reference_or_boundary():
                 reference=None, boundary={})
     run = LoopRun(mode="replay", trace=trace, receivers=recs, reference=None, boundary={"human": []})
     assert run.receivers["robot"].side == "robot"
+
+
+def test_loss_runs_are_the_runs_of_concealed_rows():
+    rec = _receiver(n=10, concealed=np.array([0, 1, 1, 0, 0, 1, 0, 1, 1, 1], dtype=bool))
+    starts, lengths = rec.loss_runs()
+    np.testing.assert_array_equal(starts, [1, 5, 7])
+    np.testing.assert_array_equal(lengths, [2, 1, 3])

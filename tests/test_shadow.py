@@ -5,6 +5,7 @@ still behind (a closed form with a holding robot, in free air where the replica 
 
 import numpy as np
 import pytest
+
 from lefo.conceal import k_behind, k_mirror, k_shadow
 from lefo.conceal.kernel import (DIRECT, MIRROR, REACH, RING, ConcealKernel, hold_kernel, k_link, k_observe, k_predict,
                                  k_reset, k_sent)
@@ -97,6 +98,25 @@ def _free_air(kernel, own_rows, rem_rows, events, upto, sent=None):
     return rows
 
 
+def _free_air_case(fitted):
+    """(ip, the plain mirror kernel, it with a holding robot's shadow, a free-air run over a steady
+    link): the simulator's material, no jitter weight, lag_f = 1."""
+    mirror, _ = fitted
+    ip, fp = mirror._pack(1, 1200.0, 8.0, 1.0, 0.7)
+    plain = ConcealKernel(name="mirror", side="human", kind=MIRROR, window=20, ip=ip, fp=fp,
+                          wp=np.zeros(1, dtype=np.float32), st0=mirror._state())
+    res = run(get_scenario("horizontal_movement_fast"), 3, 2.0, link=STEADY, transport=DEFAULT_TRANSPORT)
+    return ip, plain, with_shadow(plain, hold_kernel("robot")), res
+
+
+def _mixed_goal(robot, sj, heard, t):
+    """The closed form of the replica's positions at ticks t after the robot's last real row sj:
+    the goal the holding robot kept (its proxy at sj, in free air) mixed with the sent row by
+    p = exp(−max(t − heard, 0)/m), m the prior's."""
+    p = np.exp(-np.maximum(t - heard, 0) / k_behind.BEHIND_PRIOR)[:, None]
+    return robot[t, 0:3] + p * (robot[sj, 0:3] - robot[t, 0:3])
+
+
 def test_an_announced_episode_puts_the_replica_on_the_robots_concealment(fitted):
     """In free air (no face seen) the replica's proxy is its goal, exact bit for bit over a steady
     link. A holding robot conceals with its newest real row: when the acknowledgement from slot s
@@ -104,12 +124,7 @@ def test_an_announced_episode_puts_the_replica_on_the_robots_concealment(fitted)
     later tick t is that row mixed with the sent row by p = exp(−max(t − s, 0)/m), the chance it
     is still behind (m the prior's 10 slots); from the slot the robot caught up on, the replica is
     back on the sent rows, as it is without the shadow."""
-    mirror, _ = fitted
-    ip, fp = mirror._pack(1, 1200.0, 8.0, 1.0, 0.7)  # the simulator's material, no jitter weight
-    plain = ConcealKernel(name="mirror", side="human", kind=MIRROR, window=20, ip=ip, fp=fp,
-                          wp=np.zeros(1, dtype=np.float32), st0=mirror._state())
-    shadowed = with_shadow(plain, hold_kernel("robot"))
-    res = run(get_scenario("horizontal_movement_fast"), 3, 2.0, link=STEADY, transport=DEFAULT_TRANSPORT)
+    _, plain, shadowed, res = _free_air_case(fitted)
     own_rows, rem_rows, robot = res.trace.human, res.used_human, res.trace.robot
     s, s1, end = 1500, 1530, 1540  # behind from slot s, caught up at s1; the loop at s + 2 when told
     events = {s + 2: (1, s, -1), s1 + 2: (0, s1, -1)}
@@ -118,11 +133,8 @@ def test_an_announced_episode_puts_the_replica_on_the_robots_concealment(fitted)
     np.testing.assert_array_equal(_free_air(plain, own_rows, rem_rows, events, end)[1200:s + 1], robot[1200:s + 1])
     sj = s - k_mirror.SHADOW_BACK  # the robot's last real row taken
     np.testing.assert_array_equal(after[1200:sj + 1], robot[1200:sj + 1])  # before the episode: as without
-    held = robot[sj, 0:3]  # the robot's goal at sj is its proxy (free air)
-    t = np.arange(sj + 1, s1 + 1)
-    p = np.exp(-np.maximum(t - s, 0) / k_behind.BEHIND_PRIOR)[:, None]
-    np.testing.assert_allclose(before[sj + 1:s1 + 1, 0:3], robot[t, 0:3] + p * (held - robot[t, 0:3]), rtol=0,
-                               atol=1e-15)
+    np.testing.assert_allclose(before[sj + 1:s1 + 1, 0:3], _mixed_goal(robot, sj, s, np.arange(sj + 1, s1 + 1)),
+                               rtol=0, atol=1e-15)
     assert np.abs(before[sj + 1:s1, 0:3] - robot[sj + 1:s1, 0:3]).max() > 1e-4  # the operator moved on meanwhile
     np.testing.assert_array_equal(after[sj + 1:s1, 0:3], before[sj + 1:s1, 0:3])  # the episode's rows stay
     np.testing.assert_array_equal(after[s1:end + 1, 0:3], robot[s1:end + 1, 0:3])  # caught up: the sent rows
@@ -136,12 +148,7 @@ def test_an_episode_announced_late_starts_where_the_first_update_after_the_ackno
     the robot held; the sender's log says which own row u was the next one sent. That update was
     lost, so the robot's last real row is taken as u + lag_f − 1 (lag_f = 1 here), the earlier of
     that and heard − SHADOW_BACK; told promptly, the start is heard − SHADOW_BACK as before."""
-    mirror, _ = fitted
-    ip, fp = mirror._pack(1, 1200.0, 8.0, 1.0, 0.7)  # the simulator's material, no jitter weight
-    plain = ConcealKernel(name="mirror", side="human", kind=MIRROR, window=20, ip=ip, fp=fp,
-                          wp=np.zeros(1, dtype=np.float32), st0=mirror._state())
-    shadowed = with_shadow(plain, hold_kernel("robot"))
-    res = run(get_scenario("horizontal_movement_fast"), 3, 2.0, link=STEADY, transport=DEFAULT_TRANSPORT)
+    ip, plain, shadowed, res = _free_air_case(fitted)
     own_rows, rem_rows, robot = res.trace.human, res.used_human, res.trace.robot
     sent = np.asarray(res.sent_forward, dtype=bool)
     s0, heard, end = 1500, 1525, 1530  # the robot holds the newest update by s0; told at heard
@@ -151,21 +158,15 @@ def test_an_episode_announced_late_starts_where_the_first_update_after_the_ackno
     late = _free_air(shadowed, own_rows, rem_rows, {heard + 2: (1, heard, acked)}, end, sent)
     sj = u + ip[0] - 1
     np.testing.assert_array_equal(late[1200:sj + 1], _free_air(plain, own_rows, rem_rows, {}, end, sent)[1200:sj + 1])
-    held = robot[sj, 0:3]  # the robot's goal at sj is its proxy (free air)
-    t = np.arange(sj + 1, end + 1)
-    p = np.exp(-np.maximum(t - heard, 0) / k_behind.BEHIND_PRIOR)[:, None]
-    np.testing.assert_allclose(late[sj + 1:end + 1, 0:3], robot[t, 0:3] + p * (held - robot[t, 0:3]), rtol=0,
-                               atol=1e-15)
+    np.testing.assert_allclose(late[sj + 1:end + 1, 0:3], _mixed_goal(robot, sj, heard, np.arange(sj + 1, end + 1)),
+                               rtol=0, atol=1e-15)
     assert np.abs(late[sj + 1:heard, 0:3] - robot[sj + 1:heard, 0:3]).max() > 1e-4  # the operator moved on
     # told promptly (the first update after the acknowledged one is not older): heard − SHADOW_BACK
     acked_now = int(np.flatnonzero(sent[:heard - k_mirror.SHADOW_BACK + 1])[-1])
     prompt = _free_air(shadowed, own_rows, rem_rows, {heard + 2: (1, heard, acked_now)}, end, sent)
     sj = heard - k_mirror.SHADOW_BACK
-    held = robot[sj, 0:3]
-    t = np.arange(sj + 1, end + 1)
-    p = np.exp(-np.maximum(t - heard, 0) / k_behind.BEHIND_PRIOR)[:, None]
-    np.testing.assert_allclose(prompt[sj + 1:end + 1, 0:3], robot[t, 0:3] + p * (held - robot[t, 0:3]), rtol=0,
-                               atol=1e-15)
+    np.testing.assert_allclose(prompt[sj + 1:end + 1, 0:3], _mixed_goal(robot, sj, heard, np.arange(sj + 1, end + 1)),
+                               rtol=0, atol=1e-15)
 
 
 def test_pairing_and_refusals(fitted):

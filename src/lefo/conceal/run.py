@@ -64,6 +64,12 @@ class ReceiverRun:
         if np.any((self.horizon > 0) != self.concealed):
             raise ValueError("ReceiverRun.horizon must be > 0 exactly on the concealed rows")
 
+    def loss_runs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(first row, length) of each loss run (consecutive concealed rows), from ``horizon``."""
+        h = self.horizon
+        ends = np.flatnonzero((h > 0) & (np.r_[h[1:], 0] == 0))
+        return ends - h[ends] + 1, h[ends]
+
     @property
     def remote(self) -> str:
         """The side whose rows this receiver receives."""

@@ -115,8 +115,8 @@ class HorizonFeatures:
                  true: np.ndarray | None = None, own_delay: int | None = None) -> None:
         self.own, self.view, self.true, self.j = own, view, true, np.asarray(j, dtype=np.int64)
         self.window, self.offsets, self.replica = pred.spec.window, pred.offsets, pred.replica_
+        self.pred = pred
         self.own_delay = pred.own_delay if own_delay is None else int(own_delay)
-        self.reads_own = pred.side == "human" or pred.own_rows
         w, j = self.window, self.j
         rem_hist = view[j[:, None] + np.arange(-w + 1, 1)]
         own_hist = own[j[:, None] + np.arange(-w + 2, 1)]
@@ -134,7 +134,7 @@ class HorizonFeatures:
 
     def own_bound(self, r: np.ndarray) -> np.ndarray:
         """The newest own row o the receiver reads when concealing rows r."""
-        return np.maximum(r - self.own_delay, self.j) if self.reads_own else self.j
+        return self.pred.own_bound(self.j, r, self.own_delay)
 
     def at(self, h: int) -> tuple[np.ndarray, np.ndarray | None]:
         """(x, y): the features of the concealment of rows j + h, and its targets (None without
@@ -228,6 +228,14 @@ class DirectRidge(Predictor):
         if self.own_rows:
             return n_direct_features(w, 0) + n_robot_own_features(len(ROBOT_OFFSETS), len(self.replica_.grips))
         return n_direct_features(w, len(self.offsets or ()))
+
+    def own_bound(self, j: np.ndarray, r: np.ndarray, own_delay: int | None = None) -> np.ndarray:
+        """o, the newest own row the loop's receiver reads when concealing rows r from real remote
+        rows ≤ j: r − own_delay (the fit's unless given), not before j, on the human side and the
+        robot side with own rows; j otherwise."""
+        if self.side == "human" or self.own_rows:
+            return np.maximum(r - (self.own_delay if own_delay is None else own_delay), j)
+        return j
 
     def _anchors(self, part: ReceiverPart) -> np.ndarray:
         w, n = self.spec.window, len(part)

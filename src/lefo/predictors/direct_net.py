@@ -93,8 +93,7 @@ class DirectNet(Predictor):
 
     def _own_bound(self, j: np.ndarray, r: np.ndarray) -> np.ndarray:
         """o, the newest own row a fitted concealment of row r sees (ridge-direct's rule)."""
-        sees_own = self.side == "human" or self.ridge.own_rows
-        return np.maximum(r - self.ridge.own_delay, j) if sees_own else j
+        return self.ridge.own_bound(j, r)
 
     @property
     def d0(self) -> int:
