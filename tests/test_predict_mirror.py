@@ -116,12 +116,23 @@ def test_unrelated_truth_gates_to_hold():
 
 
 def test_fitted_parameters_and_blend(fitted):
-    assert fitted.lag_ in (1, 2)
+    # the default link's latency is 1 ms + U(0, 1 ms): half the operator's updates reach the robot
+    # one row later, so the goal is the row one back and the row two back, half each
+    assert (fitted.lag_, fitted.jitter_) == (1, 0.5)
     assert fitted.k_ == pytest.approx(1200.0, rel=0.01)  # the material, by least squares on the replica
     bm, bd = fitted.beta_
     assert np.all((bm >= 0) & (bd >= 0) & (bm + bd <= 1 + 1e-12))
     assert bm[2, 2:, 8].mean() > 0.8  # in contact the replica carries the normal force
     assert bm[1, 2:, 2].mean() > 0.8  # free: the replica carries the height
+
+
+def test_the_lag_and_its_jitter_weight_are_fitted_together():
+    """Over a link without jitter (one tick each way) the goal is the row one back alone: lag 1,
+    weight 0; with the default link's jitter it is lag 1, weight ½ (above), which a lag fitted
+    first without the weight misses (it took lag 2, weight 0, on tapping_z)."""
+    ref = closed_loop_run("tapping_max_stiffness_z", None, seed=0, duration=3.0, loss="none", link=STEADY)
+    model = MirrorModel(WindowSpec("human", 20), horizons=H).fit_parts(*loop_parts(ref, "human"))
+    assert (model.lag_, model.jitter_) == (1, 0.0)
 
 
 def test_closed_loop_free_air_far_below_hold(fitted):

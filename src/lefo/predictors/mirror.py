@@ -11,9 +11,10 @@ in contact), horizon and feature by weights fitted on the validation part (the r
 shrinkage toward hold, then the ridge's on what is left: on that part never worse than hold).
 
 Fitted from the training part (on what the receiver had and the remote truth): the forward lag
-lag_f (rows) and the friction coefficients (μs, μd) of the replica proxy from a grid, then the
-weight of the goal a row older (the forward jitter), by the replica's position error; then the stiffness k by least squares of F = k (P − G) on the rows the
-replica has in contact. The sender's deadband parameters and the force limit are the human
+lag_f (rows), the weight of the goal a row older (the forward jitter: lag and weight together)
+and the friction coefficients (μs, μd) of the replica proxy from grids, by the replica's position
+error; then the stiffness k by least squares of F = k (P − G) on the rows the replica has in
+contact. The sender's deadband parameters and the force limit are the human
 side's own (:class:`~lefo.sim.link.LinkParams`' and :class:`~lefo.sim.device.FalconParams`'
 defaults unless given).
 """
@@ -59,7 +60,7 @@ DEFAULTS = dict(velocity_k=_LINK.velocity_deadband.k, velocity_floor=_LINK.veloc
 LAGS = (1, 2, 3)
 MU_STATIC = (0.3, 0.6, 1.0, 1.5)
 MU_DYNAMIC_FRACTION = (0.5, 0.7, 0.9)
-#: Candidate weights of the goal one row older than lag_f (the forward jitter), tried after them.
+#: Candidate weights of the goal one row older than lag_f (the forward jitter), tried with each lag.
 JITTER_WEIGHTS = (0.0, 0.25, 0.5, 0.75)
 #: Fewest validation rows of a (regime, horizon) for its own blend weights (else the ridge alone).
 MIN_ROWS = 30
@@ -119,23 +120,31 @@ class MirrorModel(Predictor):
         return self.fit_parts(ReceiverPart.from_trace(train, "human"), ReceiverPart.from_trace(val, "human"))
 
     def _fit_replica(self, train: ReceiverPart) -> None:
-        """lag_f and (μs, μd) by the replica's position error on the training part; then k, f_max."""
+        """lag_f, the jitter weight and (μs, μd) by the replica's position error on the training
+        part; then k, f_max. (lag, weight) are chosen together: a link that delivers in 1 or 2 rows
+        about equally is lag 1 with weight ½, which neither lag alone approaches (chosen one after
+        the other, tapping_z took lag 2 and weight 0: the replica's contact force 0.071 N RMSE on
+        validation against 0.056 N)."""
         w = self.spec.window
         ok = train.continuous_rows(w)  # rows with a window of their own trial behind
-        best = (np.inf, None)
-        for lag, mus, frac in itertools.product(LAGS, MU_STATIC, MU_DYNAMIC_FRACTION):
-            rows, _ = self._trace(train, *self._pack(lag, 0.0, np.inf, mus, frac * mus))
-            err = ((rows[ok, 0:3] - train.true[ok, 0:3]) ** 2).sum()
-            if err < best[0]:
-                best = (err, (lag, mus, frac * mus))
-        self.lag_, self.mu_s_, self.mu_d_ = best[1]
-        best = (np.inf, 0.0)
-        for wj in JITTER_WEIGHTS:
-            rows, _ = self._trace(train, *self._pack(self.lag_, 0.0, np.inf, self.mu_s_, self.mu_d_, jitter=wj))
-            err = ((rows[ok, 0:3] - train.true[ok, 0:3]) ** 2).sum()
-            if err < best[0]:
-                best = (err, wj)
-        self.jitter_ = best[1]
+
+        def best_of(candidates, pack):
+            best = (np.inf, None)
+            for c in candidates:
+                rows, _ = self._trace(train, *pack(*c))
+                err = ((rows[ok, 0:3] - train.true[ok, 0:3]) ** 2).sum()
+                if err < best[0]:
+                    best = (err, c)
+            return best[1]
+
+        # friction at each lag without the jitter's mix, then the lag and its mix together at that
+        # friction, then the friction again at the lag and mix taken
+        _, mus, mud = best_of([(lag, m, f * m) for lag, m, f in itertools.product(LAGS, MU_STATIC, MU_DYNAMIC_FRACTION)],
+                              lambda lag, m, d: self._pack(lag, 0.0, np.inf, m, d))
+        self.lag_, self.jitter_ = best_of(list(itertools.product(LAGS, JITTER_WEIGHTS)),
+                                          lambda lag, wj: self._pack(lag, 0.0, np.inf, mus, mud, jitter=wj))
+        self.mu_s_, self.mu_d_ = best_of([(m, f * m) for m, f in itertools.product(MU_STATIC, MU_DYNAMIC_FRACTION)],
+                                         lambda m, d: self._pack(self.lag_, 0.0, np.inf, m, d, jitter=self.jitter_))
         # the device's limit, not the largest force of the training part: a closed loop with losses
         # presses harder (holding: 2.66 N in training, 3.8 N under loss; a clamp there cost 1.1 N)
         self.fmax_ = float(self.params["f_max"])
