@@ -136,7 +136,11 @@ SHADOW_REGION = _SX + 9
 #: Rows between the robot slot whose acknowledgement first says it is behind and the robot's last
 #: real row taken for it: the slot itself lacks the update, and the robot often went stale a tick or
 #: more before (a lost keep-alive, which no acknowledgement shows). 2 against 1: the operator's force
-#: 0.375 / 0.348 → 0.373 / 0.346 × hold at bursts 5 / 20 (4-seed sweep, 10 % loss, mirror / reach).
+#: 0.375 / 0.348 → 0.373 / 0.346 × hold at bursts 5 / 20 (4-seed sweep, 10 % loss, mirror / reach,
+#: with lag_f 2). With lag_f 1 (the lag and jitter weight fitted together) 1 and 2 give the same
+#: start, bit for bit on the same sweep: both take u, the first update after the acknowledged one
+#: (:func:`mirror_link`), which "behind" puts at or before s − 2; 3: force 0.360 / 0.335 → 0.361 /
+#: 0.338.
 SHADOW_BACK = 2
 #: The furthest back (slots before the one heard) a late episode's start is looked for in the
 #: sender's log: within the rings the replica can roll back over.
