@@ -11,7 +11,7 @@ from lefo.conceal.loop import DEFAULT_TRANSPORT, closed_loop_run
 from lefo.errors import ConfigError
 from lefo.network.channel import ChannelConfig
 from lefo.network.transport import TransportConfig
-from lefo.predictors.mirror import MirrorModel
+from lefo.predictors.mirror import JITTER_WEIGHTS, MirrorModel
 from lefo.predictors.receiver import ReceiverPart, loop_parts
 from lefo.sim import LinkParams, get_scenario
 from lefo.sim.runner import run
@@ -25,9 +25,14 @@ STEADY = LinkParams(forward=ChannelConfig(delay_ms=1.0), backward=ChannelConfig(
 
 
 @pytest.fixture(scope="module")
-def fitted():
-    ref = closed_loop_run("tapping_max_stiffness_z", None, seed=0, loss="none")
-    return MirrorModel(WindowSpec("human", 20), horizons=H).fit_parts(*loop_parts(ref, "human"))
+def parts():
+    """The training and validation parts of a loss-free loop over the default link."""
+    return loop_parts(closed_loop_run("tapping_max_stiffness_z", None, seed=0, loss="none"), "human")
+
+
+@pytest.fixture(scope="module")
+def fitted(parts):
+    return MirrorModel(WindowSpec("human", 20), horizons=H).fit_parts(*parts)
 
 
 def replica(model, dataset, lag=1, duration=4.0):
@@ -126,10 +131,21 @@ def test_fitted_parameters_and_blend(fitted):
     assert bm[1, 2:, 2].mean() > 0.8  # free: the replica carries the height
 
 
-def test_the_lag_and_its_jitter_weight_are_fitted_together():
-    """Over a link without jitter (one tick each way) the goal is the row one back alone: lag 1,
-    weight 0; with the default link's jitter it is lag 1, weight ½ (above), which a lag fitted
-    first without the weight misses (it took lag 2, weight 0, on tapping_z)."""
+def test_the_lag_and_its_jitter_weight_are_fitted_together(fitted, parts):
+    """With the default link's jitter the goal is lag 1, weight ½ (above), which a lag fitted first
+    without the weight misses: lag 2 is nearer than lag 1 alone, and no weight of the row after it
+    beats weight 0, so one after the other gave lag 2, weight 0. Over a link without jitter (one
+    tick each way) the goal is the row one back alone: lag 1, weight 0."""
+    train = parts[0]
+    ok = train.continuous_rows(20)
+
+    def err(lag, w):  # the fit's criterion: the replica's squared position error on the training part
+        rows, _ = fitted._trace(train, *fitted._pack(lag, 0.0, np.inf, fitted.mu_s_, fitted.mu_d_, jitter=w))
+        return ((rows[ok, 0:3] - train.true[ok, 0:3]) ** 2).sum()
+
+    assert err(2, 0.0) < err(1, 0.0)
+    assert all(err(2, 0.0) <= err(2, w) for w in JITTER_WEIGHTS)
+    assert err(1, 0.5) < 0.8 * err(2, 0.0)
     ref = closed_loop_run("tapping_max_stiffness_z", None, seed=0, duration=3.0, loss="none", link=STEADY)
     model = MirrorModel(WindowSpec("human", 20), horizons=H).fit_parts(*loop_parts(ref, "human"))
     assert (model.lag_, model.jitter_) == (1, 0.0)
