@@ -129,7 +129,7 @@ def test_never_worse_than_hold_on_validation(fitted, parts):
     own, rem = val.side(fitted.side), val.side(fitted.spec.target_side)
     j = np.arange(20, len(val) - H)
     for h in range(1, H + 1):
-        o = fitted._own_bound(j, j + h)  # the rule it was fitted and gated with
+        o = fitted.ridge.own_bound(j, j + h)  # the rule it was fitted and gated with
         pred = fitted.predict_at(own, rem, j, o, j + h)
         err = ((pred - rem[j + h]) ** 2).sum(0)
         hold = ((rem[j] - rem[j + h]) ** 2).sum(0)
@@ -220,7 +220,7 @@ def test_the_training_rows_are_the_ridges_features_at_every_horizon(parts, side)
     j = tr.anchors(20, H)
     for h in range(1, H + 1):
         r = j + h
-        x = features_at(tr.own, tr.view, j, net._own_bound(j, r), r, 20, net.offsets, net.ridge.replica_)
+        x = features_at(tr.own, tr.view, j, net.ridge.own_bound(j, r), r, 20, net.offsets, net.ridge.replica_)
         np.testing.assert_array_equal(rows["skip"][:, h - 1], x @ net.ridge.weights_[h - 1] + net.ridge.bias_[h - 1])
         np.testing.assert_array_equal(rows["y"][:, h - 1], tr.true[r] - tr.view[j])
         np.testing.assert_array_equal(rows["inside"][:, h - 1], net.ridge.envelope_.inside(x))

@@ -91,10 +91,6 @@ class DirectNet(Predictor):
     def offsets(self) -> tuple[int, ...] | None:
         return self.ridge.offsets
 
-    def _own_bound(self, j: np.ndarray, r: np.ndarray) -> np.ndarray:
-        """o, the newest own row a fitted concealment of row r sees (ridge-direct's rule)."""
-        return self.ridge.own_bound(j, r)
-
     @property
     def d0(self) -> int:
         """D₀: the MLP's inputs, the direct features that depend on j and b = min(j, o) only."""
