@@ -46,6 +46,17 @@ its force near what it was). Without either, in the closed loop at 10 % loss, bu
 the replica's squared force error on tapping and drag came from the rows where the robot was
 behind, where the replica was 1.5–9 × worse than hold.
 
+Suspect rows (:func:`mirror_suspect`, the closed loop's ``k_suspect``): a receiver current on
+robot row t shows the held row, yet the robot may have sent an update in slot t − 1 that has not
+arrived: late (the link's jitter) or lost, which the receiver learns only at the next tick (the
+keep-alive overdue). Those rows, few (7–11 per run at 10 % loss, burst 5), carried 17–30 % of the
+operator's squared force error in five of six runs measured (tapping_z, shearing, drag, seeds 0
+and 1): a lost update is one whose force moved past the deadband. Where slot t − 1 has not been
+heard, no update arrived at t, the replica has a solid and the acknowledgements do not say the
+robot is behind (its replica is then a guess of the robot's own concealment), and the replica's
+force at robot tick t − 1 is beyond the backward deadband from the held force by ``suspect`` ×
+its threshold (1: the deadband's own rule), the receiver shows its concealment of row t instead.
+
 What it does not replicate (approximations): the robot's concealment where no acknowledgement
 announced it (a lost keep-alive, or the robot's stream lost too: the episode's start is then
 later than the robot's), the robot's backward sender log inside the copy (it copies the deadband),
@@ -60,7 +71,7 @@ out = hold + βm (replica − hold) + βd (direct − hold), β fitted on valida
 
 ``ip`` = [lag_f, H, ip_direct offset, fp_direct offset, velocity window (rows)] + the direct ip;
 ``fp`` = [envelope (ENVELOPE) | kv, v_floor m/s, cap m, k N/m, f_max N, μs, μd, hysteresis, ε m, f_on N,
-normal_ratio, dt s, cut margin m, jitter weight w, goal tolerance m | βm (3·H·9) | βd (3·H·9) | the direct block's fp];
+normal_ratio, dt s, cut margin m, jitter weight w, goal tolerance m, backward deadband k, its floor N, suspect | βm (3·H·9) | βd (3·H·9) | the direct block's fp];
 ``st`` = [head (ST_HEAD) | goal sent after own row q (RING·3) | proxy P[t] (RING·3) | goal G[t]
 (RING·3) | constraints NC[t] (RING) | row scratch (9) | direct scratch] (+ with a shadow: the copied
 kernel's st, then the shadow's region, :data:`SHADOW_REGION`); ``ip`` ends with the shadow's header
@@ -83,12 +94,12 @@ from .kernel import ENVELOPE, MAX_HORIZON, fill_run
 
 __all__ = ["IP_HEAD", "FP_HEAD", "RING_ROWS", "N_REGIMES", "state_size", "mirror_reset", "mirror_advance",
            "mirror_render", "mirror_observe", "mirror_link", "mirror_sent", "mirror_predict", "REPLICA_STATE",
-           "SHADOW_REGION", "SHADOW_BACK", "LATE_REACH"]
+           "SHADOW_REGION", "SHADOW_BACK", "LATE_REACH", "mirror_suspect"]
 
 IP_HEAD = 5
 #: Start of this kind's own parameters in ``fp`` (after the guard).
 _E = ENVELOPE
-FP_HEAD = ENVELOPE + 15
+FP_HEAD = ENVELOPE + 18
 #: Rows of the replica's own rings (the receivers' RING).
 RING_ROWS = 512
 #: Regimes with their own blend weights: no face seen, free, in contact.
@@ -571,3 +582,31 @@ def mirror_predict(ip, fp, st, own, rem, j, o, r, out):  # pragma: no cover - co
         hold = rem[jj, f]
         d = fp[bm + f] * (c[f] - hold) + fp[bd + f] * (out[f] - hold)
         out[f] = hold + (keep * d if f >= 6 else d)
+
+
+@nb.njit(cache=True, nogil=True)
+def mirror_suspect(ip, fp, st, own, rem, t, out):  # pragma: no cover - compiled
+    """Tick t, the receiver current on robot row t (observed): True, with the concealment of row t
+    in out, when the robot's slot t − 1 has not been heard yet (its packet late or lost), no update
+    arrived at t, and the replica's force at robot tick t − 1 is more than ``suspect`` × the backward
+    deadband's threshold from the held force (the robot would have sent an update at t − 1)."""
+    c = fp[_E + 17]
+    if c <= 0.0 or t < 2 or int(st[_BEHIND + 1]) != t - 2 or st[_BEHIND] != 0.0:
+        return False
+    n = rem.shape[0]
+    tt, tp = t % n, (t - 1) % n
+    for f in range(9):
+        if rem[tt, f] != rem[tp, f]:
+            return False
+    row = st[_ROW:_ROW + 9]
+    if mirror_render(ip, fp, st, t - 1, row) < 1:
+        return False
+    d2, h2 = 0.0, 0.0
+    for i in range(3):
+        d2 += (row[6 + i] - rem[tt, 6 + i]) ** 2
+        h2 += rem[tt, 6 + i] ** 2
+    thr = max(fp[_E + 15] * math.sqrt(h2), fp[_E + 16])
+    if d2 <= (c * thr) ** 2:
+        return False
+    mirror_predict(ip, fp, st, own, rem, t - 1, t - 1, t, out)
+    return True

@@ -33,7 +33,13 @@ module):
   operator's displayed force reads it (:mod:`lefo.conceal.k_replica`), and ``mirror``'s replica
   of the robot's goal (:mod:`lefo.conceal.k_mirror`). Where no sender calls it (a replay, a
   streaming receiver never told), they copy the sender's deadband rule instead, which misses
-  the transport's re-sends.
+  the transport's re-sends;
+- :func:`k_suspect` — the receiver is current on remote row ``t`` (just observed), but the kind
+  may judge that the remote side sent an update in a slot not heard yet (late or lost; no packet
+  has said so): True, with a concealment of row ``t`` in ``out``, which the receiver shows
+  instead of the held row (``rem`` keeps the real row). Called by the closed loop's receivers
+  after each ``k_observe``; only ``mirror`` judges (:func:`lefo.conceal.k_mirror.mirror_suspect`),
+  from the newest slot heard that ``k_link`` gave it.
 
 Callers guarantee ``r − j < RING − window`` (a longer outage is concealed by holding the
 receiver's previous concealment; see :data:`MAX_HORIZON`). Kinds are the integer constants
@@ -56,7 +62,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..features import N_FEATURES
 
-__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict", "k_link", "k_sent",
+__all__ = ["RING", "MAX_HORIZON", "HOLD", "LINEAR", "LEAN", "DIRECT", "CONTACT", "REACH", "DIRECT_NET", "MIRROR", "KIND_NAMES", "ConcealKernel", "k_reset", "k_observe", "k_predict", "k_link", "k_sent", "k_suspect",
            "hold_kernel", "ENVELOPE", "guard_clip", "fill_run", "predict_direct_or_hold"]
 
 #: Rows each ring buffer keeps (a power of two).
@@ -232,6 +238,18 @@ def k_sent(kind, ip, fp, wp, st, sw, si, t):  # pragma: no cover - compiled
         k_dnet.dnet_sent(ip, st, t)
     elif kind == MIRROR:
         k_mirror.mirror_sent(st, t)
+
+
+@nb.njit(cache=True, nogil=True)
+def k_suspect(kind, ip, fp, wp, st, sw, si, own, rem, t, out):  # pragma: no cover - compiled
+    """The receiver is current on remote row ``t`` (just observed): True, with a concealment of
+    row ``t`` in ``out``, where the kind judges that an update the remote side sent has not arrived
+    yet (late or lost; no packet has said so); kinds that cannot judge it return False."""
+    if kind == MIRROR:
+        if k_mirror.mirror_suspect(ip, fp, st, own, rem, t, out):
+            guard_clip(fp, rem, t - 1, out)
+            return True
+    return False
 
 
 @nb.njit(cache=True, nogil=True)

@@ -51,11 +51,14 @@ _LINK = LinkParams()
 #: ε (Chai3D's algorithm constants), the force threshold and normal ratio of a face, the Falcon's
 #: velocity window (rows), the tick (s) and the depth (m) inside the solid that free space must
 #: show before the solid is cut back, and the tolerance (m) within which the robot's goal told by a
-#: contact row (P − F / k) matches the sender's copy (the device resolution is 64 µm).
+#: contact row (P − F / k) matches the sender's copy (the device resolution is 64 µm); the backward
+#: sender's Weber rule and the share of its threshold past which the replica's force says an update
+#: was sent in a slot not heard yet (``suspect``: the row is shown concealed, :func:`lefo.conceal.k_mirror.mirror_suspect`; 0: never).
 DEFAULTS = dict(velocity_k=_LINK.velocity_deadband.k, velocity_floor=_LINK.velocity_deadband.floor,
                 position_cap=_LINK.position_cap_m, hysteresis=ContactParams().hysteresis,
                 epsilon=ContactParams().epsilon_m, f_on=0.2, normal_ratio=1.2, velocity_window=15, dt=1e-3,
-                cut_margin=5e-4, goal_tol=2e-5, f_max=FalconParams().max_force_n)
+                cut_margin=5e-4, goal_tol=2e-5, f_max=FalconParams().max_force_n,
+                force_k=_LINK.force_deadband.k, force_floor=_LINK.force_deadband.floor, suspect=1.0)
 #: Candidate forward lags (rows) and friction coefficients tried on the training part.
 LAGS = (1, 2, 3)
 MU_STATIC = (0.3, 0.6, 1.0, 1.5)
@@ -98,7 +101,8 @@ class MirrorModel(Predictor):
         head = np.array([lag, H, k_mirror.IP_HEAD, 0, p["velocity_window"]], dtype=np.int64)
         fp = np.concatenate([envelope_prefix(lo, hi),
                              [p["velocity_k"], p["velocity_floor"], p["position_cap"], k, fmax, mus, mud,
-                              p["hysteresis"], p["epsilon"], p["f_on"], p["normal_ratio"], p["dt"], p["cut_margin"], jitter, p["goal_tol"]],
+                              p["hysteresis"], p["epsilon"], p["f_on"], p["normal_ratio"], p["dt"], p["cut_margin"], jitter, p["goal_tol"],
+                              p["force_k"], p["force_floor"], p["suspect"]],
                              bm.ravel(), bd.ravel(), dk.fp])
         head[3] = fp.size - dk.fp.size
         no_shadow = np.array([k_shadow.NO_SHADOW] + [0] * (k_shadow.SHADOW_HEAD - 1), dtype=np.int64)

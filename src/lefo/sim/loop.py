@@ -6,8 +6,10 @@ One tick t (dt = 1 ms), in this order:
    a newer update replaces the held robot row; every header tells the newest update index and
    acknowledges forward updates). The hand is at intent + deviation e, stopped at the workspace
    walls; the device reports the quantised position and its 15 ms backward-difference velocity.
-   The human receiver's robot row for t is the held row when it is current, else its concealer's
-   (:func:`lefo.conceal.kernel.k_predict`; stale or superseded, :func:`~lefo.network.transport.rx_state`);
+   The human receiver's robot row for t is the held row when it is current (unless its concealer
+   suspects an update that has not arrived yet, :func:`lefo.conceal.kernel.k_suspect`), else its
+   concealer's (:func:`lefo.conceal.kernel.k_predict`; stale or superseded,
+   :func:`~lefo.network.transport.rx_state`);
    the device displays that row's force (clamped to 8 N), which is the human row t. The arm then
    integrates M ë + B ė + K e = F_displayed over [t, t + 1) (semi-implicit Euler).
 2. **Forward sender.** The deadband fires when the velocity leaves its Weber sphere or the position

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..conceal.kernel import MAX_HORIZON, RING, fill_run, k_link, k_observe, k_predict, k_sent
+from ..conceal.kernel import MAX_HORIZON, RING, fill_run, k_link, k_observe, k_predict, k_sent, k_suspect
 from ..network.deadband import deadband_step, weber_should_send
 from ..network.transport import CURRENT, R_HEARD, S_ACKED, rx_packet, rx_state, tx_decide, tx_header
 from .device import clamp_norm, quantise
@@ -42,6 +42,8 @@ def _receive_row(t, state, held, kind, ip, fp, wp, st, sw, si, own, rem, real, o
         if real < t - 1:  # a run ended: later windows read it filled in
             fill_run(rem, real, t)
         k_observe(kind, ip, fp, wp, st, sw, si, own, rem, t, t - 1)
+        if k_suspect(kind, ip, fp, wp, st, sw, si, own, rem, t, out):
+            return -(t + 1)  # current, but shown concealed (out): the caller uses out for row t
         return t
     if t - real < MAX_HORIZON:
         k_predict(kind, ip, fp, wp, st, sw, si, own, rem, real, t - 1, t, out)
@@ -87,6 +89,11 @@ def _receiver_tick(t, tp, slack, rx, hold, kind, ip, fp, wp, st, sw, si, own, re
     state_out[t] = rx_state(t, tp, slack, rx)
     held_out[t] = rx[0]
     real = _receive_row(t, state_out[t], hold, kind, ip, fp, wp, st, sw, si, own, rem, real, out)
+    if real < 0:  # the row is real, but the concealer suspects a late or lost update: shown concealed
+        real = -real - 1
+        for f in range(9):
+            used[t, f] = out[f]
+        return real
     for f in range(9):
         used[t, f] = rem[t % RING, f]
     return real
