@@ -32,7 +32,7 @@ from ..features import SIDES
 __all__ = ["KERNEL_FORMAT", "KERNEL_VERSION", "save_kernel", "load_kernel", "kernel_digest"]
 
 KERNEL_FORMAT = "lefo-kernel"
-KERNEL_VERSION = 5  # 2: DIRECT_NET caches its last hidden layer (wp and st0 laid out anew); 3: the guard prefix holds the force values too; 4: the robot side's direct state holds the sent log; 5: mirror's ip ends with its shadow's header (lefo.conceal.k_shadow)
+KERNEL_VERSION = 6  # 2: DIRECT_NET caches its last hidden layer (wp and st0 laid out anew); 3: the guard prefix holds the force values too; 4: the robot side's direct state holds the sent log; 5: mirror's ip ends with its shadow's header (lefo.conceal.k_shadow); 6: mirror's fp holds the backward deadband and the suspect share (k_mirror.FP_HEAD)
 _ARRAYS = (("ip", np.int64), ("fp", np.float64), ("wp", np.float32), ("st0", np.float64))
 _INTS = ("kind", "window", "sw_size", "si_size")
 #: the largest file read (a kernel of the largest network is a few MB)

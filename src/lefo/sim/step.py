@@ -42,8 +42,6 @@ def _receive_row(t, state, held, kind, ip, fp, wp, st, sw, si, own, rem, real, o
         if real < t - 1:  # a run ended: later windows read it filled in
             fill_run(rem, real, t)
         k_observe(kind, ip, fp, wp, st, sw, si, own, rem, t, t - 1)
-        if k_suspect(kind, ip, fp, wp, st, sw, si, own, rem, t, out):
-            return -(t + 1)  # current, but shown concealed (out): the caller uses out for row t
         return t
     if t - real < MAX_HORIZON:
         k_predict(kind, ip, fp, wp, st, sw, si, own, rem, real, t - 1, t, out)
@@ -89,8 +87,9 @@ def _receiver_tick(t, tp, slack, rx, hold, kind, ip, fp, wp, st, sw, si, own, re
     state_out[t] = rx_state(t, tp, slack, rx)
     held_out[t] = rx[0]
     real = _receive_row(t, state_out[t], hold, kind, ip, fp, wp, st, sw, si, own, rem, real, out)
-    if real < 0:  # the row is real, but the concealer suspects a late or lost update: shown concealed
-        real = -real - 1
+    # a real row, but the concealer suspects an update sent and not arrived yet: shown concealed
+    # (the ring keeps the real row)
+    if state_out[t] == CURRENT and k_suspect(kind, ip, fp, wp, st, sw, si, own, rem, t, out):
         for f in range(9):
             used[t, f] = out[f]
         return real
