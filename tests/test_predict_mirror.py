@@ -140,8 +140,7 @@ def test_the_lag_and_its_jitter_weight_are_fitted_together(fitted, parts):
     ok = train.continuous_rows(20)
 
     def err(lag, w):  # the fit's criterion: the replica's squared position error on the training part
-        rows, _ = fitted._trace(train, *fitted._pack(lag, 0.0, np.inf, fitted.mu_s_, fitted.mu_d_, jitter=w))
-        return ((rows[ok, 0:3] - train.true[ok, 0:3]) ** 2).sum()
+        return fitted._position_error(train, ok, *fitted._pack(lag, 0.0, np.inf, fitted.mu_s_, fitted.mu_d_, jitter=w))
 
     assert err(2, 0.0) < err(1, 0.0)
     assert all(err(2, 0.0) <= err(2, w) for w in JITTER_WEIGHTS)

@@ -601,12 +601,7 @@ def mirror_suspect(ip, fp, st, own, rem, t, out):  # pragma: no cover - compiled
     row = st[_ROW:_ROW + 9]
     if mirror_render(ip, fp, st, t - 1, row) < 1:
         return False
-    d2, h2 = 0.0, 0.0
-    for i in range(3):
-        d2 += (row[6 + i] - rem[tt, 6 + i]) ** 2
-        h2 += rem[tt, 6 + i] ** 2
-    thr = max(fp[_E + 15] * math.sqrt(h2), fp[_E + 16])
-    if d2 <= (c * thr) ** 2:
-        return False
+    if not weber_should_send(row[6:9], rem[tt, 6:9], c * fp[_E + 15], c * fp[_E + 16]):
+        return False  # the replica's force within c × the backward deadband of the held force
     mirror_predict(ip, fp, st, own, rem, t - 1, t - 1, t, out)
     return True

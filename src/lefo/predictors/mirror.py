@@ -123,6 +123,11 @@ class MirrorModel(Predictor):
             raise DataError(f"{self.name}.fit needs the training and validation parts as lefo Traces")
         return self.fit_parts(ReceiverPart.from_trace(train, "human"), ReceiverPart.from_trace(val, "human"))
 
+    def _position_error(self, train: ReceiverPart, ok: np.ndarray, ip, fp) -> float:
+        """The replica fit's criterion: its squared position error on the rows ``ok`` of ``train``."""
+        rows, _ = self._trace(train, ip, fp)
+        return float(((rows[ok, 0:3] - train.true[ok, 0:3]) ** 2).sum())
+
     def _fit_replica(self, train: ReceiverPart) -> None:
         """lag_f, the jitter weight and (μs, μd) by the replica's position error on the training
         part; then k, f_max. (lag, weight) are chosen together: a link that delivers in 1 or 2 rows
@@ -135,8 +140,7 @@ class MirrorModel(Predictor):
         def best_of(candidates, pack):
             best = (np.inf, None)
             for c in candidates:
-                rows, _ = self._trace(train, *pack(*c))
-                err = ((rows[ok, 0:3] - train.true[ok, 0:3]) ** 2).sum()
+                err = self._position_error(train, ok, *pack(*c))
                 if err < best[0]:
                     best = (err, c)
             return best[1]
